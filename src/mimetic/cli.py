@@ -1,0 +1,86 @@
+"""The ``mimetic`` command: wires config -> data -> algorithm -> run directory.
+
+Options of each experiment, trainer and benchmark are generated from its config dataclass
+(with tyro), so every flag, default and help line lives in exactly one place.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+from mimetic import __version__
+from mimetic.registry import BENCHMARKS, EXPERIMENTS, TRAINERS, Entry
+
+USAGE = """\
+usage: mimetic COMMAND NAME [OPTIONS]
+
+Learn robot behaviour from demonstrations.
+
+commands:
+  run EXPERIMENT   run a registered experiment end to end      (mimetic run --list)
+  train ALGO       train one algorithm on a built-in problem   (mimetic train --list)
+  bench NAME       run a benchmark and print its figures       (mimetic bench --list)
+
+  mimetic COMMAND NAME --help   shows every option of NAME, from its config dataclass.
+  Each run writes a run directory (config.json, metrics.csv, summary.json, summary.md,
+  plots/) under ./runs or $MIMETIC_RUNS; --out-root changes it.
+
+options:
+  -h, --help       show this message
+  --version        print the version
+"""
+
+TABLES: dict[str, tuple[str, dict[str, Entry]]] = {
+    "run": ("experiments", EXPERIMENTS),
+    "train": ("algorithms", TRAINERS),
+    "bench": ("benchmarks", BENCHMARKS),
+}
+
+
+def _listing(command: str) -> str:
+    kind, table = TABLES[command]
+    width = max(len(name) for name in table)
+    lines = [f"{kind} (mimetic {command} NAME):"]
+    lines += [f"  {name:<{width}}  {entry.summary}" for name, entry in table.items()]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help"):
+        print(USAGE)
+        for command in TABLES:
+            print(_listing(command) + "\n")
+        return 0
+    if args[0] == "--version":
+        print(f"mimetic {__version__}")
+        return 0
+    command, rest = args[0], args[1:]
+    if command not in TABLES:
+        print(f"mimetic: unknown command {command!r}; expected one of "
+              f"{', '.join(TABLES)}\n\n{USAGE}", file=sys.stderr)
+        return 2
+    _, table = TABLES[command]
+    if not rest or rest[0] in ("--list", "-l", "-h", "--help"):
+        print(_listing(command))
+        return 0 if rest else 2
+    name = rest[0]
+    if name not in table:
+        print(f"mimetic {command}: unknown name {name!r}; expected one of "
+              f"{', '.join(table)}", file=sys.stderr)
+        return 2
+    import tyro
+
+    entry = table[name]
+    default = entry.load_config()
+    config = tyro.cli(type(default), default=default, args=rest[1:],
+                      prog=f"mimetic {command} {name}", description=entry.summary)
+    result = entry.load_run()(config)
+    if result is not None:
+        print(f"run directory: {result}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,29 @@
+"""Gymnasium environments of mimetic, registered on import.
+
+* ``mimetic/GridWorld-v0`` -- :func:`mimetic.tabular.gridworld.gridworld`; ``gymnasium.make``
+  keyword arguments are ``GridWorldConfig`` fields (plus ``render_mode``).
+* ``mimetic/ObjectWorld-v0`` -- :func:`mimetic.tabular.objectworld.objectworld`; keyword
+  arguments are ``ObjectWorldConfig`` fields (plus ``render_mode``).
+
+Registration uses string entry points, so importing this package builds nothing and imports
+no environment module; ``gymnasium.make("mimetic/ObjectWorld-v0", size=8)`` does.
+The environments truncate episodes at the MDP's own horizon, so no ``max_episode_steps``.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+
+ENTRY_POINTS = {
+    "mimetic/GridWorld-v0": "mimetic.envs.tabular:make_gridworld_env",
+    "mimetic/ObjectWorld-v0": "mimetic.envs.tabular:make_objectworld_env",
+}
+
+
+def _register() -> None:
+    for env_id, entry_point in ENTRY_POINTS.items():
+        if env_id not in gymnasium.registry:  # a re-import must not re-register (and warn)
+            gymnasium.register(id=env_id, entry_point=entry_point)
+
+
+_register()

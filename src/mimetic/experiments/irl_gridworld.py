@@ -1,0 +1,371 @@
+"""Experiment ``irl-gridworld`` (and ``quickstart``): apprenticeship learning (Abbeel & Ng
+2004) and Maximum Entropy IRL (Ziebart et al. 2008) on an Abbeel & Ng gridworld.
+
+1. Build the gridworld and its hidden sparse true reward; sample demonstrations from the
+   chosen demonstrator (optimal, Boltzmann, or noisy and sometimes suboptimal).
+2. Run both methods on ``num_demos`` demonstrations; report per method the expected value
+   difference, the feature-expectation distance and the reward correlation.
+3. Repeat for each count in ``demo_counts`` (nested subsets of one demonstration pool) to plot
+   value difference vs number of demonstrations.
+
+Also the two ``mimetic train`` jobs (``maxent-irl``, ``apprenticeship``), which run one method.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import tyro
+
+from mimetic.irl.apprenticeship import ApprenticeshipConfig, apprenticeship_learning
+from mimetic.irl.maxent import MaxEntConfig, maxent_irl
+from mimetic.irl.metrics import (
+    expected_value_difference,
+    feature_expectation_distance,
+    mixture_value_difference,
+    optimal_value,
+    reward_correlation,
+)
+from mimetic.plots import line_plot, reward_heatmaps
+from mimetic.runs import RunDirectory
+from mimetic.tabular.gridworld import GridWorldConfig, gridworld
+from mimetic.tabular.mdp import TabularMDP
+from mimetic.tabular.planning import (
+    empirical_feature_expectations,
+    feature_expectations,
+    policy_value,
+    value_iteration,
+)
+from mimetic.tabular.sampling import DemonstratorConfig, demonstrations
+from mimetic.types import TrajectorySet
+
+Flat = tyro.conf.OmitArgPrefixes  # --size, not --world.size
+
+
+@dataclass(frozen=True)
+class IrlGridworldConfig:
+    """Apprenticeship learning and MaxEnt IRL on a gridworld."""
+
+    world: Annotated[GridWorldConfig, Flat] = field(default_factory=GridWorldConfig)
+    """The gridworld (size, slip, macrocells, horizon, ...)."""
+    demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
+    """Who demonstrates."""
+    num_demos: int = 50
+    """Demonstrations for the main comparison."""
+    demo_counts: tuple[int, ...] = (1, 2, 5, 10, 25, 50, 100)
+    """Demonstration counts of the value-difference sweep (empty to skip it)."""
+    repetitions: int = 3
+    """Independent demonstration pools per sweep point (error bars)."""
+    maxent: MaxEntConfig = field(default_factory=MaxEntConfig)
+    """MaxEnt IRL settings."""
+    apprenticeship: ApprenticeshipConfig = field(
+        default_factory=lambda: ApprenticeshipConfig(epsilon=0.01))
+    """Apprenticeship learning settings."""
+    seed: int = 0
+    """Seed of the demonstrations (the reward has its own, reward_seed)."""
+    out_root: str | None = None
+    """Folder that receives the run directory (default ./runs or $MIMETIC_RUNS)."""
+    progress: bool = True
+    """Show progress bars."""
+
+    def __post_init__(self) -> None:
+        if self.num_demos < 1:
+            raise ValueError(f"num_demos: expected >= 1, got {self.num_demos}")
+        if any(n < 1 for n in self.demo_counts):
+            raise ValueError(f"demo_counts: expected positive counts, got {self.demo_counts}")
+        if self.repetitions < 1:
+            raise ValueError(f"repetitions: expected >= 1, got {self.repetitions}")
+        if self.world.horizon is None:
+            raise ValueError("horizon: MaxEnt IRL needs a finite horizon; got None")
+
+
+def quickstart_config() -> IrlGridworldConfig:
+    """The one-minute tour: an 8 x 8 world, a short sweep."""
+    return IrlGridworldConfig(
+        world=GridWorldConfig(size=8, macrocells=4, slip=0.3, horizon=16),
+        num_demos=20, demo_counts=(1, 2, 5, 10, 20, 50), repetitions=3,
+        maxent=MaxEntConfig(max_iterations=150))
+
+
+# ------------------------------------------------------------------------- the two methods
+def evaluate_maxent(mdp: TabularMDP, demos: TrajectorySet, config: MaxEntConfig,
+                    progress: bool) -> tuple[dict[str, Any], Any]:
+    """Fit MaxEnt IRL and measure it against the hidden true reward."""
+    assert mdp.reward is not None
+    start = time.perf_counter()
+    result = maxent_irl(mdp, demos, config, progress=progress)
+    seconds = time.perf_counter() - start
+    policy = value_iteration(mdp, result.reward).policy
+    metrics = {
+        "value_difference": expected_value_difference(mdp, mdp.reward, policy=policy),
+        "feature_expectation_distance": feature_expectation_distance(
+            empirical_feature_expectations(mdp, demos), feature_expectations(mdp, policy)),
+        "reward_correlation": reward_correlation(mdp.reward, result.reward),
+        "iterations": result.iterations,
+        "converged": result.converged,
+        "final_log_likelihood": result.log_likelihood[-1],
+        "seconds": seconds,
+    }
+    return metrics, result
+
+
+def evaluate_apprenticeship(mdp: TabularMDP, demos: TrajectorySet,
+                            config: ApprenticeshipConfig,
+                            progress: bool) -> tuple[dict[str, Any], Any]:
+    """Run apprenticeship learning; the value difference is that of the paper's mixture."""
+    assert mdp.reward is not None
+    start = time.perf_counter()
+    result = apprenticeship_learning(mdp, demos, config, progress=progress)
+    seconds = time.perf_counter() - start
+    learned = mdp.features @ result.mixture_reward_weights
+    metrics = {
+        "value_difference": mixture_value_difference(mdp, mdp.reward, result.policies,
+                                                     result.mixture_weights),
+        "value_difference_last_policy": expected_value_difference(
+            mdp, mdp.reward, policy=result.policies[-1]),
+        "feature_expectation_distance": feature_expectation_distance(
+            result.expert_features, result.mixture_features),
+        "reward_correlation": reward_correlation(mdp.reward, learned),
+        "iterations": len(result.margins),
+        "converged": result.converged,
+        "final_margin": float(result.margins[-1]),
+        "seconds": seconds,
+    }
+    return metrics, result
+
+
+# ---------------------------------------------------------------------------- experiment
+def run_quickstart(config: IrlGridworldConfig) -> Path:
+    """``mimetic run quickstart``: :func:`run` under the quickstart's name."""
+    return run(config, name="quickstart")
+
+
+def run(config: IrlGridworldConfig, name: str = "irl-gridworld") -> Path:
+    """Run the experiment; returns the run directory."""
+    run_dir = RunDirectory.create(name, config.out_root)
+    run_dir.write_config(config)
+    mdp = gridworld(config.world)
+    assert mdp.reward is not None
+    pool_size = max((config.num_demos, *config.demo_counts))
+    demos = demonstrations(mdp, pool_size, config.seed, config.demonstrator)
+    demos.save(run_dir.file("artifacts/demonstrations.npz"))
+    main_demos = demos[: config.num_demos]
+
+    expert_value = optimal_value(mdp, mdp.reward)
+    uniform = np.full((mdp.num_states, mdp.num_actions), 1.0 / mdp.num_actions)
+    random_gap = expert_value - policy_value(mdp, mdp.reward, uniform)
+    maxent_metrics, maxent_result = evaluate_maxent(mdp, main_demos, config.maxent,
+                                                    config.progress)
+    app_metrics, app_result = evaluate_apprenticeship(mdp, main_demos, config.apprenticeship,
+                                                      config.progress)
+    run_dir.log_series("maxent", log_likelihood=maxent_result.log_likelihood,
+                       gradient_norm=maxent_result.gradient_norm)
+    run_dir.log_series("apprenticeship", margin=list(app_result.margins))
+
+    sweep: dict[str, dict[str, list[float]]] = {"maxent": {}, "apprenticeship": {}}
+    counts = sorted(set(config.demo_counts))
+    for repetition in range(config.repetitions if counts else 0):
+        pool = demos if repetition == 0 else demonstrations(
+            mdp, max(counts), config.seed + 1000 * repetition, config.demonstrator)
+        for count in counts:
+            subset = pool[:count]
+            me, _ = evaluate_maxent(mdp, subset, config.maxent, False)
+            ap, _ = evaluate_apprenticeship(mdp, subset, config.apprenticeship, False)
+            for method, values in (("maxent", me), ("apprenticeship", ap)):
+                sweep[method].setdefault(str(count), []).append(values["value_difference"])
+                run_dir.log(f"sweep/{method}", count, repetition=repetition,
+                            value_difference=values["value_difference"])
+            if config.progress:
+                print(f"  sweep: repetition {repetition + 1}/{config.repetitions}, "
+                      f"{count} demonstrations: value difference maxent "
+                      f"{me['value_difference']:.4f}, apprenticeship "
+                      f"{ap['value_difference']:.4f}", flush=True)
+    run_dir.flush_metrics()
+
+    plots = _plots(run_dir, mdp, maxent_result, app_result, sweep, config)
+    summary = {
+        "experiment": name,
+        "world": {"states": mdp.num_states, "actions": mdp.num_actions,
+                  "features": mdp.num_features, "nonzero_transitions": mdp.nnz,
+                  "horizon": mdp.horizon, "discount": mdp.discount},
+        "num_demos": config.num_demos,
+        "expert_value": expert_value,
+        "random_policy_value_difference": random_gap,
+        "methods": {"maxent": maxent_metrics, "apprenticeship": app_metrics},
+        "sweep": {method: {count: {"mean": float(np.mean(v)), "std": float(np.std(v)),
+                                   "values": v} for count, v in per.items()}
+                  for method, per in sweep.items()},
+        "plots": plots,
+    }
+    run_dir.write_summary(summary)
+    run_dir.write_markdown(_markdown(summary))
+    np.savez(run_dir.file("artifacts/rewards.npz"), true=mdp.reward,
+             maxent=maxent_result.reward, maxent_theta=maxent_result.theta,
+             apprenticeship_weights=app_result.weights,
+             apprenticeship_mixture_reward=mdp.features @ app_result.mixture_reward_weights,
+             apprenticeship_mixture=app_result.mixture_weights)
+    _print_table(summary)
+    return run_dir.path
+
+
+def _plots(run_dir: RunDirectory, mdp: TabularMDP, maxent_result: Any, app_result: Any,
+           sweep: dict[str, dict[str, list[float]]], config: IrlGridworldConfig) -> list[str]:
+    assert mdp.layout is not None and mdp.reward is not None
+    paths = [reward_heatmaps(run_dir.plot_path("rewards"), mdp.layout, {
+        "true reward": mdp.reward, "MaxEnt IRL": maxent_result.reward,
+        "apprenticeship (mixture w)": mdp.features @ app_result.mixture_reward_weights},
+        title=f"{mdp.name}: true vs learned reward")]
+    paths.append(line_plot(run_dir.plot_path("maxent_log_likelihood"), {
+        "MaxEnt IRL": (range(len(maxent_result.log_likelihood)), maxent_result.log_likelihood)},
+        xlabel="iteration", ylabel="mean log-likelihood of a demonstration",
+        title=f"MaxEnt IRL ({config.maxent.variant})"))
+    paths.append(line_plot(run_dir.plot_path("apprenticeship_margin"), {
+        config.apprenticeship.method: (range(1, len(app_result.margins) + 1),
+                                       app_result.margins)},
+        xlabel="iteration", ylabel="margin t_i", title="Apprenticeship learning", logy=True))
+    if any(sweep.values()):
+        series = {}
+        errors = {}
+        for method, per in sweep.items():
+            counts = sorted(per, key=int)
+            series[method] = ([int(c) for c in counts], [float(np.mean(per[c])) for c in counts])
+            errors[method] = [float(np.std(per[c])) for c in counts]
+        paths.append(line_plot(run_dir.plot_path("value_difference_vs_demos"), series,
+                               errors=errors, xlabel="number of demonstrations",
+                               ylabel="expected value difference", logx=True,
+                               title=f"{mdp.name}"))
+    return [str(p.relative_to(run_dir.path)) for p in paths]
+
+
+def _markdown(summary: dict[str, Any]) -> str:
+    world = summary["world"]
+    lines = [
+        f"# {summary['experiment']}", "",
+        f"Gridworld with {world['states']} states, {world['actions']} actions, "
+        f"{world['features']} features, horizon {world['horizon']}; "
+        f"{summary['num_demos']} demonstrations. Expert value {summary['expert_value']:.4f}; "
+        f"the uniform random policy's value difference is "
+        f"{summary['random_policy_value_difference']:.4f}.", "",
+        "| method | value difference | feature-expectation distance | reward correlation "
+        "| iterations | seconds |",
+        "|---|---|---|---|---|---|",
+    ]
+    for method, m in summary["methods"].items():
+        lines.append(f"| {method} | {m['value_difference']:.4f} | "
+                     f"{m['feature_expectation_distance']:.4f} | "
+                     f"{m['reward_correlation']:.3f} | {m['iterations']} | "
+                     f"{m['seconds']:.2f} |")
+    lines.append("")
+    lines += [f"![{Path(p).stem}]({p})" for p in summary["plots"]]
+    return "\n".join(lines) + "\n"
+
+
+def _print_table(summary: dict[str, Any]) -> None:
+    print(f"\n{summary['experiment']}: {summary['world']['states']} states, "
+          f"{summary['num_demos']} demonstrations (random policy value difference "
+          f"{summary['random_policy_value_difference']:.4f})")
+    print(f"  {'method':<16}{'value diff':>12}{'feat. dist':>12}{'reward corr':>13}"
+          f"{'seconds':>9}")
+    for method, m in summary["methods"].items():
+        print(f"  {method:<16}{m['value_difference']:>12.4f}"
+              f"{m['feature_expectation_distance']:>12.4f}{m['reward_correlation']:>13.3f}"
+              f"{m['seconds']:>9.2f}")
+
+
+# ------------------------------------------------------------------------- train entries
+@dataclass(frozen=True)
+class TrainMaxEntConfig:
+    """Train MaxEnt IRL on a gridworld from built-in or saved demonstrations."""
+
+    world: Annotated[GridWorldConfig, Flat] = field(default_factory=GridWorldConfig)
+    """The gridworld."""
+    algorithm: MaxEntConfig = field(default_factory=MaxEntConfig)
+    """MaxEnt IRL settings."""
+    demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
+    """Who demonstrates (ignored with --demos)."""
+    num_demos: int = 50
+    """Demonstrations to sample (ignored with --demos)."""
+    demos: str | None = None
+    """A TrajectorySet .npz (e.g. a run's artifacts/demonstrations.npz) to learn from."""
+    seed: int = 0
+    """Seed of the demonstrations."""
+    out_root: str | None = None
+    """Folder that receives the run directory."""
+    progress: bool = True
+    """Show progress bars."""
+
+
+@dataclass(frozen=True)
+class TrainApprenticeshipConfig:
+    """Train apprenticeship learning on a gridworld from built-in or saved demonstrations."""
+
+    world: Annotated[GridWorldConfig, Flat] = field(default_factory=GridWorldConfig)
+    """The gridworld."""
+    algorithm: ApprenticeshipConfig = field(
+        default_factory=lambda: ApprenticeshipConfig(epsilon=0.01))
+    """Apprenticeship learning settings."""
+    demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
+    """Who demonstrates (ignored with --demos)."""
+    num_demos: int = 50
+    """Demonstrations to sample (ignored with --demos)."""
+    demos: str | None = None
+    """A TrajectorySet .npz to learn from."""
+    seed: int = 0
+    """Seed of the demonstrations."""
+    out_root: str | None = None
+    """Folder that receives the run directory."""
+    progress: bool = True
+    """Show progress bars."""
+
+
+def train(config: TrainMaxEntConfig | TrainApprenticeshipConfig) -> Path:
+    """Run one IRL algorithm; writes the learned reward and its measures."""
+    is_maxent = isinstance(config, TrainMaxEntConfig)
+    name = "train-maxent-irl" if is_maxent else "train-apprenticeship"
+    world = config.world
+    if is_maxent and world.horizon is None:
+        world = replace(world, horizon=32)
+    mdp = gridworld(world)
+    demos = (TrajectorySet.load(config.demos) if config.demos is not None
+             else demonstrations(mdp, config.num_demos, config.seed, config.demonstrator))
+    run_dir = RunDirectory.create(name, config.out_root)
+    run_dir.write_config(config)
+    if isinstance(config, TrainMaxEntConfig):
+        metrics, result = evaluate_maxent(mdp, demos, config.algorithm, config.progress)
+        learned = result.reward
+        run_dir.log_series("maxent", log_likelihood=result.log_likelihood,
+                           gradient_norm=result.gradient_norm)
+        curve = line_plot(run_dir.plot_path("log_likelihood"), {
+            "MaxEnt IRL": (range(len(result.log_likelihood)), result.log_likelihood)},
+            xlabel="iteration", ylabel="mean log-likelihood", title="MaxEnt IRL")
+        np.savez(run_dir.file("artifacts/reward.npz"), theta=result.theta, reward=learned)
+    else:
+        metrics, result = evaluate_apprenticeship(mdp, demos, config.algorithm,
+                                                  config.progress)
+        learned = mdp.features @ result.mixture_reward_weights
+        run_dir.log_series("apprenticeship", margin=list(result.margins))
+        curve = line_plot(run_dir.plot_path("margin"), {
+            config.algorithm.method: (range(1, len(result.margins) + 1), result.margins)},
+            xlabel="iteration", ylabel="margin t_i", title="Apprenticeship learning",
+            logy=True)
+        np.savez(run_dir.file("artifacts/reward.npz"), weights=result.weights,
+                 mixture_weights=result.mixture_weights, reward=learned)
+    run_dir.flush_metrics()
+    assert mdp.layout is not None and mdp.reward is not None
+    heat = reward_heatmaps(run_dir.plot_path("rewards"), mdp.layout,
+                           {"true reward": mdp.reward, "learned": learned})
+    plots = [str(p.relative_to(run_dir.path)) for p in (heat, curve)]
+    summary = {"experiment": name, "num_demos": len(demos), "metrics": metrics,
+               "plots": plots}
+    run_dir.write_summary(summary)
+    run_dir.write_markdown(
+        f"# {name}\n\n{len(demos)} demonstrations on {mdp.name}.\n\n"
+        + "\n".join(f"- {k}: {v}" for k, v in metrics.items()) + "\n\n"
+        + "\n".join(f"![{Path(p).stem}]({p})" for p in plots) + "\n")
+    print(f"{name}: value difference {metrics['value_difference']:.4f}, reward correlation "
+          f"{metrics['reward_correlation']:.3f}")
+    return run_dir.path

@@ -1,0 +1,422 @@
+"""Maximum Entropy inverse reinforcement learning on sparse tabular MDPs.
+
+Implements Algorithm 1 of Ziebart, Maas, Bagnell & Dey (2008), "Maximum Entropy Inverse
+Reinforcement Learning", AAAI -- exactly as the lecture notes present it -- and, as a second
+variant, maximum *causal* entropy IRL (Ziebart, Bagnell & Dey 2010, ICML; the soft value
+iteration form used by e.g. Gleave & Toyer 2022, "A Primer on Maximum Causal Entropy IRL").
+
+Model: the reward is linear in the state features, ``r_theta(s) = theta^T phi(s)``, and a
+demonstrated trajectory ``zeta`` has feature count ``f_zeta = sum_t gamma^t phi(s_t)``.
+
+Symbols of the notes and their names here (``t`` = time step, ``T`` = horizon)::
+
+    Z_{a_{i,j}}      log_z_action[t, i, j]   (log space)
+    Z_{s_i}          log_z_state[t, i]       (log space; log_z_state[T] = 0, i.e. Z = 1)
+    P(a_{i,j}|s_i)   policy[t, i, j]         = exp(log_z_action - log_z_state)
+    D_{s_i,t}        visitation[t, i]
+    D_{s_i}          visitation.sum(0) (discounted by gamma^t)
+    f_bar            expert_features         (mean over demonstrations)
+    grad L(theta)    f_bar - sum_s D_s phi(s)
+
+Backward pass (the notes' steps 1-3), for ``t = T-1 .. 0``::
+
+    Z_a[t](s, a) = e^{r_t(s)} sum_s' P(s'|s, a) Z_s[t+1](s')
+    Z_s[t](s)    = sum_a Z_a[t](s, a)          (= e^{r_t(s)} for terminal s: the path stops)
+    P_t(a|s)     = Z_a[t](s, a) / Z_s[t](s)
+
+The notes run the recursion "for N iterations" from ``Z_{s_terminal} = 1``; with a finite
+horizon every state may end a path at ``t = T`` (``Z_s[T] = 1``), and terminal states of the
+MDP stop it earlier -- the notes' indicator term. The local action probabilities are kept per
+time step (``P_t``), which makes the forward pass exact for the finite-horizon model.
+
+Forward pass (the notes' steps 4-6) **with both of the notes' typos corrected**:
+
+* step 4 initialises the *first* time step, ``D_{s,1} = P(s = s_initial)`` (written
+  ``D_{s,t}`` in the notes); here ``D[0]`` is the demonstrations' start-state distribution
+  (or the MDP's, see :class:`MaxEntConfig`);
+* step 5 sums over *predecessor* states ``k`` and their actions:
+  ``D_{s_i,t+1} = sum_{a_{k,j}} sum_k D_{s_k,t} P(a_{k,j}|s_k) P(s_i|a_{k,j}, s_k)``
+  (the notes' version sums over the actions of ``s_i`` and the successors ``s_k``).
+
+All passes run in log space (row-wise log-sum-exp over the sparse rows), so long horizons and
+large rewards neither overflow nor underflow.
+
+How the two variants differ
+    *trajectory* (Ziebart 2008): ``P(zeta) ~ e^{theta^T f_zeta} prod P(s'|s, a)``; the backward
+    pass propagates ``log E_{s'}[Z(s')]`` (an optimistic, "log-sum-exp over outcomes" value).
+    The gradient above is the exact gradient of the demonstrations' log-likelihood for
+    **deterministic** transitions. For stochastic transitions the notes' forward pass (true
+    dynamics, local action probabilities) is Ziebart's approximation, and the trajectory model
+    lets the agent seem to choose its luck.
+
+    *causal* (Ziebart 2010): the backward pass is soft value iteration, which propagates
+    ``E_{s'}[V(s')]``; the policy is ``exp(Q_t - V_t)``. The same forward pass then gives the
+    exact gradient of the causal log-likelihood ``sum_t log pi_t(a_t|s_t)`` for any dynamics.
+    For deterministic transitions the two variants coincide.
+
+Discounting is folded into the reward as ``r_t(s) = gamma^t theta^T phi(s)`` so that both
+gradients stay exact for ``gamma < 1``. MaxEnt IRL needs a finite horizon.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from mimetic.optim import Adam, GradientAscent
+from mimetic.tabular.mdp import TabularMDP
+from mimetic.tabular.planning import (
+    counted_states,
+    empirical_initial_distribution,
+    forward_visitation,
+    row_sum,
+    soft_value_iteration,
+    trajectory_states,
+)
+from mimetic.types import TrajectorySet
+
+Variant = Literal["trajectory", "causal"]
+
+# Shifted sums below this may have lost precision to underflow; such rows are redone exactly.
+_UNDERFLOW = 1e-200
+
+
+@dataclass(frozen=True)
+class MaxEntConfig:
+    """Settings of Maximum Entropy IRL."""
+
+    variant: Variant = "trajectory"
+    """'trajectory' (Ziebart 2008, the notes) or 'causal' (maximum causal entropy, 2010)."""
+    optimizer: Literal["adam", "gradient"] = "adam"
+    """Gradient-ascent rule on theta."""
+    learning_rate: float = 0.1
+    """Step size of the optimiser."""
+    max_iterations: int = 300
+    """Upper bound on gradient iterations."""
+    tolerance: float = 1e-3
+    """Converged when max |gradient| per time step (gradient / sum_t gamma^t) is below this."""
+    l2: float = 0.0
+    """L2 penalty on theta (a Gaussian prior), subtracted from the gradient."""
+    start: Literal["demonstrations", "mdp"] = "demonstrations"
+    """Initial D: the demonstrations' start states (exact likelihood gradient) or the MDP's p0."""
+
+    def __post_init__(self) -> None:
+        if self.learning_rate <= 0:
+            raise ValueError(f"learning_rate: expected > 0, got {self.learning_rate}")
+        if self.max_iterations < 1:
+            raise ValueError(f"max_iterations: expected >= 1, got {self.max_iterations}")
+        if self.tolerance < 0 or self.l2 < 0:
+            raise ValueError("tolerance and l2: expected >= 0")
+
+
+# ----------------------------------------------------------------------- sparse log-space
+def log_expected_exp(mdp: TabularMDP, log_values: np.ndarray) -> np.ndarray:
+    """``log sum_s' P(s'|s, a) exp(log_values[s'])`` for every ``(s, a)``; ``(S, A)``.
+
+    One sparse mat-vec after a global shift; rows whose sum lost precision (all successors far
+    below the maximum) are recomputed exactly with a per-row shift.
+    """
+    top = float(np.max(log_values))
+    weighted = mdp.transitions @ np.exp(log_values - top)
+    lost = weighted < _UNDERFLOW
+    with np.errstate(divide="ignore"):
+        result = np.log(weighted) + top
+    if np.any(lost):
+        rows = np.flatnonzero(lost)
+        result[rows] = _exact_row_logsumexp(mdp, log_values, rows)
+    return result.reshape(mdp.num_states, mdp.num_actions)
+
+
+def _exact_row_logsumexp(mdp: TabularMDP, log_values: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    matrix = mdp.transitions
+    begin, end = matrix.indptr[rows], matrix.indptr[rows + 1]
+    counts = end - begin
+    segment = np.repeat(np.arange(rows.size), counts)
+    positions = np.repeat(begin, counts) + (np.arange(counts.sum()) -
+                                            np.repeat(np.cumsum(counts) - counts, counts))
+    terms = np.log(matrix.data[positions]) + log_values[matrix.indices[positions]]
+    row_max = np.full(rows.size, -np.inf)
+    np.maximum.at(row_max, segment, terms)
+    sums = np.bincount(segment, weights=np.exp(terms - row_max[segment]), minlength=rows.size)
+    return row_max + np.log(sums)
+
+
+# ----------------------------------------------------------------------- the two passes
+@dataclass(frozen=True)
+class BackwardPass:
+    """Result of the backward pass.
+
+    Attributes:
+        policy: ``(T, S, A)`` local action probabilities ``P_t(a|s) = Z_a / Z_s`` (uniform at
+            terminal states, where no action is taken).
+        log_z_state: ``(T + 1, S)`` ``log Z_s`` (``log_z_state[T] = 0``).
+    """
+
+    policy: np.ndarray
+    log_z_state: np.ndarray
+
+    @property
+    def log_z_action(self) -> np.ndarray:
+        """``(T, S, A)`` ``log Z_a = log P_t(a|s) + log Z_s`` (meaningless at terminal states)."""
+        with np.errstate(divide="ignore"):
+            return np.log(self.policy) + self.log_z_state[:-1, :, None]
+
+
+def time_rewards(mdp: TabularMDP, reward: np.ndarray) -> np.ndarray:
+    """``(T, S)`` rewards ``gamma^t r(s)`` (discount folded into the reward)."""
+    if mdp.horizon is None:
+        raise ValueError("MaxEnt IRL needs a finite horizon; got an MDP with horizon=None. "
+                         "Use mdp.with_changes(horizon=T)")
+    return (mdp.discount ** np.arange(mdp.horizon))[:, None] * reward[None, :]
+
+
+def backward_pass(mdp: TabularMDP, reward: np.ndarray) -> BackwardPass:
+    """The notes' backward pass and local action probabilities (steps 1-3); ``reward`` (S,).
+
+    Because the reward is a state reward, ``e^{r(s)}`` is common to all actions of ``s`` and
+    cancels in ``Z_a / Z_s``: with ``y(s, a) = sum_s' P(s'|s, a) exp(log Z_s' - m)`` (one
+    sparse mat-vec after a global shift ``m``), ``P_t(a|s) = y(s, a) / sum_a y(s, a)`` and
+    ``log Z_s = r_t(s) + m + log sum_a y(s, a)``. States whose ``y`` underflowed (every
+    successor far below ``m``) are recomputed exactly in log space.
+    """
+    rewards = time_rewards(mdp, np.asarray(reward, dtype=np.float64))
+    horizon, num_states = rewards.shape
+    num_actions = mdp.num_actions
+    terminal = mdp.terminal_mask
+    has_terminal = bool(terminal.any())
+    policy = np.empty((horizon, num_states, num_actions))
+    log_z_state = np.zeros((horizon + 1, num_states))
+    successors = mdp.successors if mdp.is_deterministic else None
+    for t in range(horizon - 1, -1, -1):
+        following = log_z_state[t + 1]
+        top = float(following.max())
+        shifted = np.exp(following - top)
+        weights = (shifted[successors] if successors is not None else
+                   (mdp.transitions @ shifted).reshape(num_states, num_actions))
+        total = row_sum(weights)
+        lost = total < _UNDERFLOW
+        if np.any(lost):
+            total[lost] = 1.0  # placeholder, replaced below
+        np.divide(weights, total[:, None], out=policy[t])
+        log_z_state[t] = rewards[t] + top + np.log(total)
+        if np.any(lost):
+            states = np.flatnonzero(lost)
+            rows = (states[:, None] * num_actions + np.arange(num_actions)).ravel()
+            exact = _exact_row_logsumexp(mdp, following, rows).reshape(states.size, num_actions)
+            row_top = exact.max(axis=1, keepdims=True)
+            local = np.exp(exact - row_top)
+            local_total = local.sum(axis=1, keepdims=True)
+            policy[t][states] = local / local_total
+            log_z_state[t][states] = rewards[t][states] + row_top[:, 0] + np.log(
+                local_total[:, 0])
+        if has_terminal:
+            log_z_state[t][terminal] = rewards[t][terminal]
+            policy[t][terminal] = 1.0 / num_actions
+    return BackwardPass(policy=policy, log_z_state=log_z_state)
+
+
+def log_partition(passes: BackwardPass, start_states: np.ndarray) -> np.ndarray:
+    """``log Z_{s_0}`` for each start state: the log-normaliser of ``P(zeta | s_0)``."""
+    return passes.log_z_state[0][np.asarray(start_states)]
+
+
+def local_action_probabilities(mdp: TabularMDP, passes: BackwardPass) -> np.ndarray:
+    """The notes' step 3, ``P_t(a|s) = Z_a / Z_s``; ``(T, S, A)``."""
+    del mdp  # computed by the backward pass, where the shared e^{r(s)} cancels
+    return passes.policy
+
+
+@dataclass(frozen=True)
+class MaxEntStatistics:
+    """What the demonstrations contribute to every iteration (computed once).
+
+    Attributes:
+        expert_features: ``f_bar``, ``(k,)``.
+        start: ``(S,)`` initial distribution used by the forward pass.
+        start_states: ``(m,)`` start state of each demonstration.
+        steps, step_states, step_actions: ``(N,)`` the ``(t, s_t, a_t)`` of all ``N``
+            demonstrated decisions, for the causal log-likelihood.
+        feature_counts: ``(m, k)`` ``f_zeta`` per demonstration.
+        dynamics_log_likelihood: mean of ``sum_t log P(s_{t+1}|s_t, a_t)`` (constant in theta).
+    """
+
+    expert_features: np.ndarray
+    start: np.ndarray
+    start_states: np.ndarray
+    steps: np.ndarray
+    step_states: np.ndarray
+    step_actions: np.ndarray
+    feature_counts: np.ndarray
+    dynamics_log_likelihood: float
+
+
+def demonstration_statistics(mdp: TabularMDP, demonstrations: TrajectorySet,
+                             start: Literal["demonstrations", "mdp"] = "demonstrations"
+                             ) -> MaxEntStatistics:
+    """Check the demonstrations against the MDP and summarise them for :func:`maxent_step`.
+
+    Raises:
+        ValueError: out-of-range states or actions, or a trajectory that is shorter than the
+            horizon without ending in a terminal state.
+    """
+    if mdp.horizon is None:
+        time_rewards(mdp, np.zeros(mdp.num_states))  # raises the explanatory error
+    if len(demonstrations) == 0:
+        raise ValueError("demonstrations: expected at least one trajectory")
+    states_list = trajectory_states(mdp, demonstrations)
+    counts = []
+    steps, step_states, step_actions, dynamics = [], [], [], []
+    for index, (states, trajectory) in enumerate(zip(states_list, demonstrations, strict=True)):
+        length = len(trajectory)
+        if length != mdp.horizon and not mdp.terminal_mask[states[length]]:
+            raise ValueError(f"trajectory {index}: {length} actions and no terminal state at "
+                             f"the end; the MaxEnt model of horizon T = {mdp.horizon} expects T "
+                             "actions or an episode that ends in a terminal state")
+        counted = counted_states(mdp, states, length)
+        counts.append((mdp.discount ** np.arange(counted.size)) @ mdp.features[counted])
+        steps.append(np.arange(length))
+        step_states.append(states[:length])
+        step_actions.append(trajectory.actions)
+        rows = states[:length] * mdp.num_actions + trajectory.actions
+        probabilities = np.asarray(mdp.transitions[rows, states[1:length + 1]]).ravel()
+        if np.any(probabilities <= 0):
+            step = int(np.flatnonzero(probabilities <= 0)[0])
+            raise ValueError(f"trajectory {index}, step {step}: transition "
+                             f"{int(states[step])} --{int(trajectory.actions[step])}--> "
+                             f"{int(states[step + 1])} has probability 0 in the MDP")
+        dynamics.append(float(np.log(probabilities).sum()))
+    feature_counts = np.array(counts)
+    start_states = np.array([int(s[0]) for s in states_list])
+    start_distribution = (empirical_initial_distribution(mdp, demonstrations)
+                          if start == "demonstrations" else mdp.initial_distribution)
+    return MaxEntStatistics(
+        expert_features=feature_counts.mean(axis=0), start=start_distribution,
+        start_states=start_states, steps=np.concatenate(steps),
+        step_states=np.concatenate(step_states), step_actions=np.concatenate(step_actions),
+        feature_counts=feature_counts, dynamics_log_likelihood=float(np.mean(dynamics)))
+
+
+@dataclass(frozen=True)
+class MaxEntStep:
+    """One evaluation of the objective at ``theta``.
+
+    Attributes:
+        gradient: ``f_bar - sum_s D_s phi(s)`` (minus ``l2 * theta``), ``(k,)``.
+        log_likelihood: mean ``log P(zeta | s_0)`` of a demonstration under the model's
+            policy and the true dynamics, ``sum_t log pi_t(a_t|s_t) + log P(s_{t+1}|s_t, a_t)``.
+            For the trajectory variant on deterministic MDPs this equals
+            ``theta^T f_zeta - log Z_{s_0}`` (see :func:`log_partition`).
+        policy: ``(T, S, A)`` the model's policy.
+        visitation: ``(T, S)`` ``D_{s,t}``.
+    """
+
+    gradient: np.ndarray
+    log_likelihood: float
+    policy: np.ndarray
+    visitation: np.ndarray
+
+
+def maxent_step(mdp: TabularMDP, theta: np.ndarray, statistics: MaxEntStatistics,
+                variant: Variant = "trajectory", l2: float = 0.0) -> MaxEntStep:
+    """Backward pass, local action probabilities, forward pass and the gradient at ``theta``."""
+    theta = np.asarray(theta, dtype=np.float64)
+    if theta.shape != (mdp.num_features,):
+        raise ValueError(f"theta: expected shape ({mdp.num_features},), got {theta.shape}")
+    reward = mdp.features @ theta
+    if variant == "trajectory":
+        policy = local_action_probabilities(mdp, backward_pass(mdp, reward))
+    elif variant == "causal":
+        policy = soft_value_iteration(mdp, time_rewards(mdp, reward), discount=1.0).policy
+    else:
+        raise ValueError(f"variant: expected 'trajectory' or 'causal', got {variant!r}")
+    chosen = policy[statistics.steps, statistics.step_states, statistics.step_actions]
+    log_likelihood = float(np.log(np.maximum(chosen, 1e-300)).sum()
+                           / len(statistics.start_states))
+    visitation = forward_visitation(mdp, policy, statistics.start, mdp.horizon)  # type: ignore[arg-type]
+    discounts = mdp.discount ** np.arange(mdp.horizon)  # type: ignore[arg-type]
+    model_features = (discounts @ visitation) @ mdp.features
+    gradient = statistics.expert_features - model_features - l2 * theta
+    log_likelihood += statistics.dynamics_log_likelihood - 0.5 * l2 * float(theta @ theta)
+    return MaxEntStep(gradient=gradient, log_likelihood=log_likelihood, policy=policy,
+                      visitation=visitation)
+
+
+# ------------------------------------------------------------------------------ the learner
+@dataclass(frozen=True)
+class MaxEntResult:
+    """Outcome of :func:`maxent_irl`.
+
+    Attributes:
+        theta: learned reward weights ``(k,)``.
+        reward: learned state reward ``phi theta``, ``(S,)``.
+        policy: ``(T, S, A)`` the MaxEnt policy at ``theta``.
+        log_likelihood: per iteration.
+        gradient_norm: ``max |gradient|`` per iteration.
+        converged: whether the tolerance was met before ``max_iterations``.
+    """
+
+    theta: np.ndarray
+    reward: np.ndarray
+    policy: np.ndarray
+    log_likelihood: list[float] = field(default_factory=list)
+    gradient_norm: list[float] = field(default_factory=list)
+    converged: bool = False
+
+    @property
+    def iterations(self) -> int:
+        return len(self.log_likelihood)
+
+
+def maxent_irl(mdp: TabularMDP, demonstrations: TrajectorySet,
+               config: MaxEntConfig | None = None, *, theta0: np.ndarray | None = None,
+               progress: bool = True) -> MaxEntResult:
+    """Learn linear reward weights by maximising the demonstrations' MaxEnt log-likelihood."""
+    config = config or MaxEntConfig()
+    statistics = demonstration_statistics(mdp, demonstrations, config.start)
+    theta = np.zeros(mdp.num_features) if theta0 is None else np.array(theta0, np.float64)
+    optimizer = (Adam(config.learning_rate) if config.optimizer == "adam"
+                 else GradientAscent(config.learning_rate))
+    scale = float(np.sum(mdp.discount ** np.arange(mdp.horizon)))  # type: ignore[arg-type]
+    log_likelihoods: list[float] = []
+    gradient_norms: list[float] = []
+    converged = False
+    bar = tqdm(range(config.max_iterations), desc=f"MaxEnt IRL ({config.variant})",
+               disable=not progress, leave=False)
+    step = None
+    for _ in bar:
+        step = maxent_step(mdp, theta, statistics, config.variant, config.l2)
+        norm = float(np.max(np.abs(step.gradient)))
+        log_likelihoods.append(step.log_likelihood)
+        gradient_norms.append(norm)
+        bar.set_postfix(log_likelihood=f"{step.log_likelihood:.4f}", grad=f"{norm:.2e}",
+                        refresh=False)
+        if norm / scale <= config.tolerance:
+            converged = True
+            break
+        theta = optimizer.step(theta, step.gradient)
+    bar.close()
+    final = step if converged and step is not None else maxent_step(
+        mdp, theta, statistics, config.variant, config.l2)
+    return MaxEntResult(theta=theta, reward=mdp.features @ theta, policy=final.policy,
+                        log_likelihood=log_likelihoods, gradient_norm=gradient_norms,
+                        converged=converged)
+
+
+__all__ = [
+    "BackwardPass",
+    "MaxEntConfig",
+    "MaxEntResult",
+    "MaxEntStatistics",
+    "MaxEntStep",
+    "backward_pass",
+    "demonstration_statistics",
+    "local_action_probabilities",
+    "log_expected_exp",
+    "log_partition",
+    "maxent_irl",
+    "maxent_step",
+    "time_rewards",
+]

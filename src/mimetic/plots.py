@@ -1,0 +1,57 @@
+"""Figures for run directories (matplotlib, no global pyplot state, no display needed)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+
+def reward_heatmaps(path: Path, layout: tuple[int, int], rewards: Mapping[str, np.ndarray],
+                    title: str = "") -> Path:
+    """Side-by-side heat maps of ``(S,)`` state rewards on a ``(rows, cols)`` grid.
+
+    Each panel has its own colour scale: learned rewards are defined only up to scale and
+    shift, so compare patterns, not values.
+    """
+    count = len(rewards)
+    figure = Figure(figsize=(3.6 * count, 3.4), layout="constrained")
+    axes = figure.subplots(1, count, squeeze=False)[0]
+    for axis, (name, reward) in zip(axes, rewards.items(), strict=True):
+        image = axis.imshow(np.asarray(reward).reshape(layout), cmap="viridis",
+                            interpolation="nearest")
+        axis.set_title(name)
+        axis.set_xticks([])
+        axis.set_yticks([])
+        figure.colorbar(image, ax=axis, shrink=0.8)
+    if title:
+        figure.suptitle(title)
+    figure.savefig(path, dpi=110)
+    return path
+
+
+def line_plot(path: Path, series: Mapping[str, tuple[Sequence[float], Sequence[float]]], *,
+              xlabel: str, ylabel: str, title: str = "", logx: bool = False,
+              logy: bool = False,
+              errors: Mapping[str, Sequence[float]] | None = None) -> Path:
+    """One line per series ``name -> (x, y)``, optional error bars ``name -> yerr``."""
+    figure = Figure(figsize=(5.6, 3.8), layout="constrained")
+    axis = figure.subplots()
+    for name, (x, y) in series.items():
+        yerr = None if errors is None else errors.get(name)
+        axis.errorbar(np.asarray(x), np.asarray(y), yerr=None if yerr is None else
+                      np.asarray(yerr), marker="o", markersize=3, capsize=3, label=name)
+    axis.set_xlabel(xlabel)
+    axis.set_ylabel(ylabel)
+    if logx:
+        axis.set_xscale("log")
+    if logy:
+        axis.set_yscale("symlog", linthresh=1e-3)
+    axis.grid(alpha=0.3)
+    axis.legend()
+    if title:
+        axis.set_title(title)
+    figure.savefig(path, dpi=110)
+    return path

@@ -1,0 +1,59 @@
+"""The one flat registry, used only at the edges (the CLI): name -> entry points by string.
+
+Library users import classes and functions directly; nothing here is imported eagerly.
+An entry's ``config`` is ``"module:factory"`` returning the default config instance, and
+``run`` is ``"module:function"`` taking that config and returning the run directory path.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A registered experiment, training job or benchmark."""
+
+    config: str
+    """'module:callable' returning the default config dataclass instance."""
+    run: str
+    """'module:callable' taking the config; returns the run directory."""
+    summary: str
+    """One line for `--list`."""
+
+    def load_config(self) -> Any:
+        return _load(self.config)()
+
+    def load_run(self) -> Any:
+        return _load(self.run)
+
+
+def _load(target: str) -> Any:
+    module, _, name = target.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+_GRID = "mimetic.experiments.irl_gridworld"
+
+EXPERIMENTS: dict[str, Entry] = {
+    "quickstart": Entry(f"{_GRID}:quickstart_config", f"{_GRID}:run_quickstart",
+                        "A one-minute tour: both IRL methods on an 8x8 gridworld."),
+    "irl-gridworld": Entry(f"{_GRID}:IrlGridworldConfig", f"{_GRID}:run",
+                           "Apprenticeship learning and MaxEnt IRL on an N x N gridworld, "
+                           "value difference vs number of demonstrations."),
+}
+
+TRAINERS: dict[str, Entry] = {
+    "maxent-irl": Entry(f"{_GRID}:TrainMaxEntConfig", f"{_GRID}:train",
+                        "Maximum Entropy IRL (Ziebart et al. 2008) on a tabular world."),
+    "apprenticeship": Entry(f"{_GRID}:TrainApprenticeshipConfig", f"{_GRID}:train",
+                            "Apprenticeship learning (Abbeel & Ng 2004) on a tabular world."),
+}
+
+BENCHMARKS: dict[str, Entry] = {
+    "irl": Entry("mimetic.bench.irl:IrlBenchConfig", "mimetic.bench.irl:run",
+                 "Seconds and peak memory per MaxEnt gradient iteration, sparse vs dense, "
+                 "gridworlds of 16^2 .. 256^2 states."),
+}

@@ -1,0 +1,131 @@
+"""The run directory every ``mimetic run`` / ``train`` / ``bench`` writes.
+
+Layout (stable; later algorithms add files, never move these)::
+
+    runs/<name>-<YYYYmmdd-HHMMSS>/
+        config.json     the resolved configuration (every default filled in)
+        metrics.csv     one row per logged step; columns: series, step, then metric names
+        summary.json    machine-readable results (what tests and reports read)
+        summary.md      a short human-readable report linking the plots
+        plots/*.png     figures
+        artifacts/      learned rewards, policies, demonstrations (npz / safetensors)
+
+Every file is written atomically (temporary file, then rename), so an interrupted run never
+leaves a half-written ``summary.json`` behind.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import enum
+import io
+import json
+import math
+import os
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mimetic.fileio import atomic_write_text
+
+
+def to_jsonable(value: Any) -> Any:
+    """Convert configs and results (dataclasses, arrays, paths, numpy scalars) to JSON types."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: to_jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, Mapping):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return to_jsonable(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, (Path, os.PathLike)):
+        return str(value)
+    if isinstance(value, enum.Enum):
+        return value.value
+    return value
+
+
+class RunDirectory:
+    """A run's output folder; see the module docstring for its layout."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self.path.mkdir(parents=True, exist_ok=True)
+        self._rows: list[dict[str, Any]] = []
+
+    @classmethod
+    def create(cls, name: str, root: str | os.PathLike[str] | None = None) -> RunDirectory:
+        """A fresh ``<root>/<name>-<timestamp>`` (``root`` defaults to ``$MIMETIC_RUNS`` or
+        ``./runs``); a numeric suffix keeps concurrent runs apart."""
+        base = Path(root if root is not None else os.environ.get("MIMETIC_RUNS", "runs"))
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        for suffix in range(1000):
+            candidate = base / (f"{name}-{stamp}" + (f"-{suffix}" if suffix else ""))
+            try:
+                candidate.mkdir(parents=True, exist_ok=False)
+            except FileExistsError:
+                continue
+            return cls(candidate)
+        raise RuntimeError(f"could not create a run directory under {base}")
+
+    # ------------------------------------------------------------------------- files
+    def file(self, relative: str) -> Path:
+        """Path of a file inside the run (parent folders created)."""
+        path = self.path / relative
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return path
+
+    def plot_path(self, name: str) -> Path:
+        return self.file(f"plots/{name}.png")
+
+    def write_json(self, relative: str, value: Any) -> Path:
+        path = self.file(relative)
+        atomic_write_text(path, json.dumps(to_jsonable(value), indent=2, sort_keys=False) + "\n")
+        return path
+
+    def write_config(self, config: Any) -> Path:
+        return self.write_json("config.json", config)
+
+    def write_summary(self, summary: Mapping[str, Any]) -> Path:
+        return self.write_json("summary.json", summary)
+
+    def write_markdown(self, text: str) -> Path:
+        path = self.file("summary.md")
+        atomic_write_text(path, text)
+        return path
+
+    # ------------------------------------------------------------------------ metrics
+    def log(self, series: str, step: int, **metrics: float) -> None:
+        """Record one row of ``metrics.csv`` (written by :meth:`flush_metrics`)."""
+        self._rows.append({"series": series, "step": int(step),
+                           **{k: float(v) for k, v in metrics.items()}})
+
+    def log_series(self, series: str, **columns: Any) -> None:
+        """Record whole per-step sequences at once: ``log_series('maxent', loss=[...])``."""
+        lengths = {len(v) for v in columns.values()}
+        if len(lengths) > 1:
+            raise ValueError(f"log_series: columns have different lengths {sorted(lengths)}")
+        for step in range(lengths.pop() if lengths else 0):
+            self.log(series, step, **{k: v[step] for k, v in columns.items()})
+
+    def flush_metrics(self) -> Path:
+        """Rewrite ``metrics.csv`` (atomically) with every row logged so far."""
+        columns = ["series", "step"]
+        for row in self._rows:
+            columns.extend(k for k in row if k not in columns)
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=columns, restval="")
+        writer.writeheader()
+        writer.writerows(self._rows)
+        path = self.file("metrics.csv")
+        atomic_write_text(path, buffer.getvalue())
+        return path

@@ -1,0 +1,244 @@
+"""Finite MDPs with sparse transitions.
+
+Notation (the lecture notes' ``<S, A, P, R>``):
+
+=================  ====================================  ======================
+symbol             meaning                               here
+=================  ====================================  ======================
+``S``, ``A``       number of states, actions             ``num_states``, ``num_actions``
+``P(s'|s, a)``     transition probability                ``transitions[s * A + a, s']``
+``p_0(s)``         initial-state distribution            ``initial_distribution``
+``phi(s)``         state features (``k`` of them)        ``features[s]``, shape ``(S, k)``
+``R(s)``           the true (hidden) state reward        ``reward`` (optional)
+``gamma``          discount                              ``discount``
+``T``              finite horizon (number of actions)    ``horizon``
+=================  ====================================  ======================
+
+``transitions`` is a ``scipy.sparse`` CSR array with one row per ``(s, a)`` pair, so memory
+grows with the number of non-zero transitions, never with ``S^2 x A``.
+
+Conventions shared by every planner and IRL algorithm in :mod:`mimetic.tabular` and
+:mod:`mimetic.irl`:
+
+* Rewards are state rewards ``R(s_t)``, collected at each of the ``T`` decision steps
+  ``t = 0 .. T-1`` of a finite-horizon episode (``sum_t gamma^t R(s_t)``), or forever when
+  ``horizon`` is ``None`` (then ``discount < 1`` is required).
+* Terminal states end the episode on entry: the agent collects ``R(s)`` of the terminal state
+  once and nothing more. Their transition rows are ignored (any valid row will do; builders use
+  self-loops).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+
+ROW_SUM_TOLERANCE = 1e-8
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class TabularMDP:
+    """A finite MDP with sparse transitions, state features and a horizon or a discount.
+
+    Args:
+        transitions: ``(S * A, S)`` sparse (or dense) matrix, row ``s * A + a`` is
+            ``P(. | s, a)``. Rows must be non-negative and sum to 1.
+        num_actions: ``A``.
+        initial_distribution: ``(S,)`` probabilities ``p_0``.
+        features: ``(S, k)`` feature matrix ``phi``.
+        terminal: optional ``(S,)`` boolean mask of terminal (absorbing, episode-ending) states.
+        horizon: number of decision steps ``T``, or ``None`` for an infinite horizon.
+        discount: ``gamma`` in ``(0, 1]``; must be ``< 1`` when ``horizon`` is ``None``.
+        reward: optional ``(S,)`` true reward ``R(s)`` (hidden from IRL learners; used for
+            expert demonstrations, environments and evaluation).
+        layout: optional ``(rows, cols)`` when states are cells of a grid, state
+            ``s = row * cols + col``; used for rendering and heat maps.
+        name: a short human-readable name.
+    """
+
+    transitions: sp.csr_array
+    num_actions: int
+    initial_distribution: np.ndarray
+    features: np.ndarray
+    terminal: np.ndarray | None = None
+    horizon: int | None = None
+    discount: float = 1.0
+    reward: np.ndarray | None = None
+    layout: tuple[int, int] | None = None
+    name: str = "mdp"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.num_actions, (int, np.integer)) or self.num_actions < 1:
+            raise ValueError(f"num_actions: expected a positive integer, got {self.num_actions!r}")
+        num_actions = int(self.num_actions)
+        object.__setattr__(self, "num_actions", num_actions)
+        transitions = sp.csr_array(self.transitions, dtype=np.float64, copy=True)
+        rows, num_states = transitions.shape
+        if rows != num_states * num_actions:
+            raise ValueError(
+                f"transitions: expected shape (S * A, S) = ({num_states * num_actions}, "
+                f"{num_states}) for S = {num_states} states and A = {num_actions} actions, "
+                f"got {transitions.shape}")
+        transitions.sum_duplicates()
+        transitions.sort_indices()
+        _check_transition_rows(transitions, num_actions)
+        transitions.eliminate_zeros()
+        for array in (transitions.data, transitions.indices, transitions.indptr):
+            array.setflags(write=False)
+        object.__setattr__(self, "transitions", transitions)
+
+        p0 = np.array(self.initial_distribution, dtype=np.float64)
+        if p0.shape != (num_states,):
+            raise ValueError(f"initial_distribution: expected shape ({num_states},), "
+                             f"got {p0.shape}")
+        if not np.all(np.isfinite(p0)) or np.any(p0 < 0):
+            bad = int(np.flatnonzero(~np.isfinite(p0) | (p0 < 0))[0])
+            raise ValueError(f"initial_distribution: expected non-negative probabilities, "
+                             f"got {p0[bad]} for state {bad}")
+        if abs(p0.sum() - 1.0) > ROW_SUM_TOLERANCE * max(1, num_states):
+            raise ValueError(f"initial_distribution: expected probabilities summing to 1, "
+                             f"got sum {p0.sum():.12g}")
+        object.__setattr__(self, "initial_distribution", _readonly(p0))
+
+        features = np.array(self.features, dtype=np.float64)
+        if features.ndim != 2 or features.shape[0] != num_states:
+            raise ValueError(f"features: expected shape (S, k) = ({num_states}, k), "
+                             f"got {features.shape}")
+        if not np.all(np.isfinite(features)):
+            s, j = np.argwhere(~np.isfinite(features))[0]
+            raise ValueError(f"features: expected finite values, got {features[s, j]} "
+                             f"for state {s}, feature {j}")
+        object.__setattr__(self, "features", _readonly(features))
+
+        if self.terminal is not None:
+            terminal = np.array(self.terminal)
+            if terminal.shape != (num_states,) or terminal.dtype != bool:
+                raise ValueError(f"terminal: expected a boolean mask of shape ({num_states},), "
+                                 f"got dtype {terminal.dtype} and shape {terminal.shape}")
+            object.__setattr__(self, "terminal", _readonly(terminal))
+
+        if self.horizon is not None:
+            if not isinstance(self.horizon, (int, np.integer)) or self.horizon < 1:
+                raise ValueError(f"horizon: expected a positive integer or None, "
+                                 f"got {self.horizon!r}")
+            object.__setattr__(self, "horizon", int(self.horizon))
+        if not 0.0 < float(self.discount) <= 1.0:
+            raise ValueError(f"discount: expected a value in (0, 1], got {self.discount}")
+        object.__setattr__(self, "discount", float(self.discount))
+        if self.horizon is None and self.discount >= 1.0:
+            raise ValueError("an infinite horizon (horizon=None) needs discount < 1, "
+                             f"got discount={self.discount}; set a finite horizon or a discount")
+
+        if self.reward is not None:
+            reward = np.array(self.reward, dtype=np.float64)
+            if reward.shape != (num_states,):
+                raise ValueError(f"reward: expected shape ({num_states},), got {reward.shape}")
+            if not np.all(np.isfinite(reward)):
+                raise ValueError("reward: expected finite values")
+            object.__setattr__(self, "reward", _readonly(reward))
+
+        if self.layout is not None:
+            layout = (int(self.layout[0]), int(self.layout[1]))
+            if layout[0] * layout[1] != num_states:
+                raise ValueError(f"layout: expected rows * cols = S = {num_states}, "
+                                 f"got {layout}")
+            object.__setattr__(self, "layout", layout)
+
+    # ------------------------------------------------------------------------------ views
+    @property
+    def num_states(self) -> int:
+        """``S``."""
+        return int(self.transitions.shape[1])
+
+    @property
+    def num_features(self) -> int:
+        """``k``, the number of state features."""
+        return int(self.features.shape[1])
+
+    @property
+    def nnz(self) -> int:
+        """Number of stored non-zero transition probabilities."""
+        return int(self.transitions.nnz)
+
+    @cached_property
+    def terminal_mask(self) -> np.ndarray:
+        """``(S,)`` boolean mask, all ``False`` when the MDP has no terminal states."""
+        if self.terminal is None:
+            return _readonly(np.zeros(self.num_states, dtype=bool))
+        return self.terminal
+
+    @cached_property
+    def transitions_transposed(self) -> sp.csr_array:
+        """``(S, S * A)`` CSR of ``P^T``, for forward (visitation) passes."""
+        return sp.csr_array(self.transitions.T)
+
+    @cached_property
+    def cumulative_transitions(self) -> np.ndarray:
+        """Running sum of the CSR data, for inverse-CDF sampling of next states."""
+        return _readonly(np.cumsum(self.transitions.data))
+
+    @cached_property
+    def is_deterministic(self) -> bool:
+        """Whether every ``(s, a)`` row has exactly one successor."""
+        return bool(np.all(np.diff(self.transitions.indptr) == 1))
+
+    @cached_property
+    def successors(self) -> np.ndarray:
+        """``(S, A)`` successor state, defined only for deterministic MDPs."""
+        if not self.is_deterministic:
+            raise ValueError("successors: the MDP has stochastic transitions")
+        return _readonly(self.transitions.indices.reshape(self.num_states, self.num_actions)
+                         .astype(np.int64))
+
+    def with_changes(self, **changes: object) -> TabularMDP:
+        """A copy with some fields replaced (e.g. ``horizon``, ``reward``), checked again."""
+        fields = {name: getattr(self, name) for name in (
+            "transitions", "num_actions", "initial_distribution", "features", "terminal",
+            "horizon", "discount", "reward", "layout", "name")}
+        fields.update(changes)
+        return TabularMDP(**fields)
+
+    @classmethod
+    def from_dense(cls, transitions: np.ndarray, **kwargs: object) -> TabularMDP:
+        """Build from a dense ``(S, A, S)`` array (small MDPs and tests only)."""
+        dense = np.asarray(transitions, dtype=np.float64)
+        if dense.ndim != 3 or dense.shape[0] != dense.shape[2]:
+            raise ValueError(f"transitions: expected a dense (S, A, S) array, got {dense.shape}")
+        s, a, _ = dense.shape
+        return cls(transitions=sp.csr_array(dense.reshape(s * a, s)), num_actions=a,
+                   **kwargs)  # type: ignore[arg-type]
+
+    def __repr__(self) -> str:
+        extent = f"horizon={self.horizon}" if self.horizon else f"discount={self.discount}"
+        return (f"TabularMDP({self.name!r}, S={self.num_states}, A={self.num_actions}, "
+                f"k={self.num_features}, nnz={self.nnz}, {extent})")
+
+
+def _check_transition_rows(transitions: sp.csr_array, num_actions: int) -> None:
+    """Raise a ValueError naming the first bad ``(s, a)`` row."""
+    data = transitions.data
+    bad = ~np.isfinite(data) | (data < 0)
+    if np.any(bad):
+        position = int(np.flatnonzero(bad)[0])
+        row = int(np.searchsorted(transitions.indptr, position, side="right") - 1)
+        column = int(transitions.indices[position])
+        raise ValueError(
+            f"transitions: row {row} (state {row // num_actions}, action {row % num_actions}) "
+            f"has probability {data[position]} for next state {column}; expected values in "
+            "[0, 1]")
+    sums = np.asarray(transitions.sum(axis=1)).ravel()
+    wrong = np.abs(sums - 1.0) > ROW_SUM_TOLERANCE
+    if np.any(wrong):
+        row = int(np.flatnonzero(wrong)[0])
+        raise ValueError(
+            f"transitions: row {row} (state {row // num_actions}, action {row % num_actions}) "
+            f"sums to {sums[row]:.12g}; expected every row P(.|s, a) to sum to 1 "
+            f"({int(wrong.sum())} bad rows in all)")

@@ -1,0 +1,400 @@
+"""Planning on sparse tabular MDPs: (soft) value iteration, policy evaluation, visitation
+frequencies and feature expectations.
+
+Pure functions on arrays; conventions are those of :mod:`mimetic.tabular.mdp`.
+
+Shapes: a *finite-horizon* MDP (``mdp.horizon = T``) gets time-indexed results -- policies
+``pi[t, s, a]`` of shape ``(T, S, A)``, Q-values ``(T, S, A)`` and values ``(T + 1, S)`` with
+``values[T] = 0`` (no decisions left). An *infinite-horizon* MDP gets stationary results:
+policies and Q-values ``(S, A)``, values ``(S,)``. Every function that takes a policy accepts
+either form where it makes sense (a stationary policy is used at every step of a finite
+horizon).
+
+Bellman backups (``r = R(s)``, terminal states collect their reward once and stop)::
+
+    Q_t(s, a) = r_t(s) + gamma * sum_s' P(s'|s, a) V_{t+1}(s')
+    V_t(s)    = max_a Q_t(s, a)                                    (value iteration)
+    V_t(s)    = tau * log sum_a exp(Q_t(s, a) / tau)               (soft value iteration)
+    V_t(s)    = r_t(s)                     for terminal s
+
+Soft value iteration is the backward pass of maximum causal entropy IRL (Ziebart, Bagnell &
+Dey 2010, "Modeling interaction via the principle of maximum causal entropy", ICML); its policy
+is ``pi_t(a|s) = exp((Q_t(s, a) - V_t(s)) / tau)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from mimetic.tabular.mdp import TabularMDP
+from mimetic.types import TrajectorySet
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Result of (soft) value iteration.
+
+    Attributes:
+        q_values: ``(T, S, A)`` or ``(S, A)``.
+        values: ``(T + 1, S)`` or ``(S,)``.
+        policy: ``(T, S, A)`` or ``(S, A)`` action probabilities (rows sum to 1).
+        iterations: number of backups performed.
+    """
+
+    q_values: np.ndarray
+    values: np.ndarray
+    policy: np.ndarray
+    iterations: int
+
+
+# --------------------------------------------------------------------------------- helpers
+def _state_reward(mdp: TabularMDP, reward: np.ndarray) -> np.ndarray:
+    reward = np.asarray(reward, dtype=np.float64)
+    if reward.shape != (mdp.num_states,):
+        raise ValueError(f"reward: expected shape (S,) = ({mdp.num_states},), got {reward.shape}")
+    if not np.all(np.isfinite(reward)):
+        raise ValueError("reward: expected finite values")
+    return reward
+
+
+def _time_rewards(mdp: TabularMDP, reward: np.ndarray, horizon: int) -> np.ndarray:
+    """``(T, S)`` rewards: a ``(S,)`` reward repeated, or a ``(T, S)`` one checked."""
+    reward = np.asarray(reward, dtype=np.float64)
+    if reward.shape == (mdp.num_states,):
+        return np.broadcast_to(reward, (horizon, mdp.num_states))
+    if reward.shape != (horizon, mdp.num_states):
+        raise ValueError(f"reward: expected shape (S,) = ({mdp.num_states},) or (T, S) = "
+                         f"({horizon}, {mdp.num_states}), got {reward.shape}")
+    if not np.all(np.isfinite(reward)):
+        raise ValueError("reward: expected finite values")
+    return reward
+
+
+def expected_next_values(mdp: TabularMDP, values: np.ndarray) -> np.ndarray:
+    """``(S, A)`` array of ``sum_s' P(s'|s, a) values[s']``."""
+    if mdp.is_deterministic:
+        return values[mdp.successors]  # a fresh array (fancy indexing copies)
+    return (mdp.transitions @ values).reshape(mdp.num_states, mdp.num_actions)
+
+
+def row_max(values: np.ndarray) -> np.ndarray:
+    """``values.max(axis=-1)`` for a short last axis (actions), as a chain of column maxima.
+
+    NumPy's reduction over a short contiguous axis is an order of magnitude slower than
+    ``A - 1`` element-wise maxima of strided columns, and this runs in every backup.
+    """
+    result = values[..., 0].copy()
+    for a in range(1, values.shape[-1]):
+        np.maximum(result, values[..., a], out=result)
+    return result
+
+
+def row_sum(values: np.ndarray) -> np.ndarray:
+    """``values.sum(axis=-1)`` for a short last axis, as a chain of column additions."""
+    result = values[..., 0].copy()
+    for a in range(1, values.shape[-1]):
+        result += values[..., a]
+    return result
+
+
+def soft_maximum(q_values: np.ndarray, temperature: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(V, pi)`` with ``V = tau log sum_a exp(Q / tau)`` and ``pi = exp((Q - V) / tau)``.
+
+    Args:
+        q_values: ``(..., A)``.
+        temperature: ``tau > 0``.
+    """
+    scaled = q_values / temperature if temperature != 1.0 else q_values
+    top = row_max(scaled)
+    weights = np.exp(scaled - top[..., None])
+    total = row_sum(weights)
+    weights /= total[..., None]
+    return temperature * (top + np.log(total)), weights
+
+
+def greedy_policy(q_values: np.ndarray) -> np.ndarray:
+    """One-hot policy of the same shape as ``q_values`` (``(..., A)``), ties to the lowest a."""
+    policy = np.zeros_like(q_values)
+    np.put_along_axis(policy, q_values.argmax(axis=-1)[..., None], 1.0, axis=-1)
+    return policy
+
+
+def check_policy(mdp: TabularMDP, policy: np.ndarray, horizon: int | None = None) -> np.ndarray:
+    """Validate a ``(S, A)`` or ``(T, S, A)`` policy and return it as float64."""
+    policy = np.asarray(policy, dtype=np.float64)
+    shape = (mdp.num_states, mdp.num_actions)
+    if policy.shape != shape and not (policy.ndim == 3 and policy.shape[1:] == shape):
+        raise ValueError(f"policy: expected shape (S, A) = {shape} or (T, S, A), "
+                         f"got {policy.shape}")
+    if policy.ndim == 3 and horizon is not None and policy.shape[0] != horizon:
+        raise ValueError(f"policy: expected {horizon} time steps, got {policy.shape[0]}")
+    if not np.all(np.isfinite(policy)) or np.any(policy < 0):
+        raise ValueError("policy: expected non-negative, finite probabilities")
+    sums = policy.sum(axis=-1)
+    wrong = np.abs(sums - 1.0) > 1e-6
+    if np.any(wrong):
+        index = tuple(int(i) for i in np.argwhere(wrong)[0])
+        raise ValueError(f"policy: row {index} sums to {sums[index]:.9g}, expected 1")
+    return policy
+
+
+def _policy_at(policy: np.ndarray, t: int) -> np.ndarray:
+    return policy[t] if policy.ndim == 3 else policy
+
+
+# ------------------------------------------------------------------------- backups (kernel)
+def _finite_horizon_backup(mdp: TabularMDP, rewards: np.ndarray, discount: float,
+                           temperature: float | None) -> Plan:
+    """Backward induction over ``T = rewards.shape[0]`` steps; ``temperature=None`` is hard max."""
+    horizon, num_states = rewards.shape
+    terminal = mdp.terminal_mask
+    q_values = np.empty((horizon, num_states, mdp.num_actions))
+    values = np.zeros((horizon + 1, num_states))
+    policy = np.empty_like(q_values)
+    has_terminal = bool(terminal.any())
+    for t in range(horizon - 1, -1, -1):
+        # The state reward r_t(s) is shared by all actions of s, so it is added to V after the
+        # (soft) maximum over actions of the continuation values; the policy does not see it.
+        continuation = expected_next_values(mdp, values[t + 1])
+        if discount != 1.0:
+            continuation *= discount
+        np.add(continuation, rewards[t][:, None], out=q_values[t])
+        if temperature is None:
+            values[t] = rewards[t] + row_max(continuation)
+            policy[t] = greedy_policy(continuation)
+        else:
+            soft_values, policy[t] = soft_maximum(continuation, temperature)
+            values[t] = rewards[t] + soft_values
+        if has_terminal:
+            values[t][terminal] = rewards[t][terminal]
+    return Plan(q_values=q_values, values=values, policy=policy, iterations=horizon)
+
+
+def _infinite_horizon_backup(mdp: TabularMDP, reward: np.ndarray, temperature: float | None,
+                             tolerance: float, max_iterations: int) -> Plan:
+    terminal = mdp.terminal_mask
+    gamma = mdp.discount
+    values = np.zeros(mdp.num_states)
+    # ||V_k - V*|| <= gamma / (1 - gamma) ||V_k - V_{k-1}||: stop when that bound is tolerance.
+    threshold = tolerance * (1.0 - gamma) / gamma
+    iteration = 0
+    while True:
+        iteration += 1
+        q = reward[:, None] + gamma * expected_next_values(mdp, values)
+        if temperature is None:
+            new_values = row_max(q)
+        else:
+            new_values, _ = soft_maximum(q, temperature)
+        new_values[terminal] = reward[terminal]
+        change = float(np.max(np.abs(new_values - values)))
+        values = new_values
+        if change <= threshold:
+            break
+        if iteration >= max_iterations:
+                raise RuntimeError(f"value iteration did not converge in {max_iterations} "
+                               f"iterations (last change {change:.3g}, needed {threshold:.3g}); "
+                               "raise max_iterations or tolerance")
+    q = reward[:, None] + gamma * expected_next_values(mdp, values)
+    policy = greedy_policy(q) if temperature is None else soft_maximum(q, temperature)[1]
+    return Plan(q_values=q, values=values, policy=policy, iterations=iteration)
+
+
+def value_iteration(mdp: TabularMDP, reward: np.ndarray, *, tolerance: float = 1e-6,
+                    max_iterations: int = 100_000) -> Plan:
+    """Optimal Q-values, values and a deterministic optimal policy for state reward ``reward``.
+
+    Finite horizon: exact backward induction. Infinite horizon: iterate until the values are
+    within ``tolerance`` of the fixed point (sup norm).
+    """
+    if mdp.horizon is not None:
+        return _finite_horizon_backup(mdp, _time_rewards(mdp, reward, mdp.horizon),
+                                      mdp.discount, None)
+    return _infinite_horizon_backup(mdp, _state_reward(mdp, reward), None, tolerance,
+                                    max_iterations)
+
+
+def soft_value_iteration(mdp: TabularMDP, reward: np.ndarray, *, temperature: float = 1.0,
+                         discount: float | None = None, tolerance: float = 1e-6,
+                         max_iterations: int = 100_000) -> Plan:
+    """Soft (maximum-causal-entropy) value iteration; the policy is the Boltzmann policy.
+
+    Args:
+        reward: ``(S,)``, or ``(T, S)`` time-dependent for a finite horizon.
+        temperature: ``tau``; as ``tau -> 0`` this approaches :func:`value_iteration`.
+        discount: overrides ``mdp.discount`` for finite horizons (MaxEnt IRL passes 1 and
+            folds ``gamma^t`` into the reward).
+    """
+    if temperature <= 0:
+        raise ValueError(f"temperature: expected > 0, got {temperature}")
+    if mdp.horizon is not None:
+        gamma = mdp.discount if discount is None else discount
+        return _finite_horizon_backup(mdp, _time_rewards(mdp, reward, mdp.horizon), gamma,
+                                      temperature)
+    return _infinite_horizon_backup(mdp, _state_reward(mdp, reward), temperature, tolerance,
+                                    max_iterations)
+
+
+# --------------------------------------------------------------------------- evaluation
+def policy_transition_matrix(mdp: TabularMDP, policy: np.ndarray) -> sp.csr_array:
+    """``(S, S)`` sparse ``P_pi[s, s'] = sum_a pi(a|s) P(s'|s, a)`` for a stationary policy,
+    with the rows of terminal states set to zero (episodes end there)."""
+    num_states, num_actions = mdp.num_states, mdp.num_actions
+    weights = np.where(mdp.terminal_mask[:, None], 0.0, policy).ravel()
+    selector = sp.csr_array((weights, np.arange(num_states * num_actions),
+                             np.arange(0, num_states * num_actions + 1, num_actions)),
+                            shape=(num_states, num_states * num_actions))
+    return sp.csr_array(selector @ mdp.transitions)
+
+
+def policy_evaluation(mdp: TabularMDP, reward: np.ndarray, policy: np.ndarray) -> np.ndarray:
+    """Values of ``policy`` for state reward ``reward``: ``(T + 1, S)`` or ``(S,)``."""
+    reward = _state_reward(mdp, reward)
+    policy = check_policy(mdp, policy, mdp.horizon)
+    terminal = mdp.terminal_mask
+    gamma = mdp.discount
+    if mdp.horizon is not None:
+        values = np.zeros((mdp.horizon + 1, mdp.num_states))
+        for t in range(mdp.horizon - 1, -1, -1):
+            q = reward[:, None] + gamma * expected_next_values(mdp, values[t + 1])
+            values[t] = np.where(terminal, reward, (_policy_at(policy, t) * q).sum(axis=1))
+        return values
+    if policy.ndim != 2:
+        raise ValueError("policy: an infinite-horizon MDP needs a stationary (S, A) policy")
+    system = sp.identity(mdp.num_states, format="csc") - gamma * policy_transition_matrix(
+        mdp, policy).tocsc()
+    return np.asarray(spla.spsolve(system, reward), dtype=np.float64)
+
+
+def policy_value(mdp: TabularMDP, reward: np.ndarray, policy: np.ndarray) -> float:
+    """Expected return ``E_{s_0 ~ p_0}[V^pi(s_0)]``."""
+    values = policy_evaluation(mdp, reward, policy)
+    start = values[0] if values.ndim == 2 else values
+    return float(mdp.initial_distribution @ start)
+
+
+def state_visitation_frequencies(mdp: TabularMDP, policy: np.ndarray,
+                                 initial: np.ndarray | None = None) -> tuple[np.ndarray,
+                                                                               np.ndarray]:
+    """Expected (discounted) state visitation counts under ``policy``.
+
+    Finite horizon ``T``: ``D[t, s] = P(s_t = s)`` for ``t < T`` (probability mass that entered a
+    terminal state is counted there once, then leaves), and ``D_s = sum_t gamma^t D[t, s]``.
+    Without terminal states ``D_s`` sums to ``T`` (``gamma = 1``).
+
+    Infinite horizon: ``D_s = sum_t gamma^t P(s_t = s)``, solved as a sparse linear system;
+    the per-step array is then ``None``.
+
+    Args:
+        policy: ``(S, A)`` or ``(T, S, A)``.
+        initial: start distribution, default ``mdp.initial_distribution``.
+
+    Returns:
+        ``(per_step, total)``: ``(T, S)`` (or ``None``) and ``(S,)``.
+    """
+    policy = check_policy(mdp, policy, mdp.horizon)
+    start = mdp.initial_distribution if initial is None else np.asarray(initial, np.float64)
+    if start.shape != (mdp.num_states,):
+        raise ValueError(f"initial: expected shape ({mdp.num_states},), got {start.shape}")
+    if mdp.horizon is None:
+        if policy.ndim != 2:
+            raise ValueError("policy: an infinite-horizon MDP needs a stationary (S, A) policy")
+        system = sp.identity(mdp.num_states, format="csc") - mdp.discount * sp.csc_array(
+            policy_transition_matrix(mdp, policy).T)
+        return None, np.asarray(spla.spsolve(system, start), dtype=np.float64)  # type: ignore[return-value]
+    per_step = forward_visitation(mdp, policy, start, mdp.horizon)
+    discounts = mdp.discount ** np.arange(mdp.horizon)
+    return per_step, discounts @ per_step
+
+
+def forward_visitation(mdp: TabularMDP, policy: np.ndarray, start: np.ndarray,
+                       horizon: int) -> np.ndarray:
+    """Forward pass ``D[t+1, s'] = sum_{s, a} D[t, s] pi_t(a|s) P(s'|s, a)``; ``(T, S)``.
+
+    This is the corrected forward recursion of Ziebart et al. (2008) as flagged in the lecture
+    notes: the sum runs over predecessor states ``s`` and their actions, ``D[0] = start``.
+    Mass in terminal states is not propagated.
+    """
+    live = None if not mdp.terminal_mask.any() else ~mdp.terminal_mask
+    per_step = np.empty((horizon, mdp.num_states))
+    per_step[0] = start
+    deterministic = mdp.is_deterministic
+    successors = mdp.successors.ravel() if deterministic else None
+    transposed = None if deterministic else mdp.transitions_transposed
+    for t in range(horizon - 1):
+        mass = per_step[t] if live is None else per_step[t] * live
+        flow = (mass[:, None] * _policy_at(policy, t)).ravel()
+        if transposed is None:
+            per_step[t + 1] = np.bincount(successors, weights=flow,  # type: ignore[arg-type]
+                                          minlength=mdp.num_states)
+        else:
+            per_step[t + 1] = transposed @ flow
+    return per_step
+
+
+def feature_expectations(mdp: TabularMDP, policy: np.ndarray,
+                         initial: np.ndarray | None = None) -> np.ndarray:
+    """Exact ``mu(pi) = E[sum_t gamma^t phi(s_t) | pi] = sum_s D_s phi(s)``; ``(k,)``."""
+    _, total = state_visitation_frequencies(mdp, policy, initial)
+    return total @ mdp.features
+
+
+def trajectory_states(mdp: TabularMDP, trajectories: TrajectorySet) -> list[np.ndarray]:
+    """Integer state indices of each trajectory, checked against the MDP's ranges.
+
+    Raises:
+        ValueError: naming the trajectory and step of an out-of-range state or action.
+    """
+    states_list = []
+    for index, trajectory in enumerate(trajectories):
+        states = np.asarray(trajectory.observations)
+        actions = trajectory.actions
+        if states.ndim != 1 or not np.issubdtype(states.dtype, np.integer):
+            raise ValueError(f"trajectory {index}: expected integer state indices of shape "
+                             f"(T + 1,), got dtype {states.dtype} and shape {states.shape}")
+        if actions.ndim != 1 or not np.issubdtype(actions.dtype, np.integer):
+            raise ValueError(f"trajectory {index}: expected integer actions of shape (T,), "
+                             f"got dtype {actions.dtype} and shape {actions.shape}")
+        bad = np.flatnonzero((states < 0) | (states >= mdp.num_states))
+        if bad.size:
+            raise ValueError(f"trajectory {index}, step {int(bad[0])}: state "
+                             f"{int(states[bad[0]])} is out of range [0, {mdp.num_states})")
+        bad = np.flatnonzero((actions < 0) | (actions >= mdp.num_actions))
+        if bad.size:
+            raise ValueError(f"trajectory {index}, step {int(bad[0])}: action "
+                             f"{int(actions[bad[0]])} is out of range [0, {mdp.num_actions})")
+        if mdp.horizon is not None and len(actions) > mdp.horizon:
+            raise ValueError(f"trajectory {index}: {len(actions)} actions exceed the horizon "
+                             f"T = {mdp.horizon}")
+        states_list.append(states)
+    return states_list
+
+
+def counted_states(mdp: TabularMDP, states: np.ndarray, num_actions: int) -> np.ndarray:
+    """The states whose features count: those where an action was taken, plus a terminal
+    last state reached before the horizon (see :mod:`mimetic.tabular.mdp`)."""
+    last = int(states[num_actions])
+    if mdp.terminal_mask[last] and (mdp.horizon is None or num_actions < mdp.horizon):
+        return states[: num_actions + 1]
+    return states[:num_actions]
+
+
+def empirical_feature_expectations(mdp: TabularMDP, trajectories: TrajectorySet) -> np.ndarray:
+    """Monte Carlo ``mu_hat = 1/m sum_i sum_t gamma^t phi(s_t^(i))`` over trajectories; ``(k,)``."""
+    if len(trajectories) == 0:
+        raise ValueError("trajectories: expected at least one trajectory")
+    total = np.zeros(mdp.num_features)
+    for states, trajectory in zip(trajectory_states(mdp, trajectories), trajectories,
+                                  strict=True):
+        counted = counted_states(mdp, states, len(trajectory))
+        total += (mdp.discount ** np.arange(counted.size)) @ mdp.features[counted]
+    return total / len(trajectories)
+
+
+def empirical_initial_distribution(mdp: TabularMDP, trajectories: TrajectorySet) -> np.ndarray:
+    """Share of trajectories starting in each state; ``(S,)``."""
+    starts = np.array([int(np.asarray(t.observations)[0]) for t in trajectories])
+    return np.bincount(starts, minlength=mdp.num_states) / len(starts)

@@ -1,0 +1,58 @@
+"""The irl-gridworld experiment end to end on a tiny world."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from mimetic.experiments.irl_gridworld import IrlGridworldConfig, quickstart_config, run
+from mimetic.irl.maxent import MaxEntConfig
+from mimetic.tabular.gridworld import GridWorldConfig
+from mimetic.types import TrajectorySet
+
+
+def _tiny(tmp_path: Path) -> IrlGridworldConfig:
+    return IrlGridworldConfig(world=GridWorldConfig(size=6, macrocells=3, horizon=10),
+                              num_demos=10, demo_counts=(2, 10), repetitions=2,
+                              maxent=MaxEntConfig(max_iterations=40),
+                              out_root=str(tmp_path), progress=False)
+
+
+def test_run_writes_the_summary_each_method_and_the_sweep(tmp_path: Path) -> None:
+    path = run(_tiny(tmp_path))
+    summary = json.loads((path / "summary.json").read_text())
+    for method in ("maxent", "apprenticeship"):
+        metrics = summary["methods"][method]
+        assert metrics["value_difference"] >= -1e-9
+        assert metrics["feature_expectation_distance"] >= 0
+        assert set(summary["sweep"][method]) == {"2", "10"}
+        assert len(summary["sweep"][method]["10"]["values"]) == 2
+    for plot in summary["plots"]:
+        assert (path / plot).stat().st_size > 1000
+    assert {Path(p).stem for p in summary["plots"]} == {
+        "rewards", "maxent_log_likelihood", "apprenticeship_margin",
+        "value_difference_vs_demos"}
+    assert "| maxent |" in (path / "summary.md").read_text()
+    demos = TrajectorySet.load(path / "artifacts" / "demonstrations.npz")
+    assert len(demos) == 10
+
+
+def test_both_methods_beat_the_random_policy_by_far(tmp_path: Path) -> None:
+    summary = json.loads((run(_tiny(tmp_path)) / "summary.json").read_text())
+    random_gap = summary["random_policy_value_difference"]
+    assert random_gap > 0
+    for method in ("maxent", "apprenticeship"):
+        assert summary["methods"][method]["value_difference"] < 0.25 * random_gap
+
+
+def test_runs_are_reproducible_for_a_seed(tmp_path: Path) -> None:
+    first = json.loads((run(_tiny(tmp_path / "a")) / "summary.json").read_text())
+    second = json.loads((run(_tiny(tmp_path / "b")) / "summary.json").read_text())
+    for method in ("maxent", "apprenticeship"):
+        assert (first["methods"][method]["value_difference"]
+                == second["methods"][method]["value_difference"])
+
+
+def test_quickstart_defaults_are_small() -> None:
+    config = quickstart_config()
+    assert config.world.size <= 8 and max(config.demo_counts) <= 50

@@ -1,0 +1,97 @@
+"""The `mimetic` command: help, listings, errors, and options generated from configs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mimetic.cli import main
+from mimetic.registry import BENCHMARKS, EXPERIMENTS, TRAINERS
+
+
+def test_help_lists_every_command_and_registered_name(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for word in ("run EXPERIMENT", "train ALGO", "bench NAME"):
+        assert word in out
+    for name in (*EXPERIMENTS, *TRAINERS, *BENCHMARKS):
+        assert name in out
+
+
+def test_run_list_names_the_experiments(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "--list"]) == 0
+    out = capsys.readouterr().out
+    assert "quickstart" in out and "irl-gridworld" in out
+
+
+def test_unknown_experiment_is_an_error_that_names_the_choices(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "no-such-thing"]) == 2
+    err = capsys.readouterr().err
+    assert "no-such-thing" in err and "quickstart" in err
+
+
+def test_unknown_command_is_an_error(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["fly"]) == 2
+    assert "fly" in capsys.readouterr().err
+
+
+def test_experiment_help_shows_options_from_the_config_dataclass(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "irl-gridworld", "--help"])
+    assert exit_info.value.code == 0
+    out = capsys.readouterr().out
+    for flag in ("--size", "--slip", "--num-demos", "--seed", "--maxent.variant"):
+        assert flag in out
+    assert "Cells per side" in out  # the field's docstring became its help
+
+
+def test_every_registered_entry_loads_its_config_and_run_function() -> None:
+    for table in (EXPERIMENTS, TRAINERS, BENCHMARKS):
+        for name, entry in table.items():
+            config = entry.load_config()
+            assert callable(entry.load_run()), name
+            assert hasattr(config, "__dataclass_fields__"), name
+
+
+def test_train_maxent_writes_a_run_directory(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", "maxent-irl", "--size", "6", "--macrocells", "3", "--horizon", "8",
+                 "--num-demos", "10", "--algorithm.max-iterations", "20", "--out-root",
+                 str(tmp_path), "--no-progress"]) == 0
+    (run,) = tmp_path.iterdir()
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["num_demos"] == 10
+    assert summary["metrics"]["iterations"] <= 20
+    config = json.loads((run / "config.json").read_text())
+    assert config["world"]["size"] == 6
+    for name in ("metrics.csv", "summary.md", "plots/rewards.png", "plots/log_likelihood.png",
+                 "artifacts/reward.npz"):
+        assert (run / name).is_file(), name
+    assert "run directory:" in capsys.readouterr().out
+
+
+def test_train_apprenticeship_from_a_saved_demonstration_file(tmp_path: Path) -> None:
+    from mimetic.tabular.gridworld import gridworld
+    from mimetic.tabular.sampling import demonstrations
+
+    mdp = gridworld(size=6, macrocells=3, horizon=8)
+    path = demonstrations(mdp, 7, seed=3).save(tmp_path / "demos.npz")
+    assert main(["train", "apprenticeship", "--size", "6", "--macrocells", "3", "--horizon",
+                 "8", "--demos", str(path), "--out-root", str(tmp_path / "runs"),
+                 "--no-progress"]) == 0
+    (run,) = (tmp_path / "runs").iterdir()
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["num_demos"] == 7
+    assert summary["metrics"]["final_margin"] >= 0
+
+
+def test_console_script_is_installed() -> None:
+    result = subprocess.run([sys.executable, "-m", "mimetic.cli", "--version"],
+                            capture_output=True, text=True, check=True)
+    assert result.stdout.startswith("mimetic ")
