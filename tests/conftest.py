@@ -60,7 +60,8 @@ def chain() -> Callable[..., TabularMDP]:
 def small_grid() -> Callable[..., TabularMDP]:
     """Factory: ``small_grid(size=4, slip=0.0, horizon=5, discount=1.0, terminal=())``.
 
-    A gridworld with 2 x 2 macrocell features and a uniform start, built from fresh arrays
+    A gridworld with 2 x 2 macrocell features and a uniform start over the non-terminal
+    states, built from fresh arrays
     (so terminal states can be added without going through ``with_changes``).
     """
 
@@ -72,9 +73,12 @@ def small_grid() -> Callable[..., TabularMDP]:
             mask[list(terminal)] = True
         features = macrocell_features(size, macrocells)
         reward = features @ np.linspace(0.0, 1.0, macrocells * macrocells)
+        start = np.ones(size * size)
+        if mask is not None:
+            start[mask] = 0.0  # episodes start in non-terminal states
         return TabularMDP(
             transitions=slippery_transitions(grid_successors(size), slip), num_actions=5,
-            initial_distribution=np.full(size * size, 1.0 / (size * size)), features=features,
+            initial_distribution=start / start.sum(), features=features,
             terminal=mask, horizon=horizon, discount=discount, reward=reward,
             layout=(size, size))
 
@@ -99,6 +103,10 @@ def random_mdp() -> Callable[..., TabularMDP]:
             "features": rng.normal(size=(num_states, 3)),
             "reward": rng.normal(size=num_states), "horizon": 6}
         options.update(fields)
+        terminal = fields.get("terminal")
+        if terminal is not None and "initial_distribution" not in fields:
+            start = np.where(np.asarray(terminal), 0.0, options["initial_distribution"])
+            options["initial_distribution"] = start / start.sum()  # start off terminal states
         return TabularMDP.from_dense(dense, **options)
 
     return build

@@ -169,29 +169,23 @@ def _saved_bytes(tmp_path: Path) -> bytes:
     return original.save(tmp_path / "good.npz").read_bytes()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: TrajectorySet.load catches (OSError, ValueError, EOFError) only; a truncated npz "
-    "raises zipfile.BadZipFile ('File is not a zip file'), which escapes unwrapped"))
 @pytest.mark.parametrize("keep", [0.5, 0.9])
 def test_loading_a_truncated_file_raises_value_error_naming_the_file(tmp_path: Path,
                                                                       keep: float) -> None:
     data = _saved_bytes(tmp_path)
     path = tmp_path / "truncated.npz"
     path.write_bytes(data[: int(len(data) * keep)])
-    with pytest.raises(ValueError, match="truncated.npz"):
+    with pytest.raises(ValueError, match=r"truncated\.npz"):
         TrajectorySet.load(path)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: TrajectorySet.load does not catch zlib.error / zipfile.BadZipFile raised while "
-    "decompressing a member, so a corrupted npz escapes as a non-ValueError"))
 def test_loading_a_corrupted_file_raises_value_error_naming_the_file(tmp_path: Path) -> None:
     data = bytearray(_saved_bytes(tmp_path))
     for i in range(60, 120):  # inside the first member's compressed data
         data[i] ^= 0xFF
     path = tmp_path / "corrupted.npz"
     path.write_bytes(bytes(data))
-    with pytest.raises(ValueError, match="corrupted.npz"):
+    with pytest.raises(ValueError, match=r"corrupted\.npz"):
         TrajectorySet.load(path)
 
 
@@ -199,9 +193,9 @@ def test_loading_a_file_that_is_not_an_archive_raises_value_error_naming_it(
         tmp_path: Path) -> None:
     path = tmp_path / "notes.npz"
     path.write_bytes(b"just some text, not a zip archive")
-    with pytest.raises(ValueError, match="notes.npz"):
+    with pytest.raises(ValueError, match=r"notes\.npz"):
         TrajectorySet.load(path)
-    with pytest.raises(ValueError, match="missing.npz"):
+    with pytest.raises(ValueError, match=r"missing\.npz"):
         TrajectorySet.load(tmp_path / "missing.npz")
 
 
@@ -227,17 +221,17 @@ def test_loading_checks_header_format_and_version(tmp_path: Path) -> None:
     good = tmp_path / "good.npz"
     TrajectorySet((_array_trajectory(),)).save(good)
     no_header = _rewrite(good, tmp_path / "plain.npz", header=None)
-    with pytest.raises(ValueError, match=r"plain.npz: missing key 'header'"):
+    with pytest.raises(ValueError, match=r"plain\.npz: missing key 'header'"):
         TrajectorySet.load(no_header)
     other = _rewrite(good, tmp_path / "other.npz",
                      header=_header(format="something-else", version=1, observation_keys=None))
-    with pytest.raises(ValueError, match=r"other.npz: expected format 'mimetic.trajectories'"):
+    with pytest.raises(ValueError, match=r"other\.npz: expected format 'mimetic.trajectories'"):
         TrajectorySet.load(other)
     future = _rewrite(good, tmp_path / "future.npz",
                       header=_header(format="mimetic.trajectories",
                                      version=TRAJECTORY_FORMAT_VERSION + 1,
                                      observation_keys=None))
-    with pytest.raises(ValueError, match=r"future.npz: expected format version 1, got 2"):
+    with pytest.raises(ValueError, match=r"future\.npz: expected format version 1, got 2"):
         TrajectorySet.load(future)
 
 
@@ -245,12 +239,12 @@ def test_loading_checks_that_lengths_match_the_stored_rows(tmp_path: Path) -> No
     good = tmp_path / "good.npz"
     TrajectorySet((_array_trajectory(3), _array_trajectory(2))).save(good)
     short = _rewrite(good, tmp_path / "short.npz", actions=np.zeros(4, dtype=np.int64))
-    with pytest.raises(ValueError, match=r"short.npz: key 'actions' has 4 rows, expected "
+    with pytest.raises(ValueError, match=r"short\.npz: key 'actions' has 4 rows, expected "
                        r"sum\(lengths\) = 5"):
         TrajectorySet.load(short)
     missing = _rewrite(good, tmp_path / "missing_obs.npz", observations=None)
-    with pytest.raises(ValueError, match=r"missing_obs.npz: missing key 'observations'"):
+    with pytest.raises(ValueError, match=r"missing_obs\.npz: missing key 'observations'"):
         TrajectorySet.load(missing)
     wrong = _rewrite(good, tmp_path / "rows.npz", observations=np.zeros(6))
-    with pytest.raises(ValueError, match=r"rows.npz: key 'observations' has 6 rows"):
+    with pytest.raises(ValueError, match=r"rows\.npz: key 'observations' has 6 rows"):
         TrajectorySet.load(wrong)

@@ -23,6 +23,8 @@ from __future__ import annotations
 import io
 import json
 import os
+import zipfile
+import zlib
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -219,7 +221,7 @@ class TrajectorySet(Sequence[Trajectory]):
         try:
             with np.load(path, allow_pickle=False) as data:
                 contents = {key: data[key] for key in data.files}
-        except (OSError, ValueError, EOFError) as error:
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as error:
             raise ValueError(f"{path}: not a readable mimetic trajectory file ({error})") from error
         if "header" not in contents:
             raise ValueError(f"{path}: missing key 'header'; expected a file written by "

@@ -10,6 +10,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from mimetic.tabular.gridworld import gridworld
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import (
     check_policy,
@@ -24,7 +25,6 @@ from mimetic.tabular.planning import (
     trajectory_states,
     value_iteration,
 )
-from mimetic.tabular.gridworld import gridworld
 from mimetic.types import Trajectory, TrajectorySet
 
 Chain = Callable[..., TabularMDP]
@@ -147,9 +147,7 @@ def test_value_iteration_that_cannot_converge_raises(chain: Chain) -> None:
 
 
 @pytest.mark.parametrize("horizon", [
-    pytest.param(3, id="finite", marks=pytest.mark.xfail(strict=True, reason=(
-        "BUG: planning._time_rewards checks finiteness only for (T, S) rewards; an (S,) reward "
-        "with NaN is broadcast unchecked and value_iteration returns NaN values"))),
+    pytest.param(3, id="finite"),
     pytest.param(None, id="infinite")])
 def test_value_iteration_rejects_nonfinite_rewards(chain: Chain, horizon: int | None) -> None:
     with pytest.raises(ValueError, match="reward: expected finite values"):

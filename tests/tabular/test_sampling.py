@@ -206,17 +206,10 @@ def test_undiscounted_sampled_returns_match_policy_value_with_terminal_state(
     assert abs(returns.mean() - exact) <= SIGMAS * returns.std(ddof=1) / np.sqrt(m)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: sample_trajectories drops the reward of a terminal start state: a trajectory that "
-    "starts in a terminal state has 0 actions and rewards=[] (the 'length > 0' guard), while "
-    "policy_value counts R(s_0) once, so returns no longer match policy_value"))
-def test_sampled_returns_count_the_reward_of_a_terminal_start_state(chain: Chain) -> None:
-    mdp = chain(terminal=(2,), horizon=4, start=np.array([0.5, 0.0, 0.5]))
-    trajectories = sample_trajectories(mdp, UNIFORM, 200, np.random.default_rng(13))
-    started_there = [t for t in trajectories if np.asarray(t.observations)[0] == 2]
-    assert started_there
-    for trajectory in started_there:
-        assert float(np.sum(trajectory.rewards)) == pytest.approx(1.0)
+def test_an_mdp_cannot_start_episodes_in_a_terminal_state(chain: Chain) -> None:
+    # Every episode has at least one decision, so sampled returns always match policy_value.
+    with pytest.raises(ValueError, match=r"probability 0\.5 on terminal state 2"):
+        chain(terminal=(2,), horizon=4, start=np.array([0.5, 0.0, 0.5]))
 
 
 # --------------------------------------------------------------------------- demonstrators
@@ -248,7 +241,7 @@ def test_noisy_demonstrations_are_worse_than_optimal_ones() -> None:
 
 
 def test_demonstrations_need_the_true_reward(chain: Chain) -> None:
-    with pytest.raises(ValueError, match="mdp.reward"):
+    with pytest.raises(ValueError, match=r"mdp\.reward"):
         demonstrations(chain(reward=None), 5, seed=0)
 
 

@@ -163,6 +163,7 @@ def run(config: IrlGridworldConfig, name: str = "irl-gridworld") -> Path:
     app_metrics, app_result = evaluate_apprenticeship(mdp, main_demos, config.apprenticeship,
                                                       config.progress)
     run_dir.log_series("maxent", log_likelihood=maxent_result.log_likelihood,
+                       objective=maxent_result.objective,
                        gradient_norm=maxent_result.gradient_norm)
     run_dir.log_series("apprenticeship", margin=list(app_result.margins))
 
@@ -219,9 +220,11 @@ def _plots(run_dir: RunDirectory, mdp: TabularMDP, maxent_result: Any, app_resul
         "true reward": mdp.reward, "MaxEnt IRL": maxent_result.reward,
         "apprenticeship (mixture w)": mdp.features @ app_result.mixture_reward_weights},
         title=f"{mdp.name}: true vs learned reward")]
+    steps = range(len(maxent_result.log_likelihood))
     paths.append(line_plot(run_dir.plot_path("maxent_log_likelihood"), {
-        "MaxEnt IRL": (range(len(maxent_result.log_likelihood)), maxent_result.log_likelihood)},
-        xlabel="iteration", ylabel="mean log-likelihood of a demonstration",
+        "log-likelihood": (steps, maxent_result.log_likelihood),
+        "objective": (steps, maxent_result.objective)},
+        xlabel="iteration", ylabel="per demonstration",
         title=f"MaxEnt IRL ({config.maxent.variant})"))
     paths.append(line_plot(run_dir.plot_path("apprenticeship_margin"), {
         config.apprenticeship.method: (range(1, len(app_result.margins) + 1),
@@ -338,10 +341,12 @@ def train(config: TrainMaxEntConfig | TrainApprenticeshipConfig) -> Path:
         metrics, result = evaluate_maxent(mdp, demos, config.algorithm, config.progress)
         learned = result.reward
         run_dir.log_series("maxent", log_likelihood=result.log_likelihood,
-                           gradient_norm=result.gradient_norm)
+                           objective=result.objective, gradient_norm=result.gradient_norm)
+        steps = range(len(result.log_likelihood))
         curve = line_plot(run_dir.plot_path("log_likelihood"), {
-            "MaxEnt IRL": (range(len(result.log_likelihood)), result.log_likelihood)},
-            xlabel="iteration", ylabel="mean log-likelihood", title="MaxEnt IRL")
+            "log-likelihood": (steps, result.log_likelihood),
+            "objective": (steps, result.objective)},
+            xlabel="iteration", ylabel="per demonstration", title="MaxEnt IRL")
         np.savez(run_dir.file("artifacts/reward.npz"), theta=result.theta, reward=learned)
     else:
         metrics, result = evaluate_apprenticeship(mdp, demos, config.algorithm,

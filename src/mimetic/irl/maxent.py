@@ -51,8 +51,11 @@ How the two variants differ
 
     *causal* (Ziebart 2010): the backward pass is soft value iteration, which propagates
     ``E_{s'}[V(s')]``; the policy is ``exp(Q_t - V_t)``. The same forward pass then gives the
-    exact gradient of the causal log-likelihood ``sum_t log pi_t(a_t|s_t)`` for any dynamics.
-    For deterministic transitions the two variants coincide.
+    exact gradient, for any dynamics, of the maximum-causal-entropy dual
+    ``theta^T f_bar - mean V_0(s_0)``, which is the causal log-likelihood
+    ``sum_t log pi_t(a_t|s_t)`` up to a term that is zero in expectation over the dynamics
+    (:attr:`MaxEntStep.objective`). For deterministic transitions the two variants coincide
+    and the objective is exactly the demonstrations' log-likelihood.
 
 Discounting is folded into the reward as ``r_t(s) = gamma^t theta^T phi(s)`` so that both
 gradients stay exact for ``gamma < 1``. MaxEnt IRL needs a finite horizon.
@@ -280,6 +283,9 @@ def demonstration_statistics(mdp: TabularMDP, demonstrations: TrajectorySet,
         steps.append(np.arange(length))
         step_states.append(states[:length])
         step_actions.append(trajectory.actions)
+        if mdp.terminal_mask[states[0]]:
+            raise ValueError(f"trajectory {index}: starts in terminal state {int(states[0])}; "
+                             "episodes start in non-terminal states")
         rows = states[:length] * mdp.num_actions + trajectory.actions
         probabilities = np.asarray(mdp.transitions[rows, states[1:length + 1]]).ravel()
         if np.any(probabilities <= 0):
@@ -305,6 +311,13 @@ class MaxEntStep:
 
     Attributes:
         gradient: ``f_bar - sum_s D_s phi(s)`` (minus ``l2 * theta``), ``(k,)``.
+        objective: ``theta^T f_bar - mean log Z_{s_0}`` (minus ``l2 |theta|^2 / 2``), with
+            ``log Z_{s_0}`` the backward pass's log partition function (trajectory variant) or
+            the soft value ``V_0(s_0)`` (causal variant). ``gradient`` is its exact gradient
+            for the causal variant on any dynamics and for the trajectory variant on
+            deterministic dynamics. (The causal log-likelihood of sampled demonstrations
+            differs from it by a term that is zero in expectation,
+            ``sum_t E_{s'}[V_{t+1}(s')] - V_{t+1}(s_{t+1})``.)
         log_likelihood: mean ``log P(zeta | s_0)`` of a demonstration under the model's
             policy and the true dynamics, ``sum_t log pi_t(a_t|s_t) + log P(s_{t+1}|s_t, a_t)``.
             For the trajectory variant on deterministic MDPs this equals
@@ -314,6 +327,7 @@ class MaxEntStep:
     """
 
     gradient: np.ndarray
+    objective: float
     log_likelihood: float
     policy: np.ndarray
     visitation: np.ndarray
@@ -327,9 +341,11 @@ def maxent_step(mdp: TabularMDP, theta: np.ndarray, statistics: MaxEntStatistics
         raise ValueError(f"theta: expected shape ({mdp.num_features},), got {theta.shape}")
     reward = mdp.features @ theta
     if variant == "trajectory":
-        policy = local_action_probabilities(mdp, backward_pass(mdp, reward))
+        passes = backward_pass(mdp, reward)
+        policy, start_values = passes.policy, passes.log_z_state[0]
     elif variant == "causal":
-        policy = soft_value_iteration(mdp, time_rewards(mdp, reward), discount=1.0).policy
+        plan = soft_value_iteration(mdp, time_rewards(mdp, reward), discount=1.0)
+        policy, start_values = plan.policy, plan.values[0]
     else:
         raise ValueError(f"variant: expected 'trajectory' or 'causal', got {variant!r}")
     chosen = policy[statistics.steps, statistics.step_states, statistics.step_actions]
@@ -339,9 +355,12 @@ def maxent_step(mdp: TabularMDP, theta: np.ndarray, statistics: MaxEntStatistics
     discounts = mdp.discount ** np.arange(mdp.horizon)  # type: ignore[arg-type]
     model_features = (discounts @ visitation) @ mdp.features
     gradient = statistics.expert_features - model_features - l2 * theta
-    log_likelihood += statistics.dynamics_log_likelihood - 0.5 * l2 * float(theta @ theta)
-    return MaxEntStep(gradient=gradient, log_likelihood=log_likelihood, policy=policy,
-                      visitation=visitation)
+    penalty = 0.5 * l2 * float(theta @ theta)
+    objective = float(statistics.expert_features @ theta
+                      - np.mean(start_values[statistics.start_states])) - penalty
+    log_likelihood += statistics.dynamics_log_likelihood - penalty
+    return MaxEntStep(gradient=gradient, objective=objective, log_likelihood=log_likelihood,
+                      policy=policy, visitation=visitation)
 
 
 # ------------------------------------------------------------------------------ the learner
@@ -353,7 +372,8 @@ class MaxEntResult:
         theta: learned reward weights ``(k,)``.
         reward: learned state reward ``phi theta``, ``(S,)``.
         policy: ``(T, S, A)`` the MaxEnt policy at ``theta``.
-        log_likelihood: per iteration.
+        log_likelihood: per iteration (see :class:`MaxEntStep`).
+        objective: per iteration, the function the gradient ascends.
         gradient_norm: ``max |gradient|`` per iteration.
         converged: whether the tolerance was met before ``max_iterations``.
     """
@@ -362,6 +382,7 @@ class MaxEntResult:
     reward: np.ndarray
     policy: np.ndarray
     log_likelihood: list[float] = field(default_factory=list)
+    objective: list[float] = field(default_factory=list)
     gradient_norm: list[float] = field(default_factory=list)
     converged: bool = False
 
@@ -381,6 +402,7 @@ def maxent_irl(mdp: TabularMDP, demonstrations: TrajectorySet,
                  else GradientAscent(config.learning_rate))
     scale = float(np.sum(mdp.discount ** np.arange(mdp.horizon)))  # type: ignore[arg-type]
     log_likelihoods: list[float] = []
+    objectives: list[float] = []
     gradient_norms: list[float] = []
     converged = False
     bar = tqdm(range(config.max_iterations), desc=f"MaxEnt IRL ({config.variant})",
@@ -390,6 +412,7 @@ def maxent_irl(mdp: TabularMDP, demonstrations: TrajectorySet,
         step = maxent_step(mdp, theta, statistics, config.variant, config.l2)
         norm = float(np.max(np.abs(step.gradient)))
         log_likelihoods.append(step.log_likelihood)
+        objectives.append(step.objective)
         gradient_norms.append(norm)
         bar.set_postfix(log_likelihood=f"{step.log_likelihood:.4f}", grad=f"{norm:.2e}",
                         refresh=False)
@@ -401,7 +424,8 @@ def maxent_irl(mdp: TabularMDP, demonstrations: TrajectorySet,
     final = step if converged and step is not None else maxent_step(
         mdp, theta, statistics, config.variant, config.l2)
     return MaxEntResult(theta=theta, reward=mdp.features @ theta, policy=final.policy,
-                        log_likelihood=log_likelihoods, gradient_norm=gradient_norms,
+                        log_likelihood=log_likelihoods, objective=objectives,
+                        gradient_norm=gradient_norms,
                         converged=converged)
 
 

@@ -25,7 +25,8 @@ Conventions shared by every planner and IRL algorithm in :mod:`mimetic.tabular` 
   ``horizon`` is ``None`` (then ``discount < 1`` is required).
 * Terminal states end the episode on entry: the agent collects ``R(s)`` of the terminal state
   once and nothing more. Their transition rows are ignored (any valid row will do; builders use
-  self-loops).
+  self-loops). Episodes start in non-terminal states (``p_0`` is zero on terminal states), so
+  every episode has at least one decision.
 """
 
 from __future__ import annotations
@@ -124,6 +125,12 @@ class TabularMDP:
                 raise ValueError(f"terminal: expected a boolean mask of shape ({num_states},), "
                                  f"got dtype {terminal.dtype} and shape {terminal.shape}")
             object.__setattr__(self, "terminal", _readonly(terminal))
+            starts = np.flatnonzero(terminal & (p0 > 0))
+            if starts.size:
+                raise ValueError(
+                    f"initial_distribution: puts probability {p0[starts[0]]:.6g} on terminal "
+                    f"state {int(starts[0])}; every episode must start in a non-terminal state "
+                    "(renormalise p_0 over the non-terminal states)")
 
         if self.horizon is not None:
             if not isinstance(self.horizon, (int, np.integer)) or self.horizon < 1:

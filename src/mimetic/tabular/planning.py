@@ -65,7 +65,7 @@ def _time_rewards(mdp: TabularMDP, reward: np.ndarray, horizon: int) -> np.ndarr
     """``(T, S)`` rewards: a ``(S,)`` reward repeated, or a ``(T, S)`` one checked."""
     reward = np.asarray(reward, dtype=np.float64)
     if reward.shape == (mdp.num_states,):
-        return np.broadcast_to(reward, (horizon, mdp.num_states))
+        return np.broadcast_to(_state_reward(mdp, reward), (horizon, mdp.num_states))
     if reward.shape != (horizon, mdp.num_states):
         raise ValueError(f"reward: expected shape (S,) = ({mdp.num_states},) or (T, S) = "
                          f"({horizon}, {mdp.num_states}), got {reward.shape}")
@@ -101,16 +101,19 @@ def row_sum(values: np.ndarray) -> np.ndarray:
     return result
 
 
-def soft_maximum(q_values: np.ndarray, temperature: float) -> tuple[np.ndarray, np.ndarray]:
+def soft_maximum(q_values: np.ndarray, temperature: float,
+                 out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(V, pi)`` with ``V = tau log sum_a exp(Q / tau)`` and ``pi = exp((Q - V) / tau)``.
 
     Args:
         q_values: ``(..., A)``.
         temperature: ``tau > 0``.
+        out: optional array of ``q_values``' shape that receives ``pi``.
     """
     scaled = q_values / temperature if temperature != 1.0 else q_values
     top = row_max(scaled)
-    weights = np.exp(scaled - top[..., None])
+    weights = np.subtract(scaled, top[..., None], out=out)
+    np.exp(weights, out=weights)
     total = row_sum(weights)
     weights /= total[..., None]
     return temperature * (top + np.log(total)), weights
@@ -167,7 +170,7 @@ def _finite_horizon_backup(mdp: TabularMDP, rewards: np.ndarray, discount: float
             values[t] = rewards[t] + row_max(continuation)
             policy[t] = greedy_policy(continuation)
         else:
-            soft_values, policy[t] = soft_maximum(continuation, temperature)
+            soft_values, _ = soft_maximum(continuation, temperature, out=policy[t])
             values[t] = rewards[t] + soft_values
         if has_terminal:
             values[t][terminal] = rewards[t][terminal]

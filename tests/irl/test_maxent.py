@@ -1,0 +1,506 @@
+"""MaxEnt IRL (Ziebart 2008, trajectory variant) and maximum causal entropy IRL (Ziebart 2010).
+
+Kernels against hand computations and brute-force enumeration, gradients against central
+finite differences of the reported log-likelihood, the zero of the expected gradient at the
+demonstrator's reward, and seconds-long learning runs on an 8 x 8 gridworld.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from collections.abc import Callable
+from fractions import Fraction
+from math import lcm
+
+import numpy as np
+import pytest
+from scipy.special import logsumexp
+
+from mimetic.irl.maxent import (
+    MaxEntConfig,
+    backward_pass,
+    demonstration_statistics,
+    local_action_probabilities,
+    log_expected_exp,
+    log_partition,
+    maxent_irl,
+    maxent_step,
+    time_rewards,
+)
+from mimetic.irl.metrics import expected_value_difference
+from mimetic.tabular.gridworld import gridworld
+from mimetic.tabular.mdp import TabularMDP
+from mimetic.tabular.planning import feature_expectations, soft_value_iteration
+from mimetic.tabular.sampling import demonstrations, sample_trajectories
+from mimetic.types import Trajectory, TrajectorySet
+
+Chain = Callable[..., TabularMDP]
+Grid = Callable[..., TabularMDP]
+R = np.array([0.0, 0.0, 1.0])
+LOG2 = np.log(2.0)
+
+
+def _numeric_gradient(mdp: TabularMDP, theta: np.ndarray, statistics: object, variant: str,
+                      l2: float = 0.0, step: float = 1e-5) -> np.ndarray:
+    """Central finite differences of ``maxent_step(...).objective``."""
+    gradient = np.zeros_like(theta)
+    for j in range(theta.size):
+        shift = np.zeros_like(theta)
+        shift[j] = step
+        up = maxent_step(mdp, theta + shift, statistics, variant, l2).objective  # type: ignore[arg-type]
+        down = maxent_step(mdp, theta - shift, statistics, variant, l2).objective  # type: ignore[arg-type]
+        gradient[j] = (up - down) / (2 * step)
+    return gradient
+
+
+def _soft_demonstrations(mdp: TabularMDP, theta: np.ndarray, count: int,
+                         seed: int) -> TrajectorySet:
+    """Demonstrations of the soft-optimal (MaxEnt) policy at ``theta`` (discount 1), started
+    uniformly in the non-terminal states."""
+    policy = soft_value_iteration(mdp, mdp.features @ theta).policy
+    start = (~mdp.terminal_mask) / np.sum(~mdp.terminal_mask)
+    return sample_trajectories(mdp, policy, count, np.random.default_rng(seed), initial=start)
+
+
+def _balanced_demonstrations(mdp: TabularMDP, starts: list[int],
+                             actions: np.ndarray) -> TrajectorySet:
+    """Every outcome path of the action rule ``actions[t, s]`` from each start, repeated in
+    proportion to its probability: the demonstrations' next-state frequencies then equal
+    ``P(s'|s, a)`` exactly (the probabilities must be dyadic)."""
+    dense = mdp.transitions.toarray()
+    paths: list[tuple[list[int], list[int], Fraction]] = []
+
+    def extend(states: list[int], taken: list[int], weight: Fraction) -> None:
+        t, state = len(taken), states[-1]
+        if t == mdp.horizon or mdp.terminal_mask[state]:
+            paths.append((states, taken, weight))
+            return
+        action = int(actions[t, state])
+        row = dense[state * mdp.num_actions + action]
+        for successor in np.flatnonzero(row):
+            extend([*states, int(successor)], [*taken, action],
+                   weight * Fraction(row[successor]))
+
+    for start in starts:
+        extend([start], [], Fraction(1))
+    scale = lcm(*(weight.denominator for *_, weight in paths))
+    assert scale <= 4096
+    trajectories = []
+    for states, taken, weight in paths:
+        trajectory = Trajectory(observations=np.array(states), actions=np.array(taken, np.int64),
+                                terminated=bool(mdp.terminal_mask[states[-1]]))
+        trajectories.extend([trajectory] * int(weight * scale))
+    return TrajectorySet(tuple(trajectories))
+
+
+def _reference_backward_pass(mdp: TabularMDP, reward: np.ndarray) -> tuple[np.ndarray,
+                                                                             np.ndarray]:
+    """Dense log-space backward pass with scipy's logsumexp: ``(log_z_state, policy)``."""
+    dense = mdp.transitions.toarray().reshape(mdp.num_states, mdp.num_actions, mdp.num_states)
+    horizon = mdp.horizon
+    assert horizon is not None
+    log_z_state = np.zeros((horizon + 1, mdp.num_states))
+    policy = np.zeros((horizon, mdp.num_states, mdp.num_actions))
+    for t in range(horizon - 1, -1, -1):
+        r = mdp.discount**t * reward
+        log_z_action = np.array([[r[s] + logsumexp(log_z_state[t + 1], b=dense[s, a])
+                                  for a in range(mdp.num_actions)]
+                                 for s in range(mdp.num_states)])
+        log_z_state[t] = logsumexp(log_z_action, axis=1)
+        policy[t] = np.exp(log_z_action - log_z_state[t][:, None])
+        log_z_state[t][mdp.terminal_mask] = r[mdp.terminal_mask]
+    return log_z_state, policy
+
+
+# ------------------------------------------------------------------- backward pass by hand
+def test_backward_pass_matches_hand_partition_functions_on_deterministic_chain(
+        chain: Chain) -> None:
+    # T = 2: Z_s[2] = 1; Z_a[1](s, a) = e^{R(s)}; Z_a[0](s, a) = e^{R(s)} Z_s[1](next(s, a)).
+    passes = backward_pass(chain(horizon=2), R)
+    np.testing.assert_allclose(passes.log_z_state[2], 0.0)
+    np.testing.assert_allclose(passes.log_z_state[1], R + LOG2)
+    np.testing.assert_allclose(passes.log_z_action[1], np.tile(R[:, None], (1, 2)), atol=1e-12)
+    np.testing.assert_allclose(passes.log_z_action[0], [[LOG2, LOG2],
+                                                        [LOG2, 1 + LOG2],
+                                                        [1 + LOG2, 2 + LOG2]], atol=1e-12)
+    np.testing.assert_allclose(passes.log_z_state[0], [2 * LOG2, LOG2 + np.log1p(np.e),
+                                                       1 + LOG2 + np.log1p(np.e)])
+
+
+def test_backward_pass_averages_successor_partition_functions_under_slip(chain: Chain) -> None:
+    # Slip 0.2, T = 2: Z_a[0](1, right) = e^0 (0.8 Z_s[1](2) + 0.2 Z_s[1](0)) = 1.6 e + 0.4.
+    passes = backward_pass(chain(slip=0.2, horizon=2), R)
+    assert passes.log_z_action[0, 1, 1] == pytest.approx(np.log(1.6 * np.e + 0.4))
+    assert passes.log_z_action[0, 1, 0] == pytest.approx(np.log(0.4 * np.e + 1.6))
+    assert passes.log_z_state[0, 1] == pytest.approx(np.log(2 * np.e + 2))
+
+
+def test_terminal_states_stop_the_path_with_the_discounted_reward(chain: Chain) -> None:
+    # Terminal 2, gamma = 0.5, T = 3: Z_s[t](2) = e^{0.5^t}; Z_s[2](1) = 2 (two actions, R = 0);
+    # Z_s[1](1) = Z_s[2](0) + Z_s[2](2) = 2 + e^{0.25}.
+    mdp = chain(terminal=(2,), horizon=3, discount=0.5)
+    passes = backward_pass(mdp, R)
+    np.testing.assert_allclose(passes.log_z_state[:3, 2], [1.0, 0.5, 0.25])
+    np.testing.assert_allclose(passes.log_z_state[2, :2], [LOG2, LOG2])
+    assert passes.log_z_state[1, 1] == pytest.approx(np.log(2 + np.exp(0.25)))
+    np.testing.assert_allclose(time_rewards(mdp, R), [R, 0.5 * R, 0.25 * R])
+
+
+def test_local_action_probabilities_are_ratios_of_partition_functions(chain: Chain) -> None:
+    mdp = chain(terminal=(2,), horizon=3, discount=0.5)
+    passes = backward_pass(mdp, R)
+    policy = local_action_probabilities(mdp, passes)
+    # at t = 1 in state 1: Z_a(left) = Z_s[2](0) = 2, Z_a(right) = Z_s[2](2) = e^{0.25}
+    right = np.exp(0.25) / (2 + np.exp(0.25))
+    np.testing.assert_allclose(policy[1, 1], [1 - right, right])
+    np.testing.assert_allclose(policy.sum(axis=2), 1.0, atol=1e-12)
+    np.testing.assert_allclose(policy[:, 2], 0.5)  # uniform where no action is taken
+    np.testing.assert_allclose(policy[:, :2], np.exp(passes.log_z_action[:, :2]
+                                                     - passes.log_z_state[:-1, :2, None]))
+
+
+def test_maxent_needs_a_finite_horizon(chain: Chain) -> None:
+    with pytest.raises(ValueError, match="MaxEnt IRL needs a finite horizon"):
+        backward_pass(chain(horizon=None, discount=0.9), R)
+
+
+# -------------------------------------------------------------- log-space numerical range
+def test_log_expected_exp_matches_brute_force_logsumexp_over_a_huge_range(
+        random_mdp: Callable[..., TabularMDP]) -> None:
+    mdp = random_mdp(20, num_states=40, num_actions=3)
+    rng = np.random.default_rng(20)
+    log_values = rng.uniform(-2500.0, 2500.0, size=40)
+    dense = mdp.transitions.toarray()
+    shifted = dense @ np.exp(log_values - log_values.max())
+    assert np.any(shifted == 0.0)  # these rows can only be right through the exact fallback
+    assert np.any(shifted > 1e-100)  # and these go through the fast path
+    expected = np.array([logsumexp(log_values, b=row) for row in dense])
+    result = log_expected_exp(mdp, log_values)
+    assert result.shape == (40, 3)
+    np.testing.assert_allclose(result.ravel(), expected, rtol=1e-13, atol=1e-10)
+
+
+@pytest.mark.parametrize(("slip", "terminal"), [(0.0, ()), (0.3, ()), (0.3, (5, 10))])
+def test_backward_pass_with_huge_rewards_matches_dense_reference(small_grid: Grid, slip: float,
+                                                                 terminal: tuple[int, ...]
+                                                                 ) -> None:
+    mdp = small_grid(slip=slip, horizon=6, discount=0.9, terminal=terminal)
+    reward = np.random.default_rng(21).normal(scale=500.0, size=mdp.num_states)
+    assert np.ptp(reward) > 1000.0
+    expected_log_z, expected_policy = _reference_backward_pass(mdp, reward)
+    passes = backward_pass(mdp, reward)
+    assert np.all(np.isfinite(passes.log_z_state))
+    np.testing.assert_allclose(passes.log_z_state, expected_log_z, rtol=1e-12, atol=1e-9)
+    live = ~mdp.terminal_mask
+    np.testing.assert_allclose(passes.policy[:, live], expected_policy[:, live], atol=1e-12)
+
+
+# ---------------------------------------------------------------- brute-force enumeration
+def test_trajectory_model_matches_enumeration_of_all_paths_on_deterministic_mdp() -> None:
+    # P(zeta | s0) ~ exp(theta^T f_zeta), paths stop at the terminal state or after T actions.
+    rng = np.random.default_rng(22)
+    num_states, num_actions, horizon, gamma = 4, 2, 4, 0.9
+    successors = rng.integers(0, num_states, size=(num_states, num_actions))
+    dense = np.zeros((num_states, num_actions, num_states))
+    dense[np.arange(num_states)[:, None], np.arange(num_actions), successors] = 1.0
+    terminal = np.array([False, False, False, True])
+    features = rng.normal(size=(num_states, 2))
+    mdp = TabularMDP.from_dense(dense, initial_distribution=np.array([1, 1, 1, 0]) / 3,
+                                features=features, terminal=terminal, horizon=horizon,
+                                discount=gamma)
+    theta = np.array([0.8, -0.5])
+
+    def paths(start: int) -> list[tuple[list[int], list[int]]]:
+        found = []
+        for plan in itertools.product(range(num_actions), repeat=horizon):
+            states, taken = [start], []
+            for action in plan:
+                if terminal[states[-1]]:
+                    break
+                taken.append(action)
+                states.append(int(successors[states[-1], action]))
+            found.append((states, taken))
+        unique = {(tuple(s), tuple(a)) for s, a in found}  # actions after the end collapse
+        return [(list(s), list(a)) for s, a in sorted(unique)]
+
+    def counts(states: list[int], taken: list[int]) -> np.ndarray:
+        counted = states if terminal[states[-1]] and len(taken) < horizon else states[:-1]
+        return (gamma ** np.arange(len(counted))) @ features[counted]
+
+    passes = backward_pass(mdp, features @ theta)
+    for start in range(num_states):
+        found = paths(start)
+        f = np.array([counts(s, a) for s, a in found])
+        log_weights = f @ theta
+        log_z = logsumexp(log_weights)
+        assert passes.log_z_state[0, start] == pytest.approx(log_z, abs=1e-12)
+        assert log_partition(passes, np.array([start]))[0] == pytest.approx(log_z, abs=1e-12)
+        probabilities = np.exp(log_weights - log_z)
+        if terminal[start]:
+            continue
+        # expected features from the forward pass started in `start`
+        states0, taken0 = found[0]
+        demo = Trajectory(observations=np.array(states0), actions=np.array(taken0, np.int64),
+                          terminated=bool(terminal[states0[-1]]))
+        statistics = demonstration_statistics(mdp, TrajectorySet((demo,)))
+        step = maxent_step(mdp, theta, statistics, "trajectory")
+        np.testing.assert_allclose(statistics.expert_features - step.gradient,
+                                   probabilities @ f, atol=1e-12)
+        # and the log-likelihood of that demonstration is theta^T f_zeta - log Z(s0)
+        assert step.log_likelihood == pytest.approx(log_weights[0] - log_z, abs=1e-12)
+
+
+# ---------------------------------------------------------------- gradient exactness
+@pytest.mark.parametrize(("discount", "terminal", "l2"), [
+    (1.0, (), 0.0), (0.8, (), 0.0), (0.8, (5,), 0.0), (1.0, (0, 10), 0.3)],
+    ids=["plain", "discounted", "discounted-terminal", "terminal-l2"])
+def test_trajectory_gradient_matches_finite_differences_on_deterministic_mdp(
+        small_grid: Grid, discount: float, terminal: tuple[int, ...], l2: float) -> None:
+    mdp = small_grid(slip=0.0, horizon=5, discount=discount, terminal=terminal)
+    demos = _soft_demonstrations(mdp, np.array([0.0, 1.0, -1.0, 2.0]), 40, seed=23)
+    assert not terminal or any(t.terminated for t in demos)
+    statistics = demonstration_statistics(mdp, demos)
+    theta = np.array([0.3, -0.7, 0.5, 0.1])
+    analytic = maxent_step(mdp, theta, statistics, "trajectory", l2).gradient
+    np.testing.assert_allclose(analytic, _numeric_gradient(mdp, theta, statistics, "trajectory",
+                                                           l2), atol=1e-7)
+
+
+@pytest.mark.parametrize(("discount", "terminal"), [(1.0, None), (0.8, None), (0.8, (2,))],
+                         ids=["plain", "discounted", "discounted-terminal"])
+def test_causal_gradient_matches_finite_differences_on_stochastic_mdp(
+        chain: Chain, discount: float, terminal: tuple[int, ...] | None) -> None:
+    # Demonstrations whose next-state frequencies equal P, so the causal log-likelihood's
+    # gradient has no sampling term: sum_t (E_P[mu_{t+1}(s')] - mu_{t+1}(s_{t+1})) = 0.
+    features = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, -1.0]])
+    mdp = chain(slip=0.25, horizon=3, discount=discount, terminal=terminal, features=features,
+                start=np.array([0.5, 0.5, 0.0]))
+    assert not mdp.is_deterministic
+    rule = np.random.default_rng(24).integers(0, 2, size=(3, 3))
+    demos = _balanced_demonstrations(mdp, [0, 1, 0], rule)
+    statistics = demonstration_statistics(mdp, demos)
+    theta = np.array([0.7, -0.4])
+    analytic = maxent_step(mdp, theta, statistics, "causal").gradient
+    np.testing.assert_allclose(analytic, _numeric_gradient(mdp, theta, statistics, "causal"),
+                               atol=1e-7)
+
+
+def test_causal_gradient_matches_finite_differences_for_sampled_demonstrations(
+        small_grid: Grid) -> None:
+    mdp = small_grid(slip=0.3, horizon=5)
+    demos = _soft_demonstrations(mdp, np.array([0.0, 1.0, -1.0, 2.0]), 50, seed=25)
+    statistics = demonstration_statistics(mdp, demos)
+    theta = np.array([0.3, -0.7, 0.5, 0.1])
+    analytic = maxent_step(mdp, theta, statistics, "causal").gradient
+    np.testing.assert_allclose(analytic, _numeric_gradient(mdp, theta, statistics, "causal"),
+                               atol=1e-7)
+
+
+def test_objective_is_the_log_likelihood_on_deterministic_mdp(small_grid: Grid) -> None:
+    mdp = small_grid(slip=0.0, horizon=5)
+    statistics = demonstration_statistics(
+        mdp, _soft_demonstrations(mdp, np.array([0.0, 1.0, -1.0, 2.0]), 30, seed=28))
+    for variant in ("trajectory", "causal"):
+        step = maxent_step(mdp, np.array([0.3, -0.7, 0.5, 0.1]), statistics, variant)
+        assert step.objective == pytest.approx(step.log_likelihood, abs=1e-10)
+
+
+def test_causal_log_likelihood_differs_from_objective_by_a_dynamics_noise_term(
+        small_grid: Grid) -> None:
+    # On stochastic dynamics the sampled log-likelihood is not the objective (see MaxEntStep).
+    mdp = small_grid(slip=0.3, horizon=5)
+    statistics = demonstration_statistics(
+        mdp, _soft_demonstrations(mdp, np.array([0.0, 1.0, -1.0, 2.0]), 50, seed=25))
+    step = maxent_step(mdp, np.array([0.3, -0.7, 0.5, 0.1]), statistics, "causal")
+    assert abs(step.objective - step.log_likelihood) > 1e-3
+
+
+@pytest.mark.parametrize(("discount", "terminal"), [(1.0, ()), (0.8, (5,))])
+def test_variants_coincide_on_deterministic_mdp(small_grid: Grid, discount: float,
+                                                terminal: tuple[int, ...]) -> None:
+    mdp = small_grid(slip=0.0, horizon=5, discount=discount, terminal=terminal)
+    statistics = demonstration_statistics(
+        mdp, _soft_demonstrations(mdp, np.array([1.0, 0.0, -1.0, 0.5]), 30, seed=26))
+    theta = np.array([0.4, -0.2, 0.9, -1.1])
+    trajectory = maxent_step(mdp, theta, statistics, "trajectory")
+    causal = maxent_step(mdp, theta, statistics, "causal")
+    np.testing.assert_allclose(trajectory.gradient, causal.gradient, atol=1e-12)
+    assert trajectory.log_likelihood == pytest.approx(causal.log_likelihood, abs=1e-12)
+    live = ~mdp.terminal_mask
+    np.testing.assert_allclose(trajectory.policy[:, live], causal.policy[:, live], atol=1e-12)
+    np.testing.assert_allclose(trajectory.visitation, causal.visitation, atol=1e-12)
+
+
+def test_variants_differ_on_stochastic_mdp(small_grid: Grid) -> None:
+    # The trajectory model's optimistic log E[Z] backup is not soft value iteration.
+    mdp = small_grid(slip=0.3, horizon=5)
+    statistics = demonstration_statistics(
+        mdp, _soft_demonstrations(mdp, np.array([1.0, 0.0, -1.0, 0.5]), 30, seed=27))
+    theta = np.array([2.0, -1.0, 0.0, 1.5])
+    difference = (maxent_step(mdp, theta, statistics, "trajectory").policy
+                  - maxent_step(mdp, theta, statistics, "causal").policy)
+    assert np.abs(difference).max() > 1e-3
+
+
+# ------------------------------------------------- the demonstrator's reward is stationary
+@pytest.mark.parametrize(("variant", "slip", "discount"), [
+    ("causal", 0.3, 1.0), ("causal", 0.3, 0.8), ("trajectory", 0.0, 1.0),
+    ("trajectory", 0.3, 0.8)])
+def test_expected_gradient_is_exactly_zero_at_the_true_reward(small_grid: Grid, variant: str,
+                                                              slip: float,
+                                                              discount: float) -> None:
+    mdp = small_grid(slip=slip, horizon=6, discount=discount)
+    theta_star = np.array([-1.0, 0.5, 0.0, 1.5])
+    statistics = demonstration_statistics(mdp, _soft_demonstrations(mdp, theta_star, 20, 28))
+    reward = mdp.features @ theta_star
+    if variant == "causal":
+        policy = soft_value_iteration(mdp, time_rewards(mdp, reward), discount=1.0).policy
+    else:
+        policy = backward_pass(mdp, reward).policy
+    # "expert" features = the model's own expectations at theta*, from the planning module
+    model = feature_expectations(mdp, policy, initial=statistics.start)
+    exact = dataclasses.replace(statistics, expert_features=model)
+    gradient = maxent_step(mdp, theta_star, exact, variant).gradient  # type: ignore[arg-type]
+    np.testing.assert_allclose(gradient, 0.0, atol=1e-12)
+    assert np.abs(maxent_step(mdp, np.zeros(4), exact, variant).gradient).max() > 0.1  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("variant", "slip"), [("causal", 0.3), ("trajectory", 0.0)])
+def test_gradient_at_true_reward_is_within_sampling_noise_of_zero(small_grid: Grid,
+                                                                  variant: str,
+                                                                  slip: float) -> None:
+    # The gradient is the mean of m i.i.d. residuals f_zeta_i - E[f | s0_i], each of mean 0
+    # at theta*; 5 standard errors of that mean bound it per feature (fixed seed).
+    mdp = small_grid(slip=slip, horizon=6)
+    theta_star = np.array([-1.0, 0.5, 0.0, 1.5])
+    m = 3000
+    statistics = demonstration_statistics(mdp, _soft_demonstrations(mdp, theta_star, m, 29))
+    at_truth = maxent_step(mdp, theta_star, statistics, variant).gradient  # type: ignore[arg-type]
+    at_zero = maxent_step(mdp, np.zeros(4), statistics, variant).gradient  # type: ignore[arg-type]
+    expected_given_start = np.array([
+        statistics.expert_features - maxent_step(
+            mdp, theta_star, dataclasses.replace(statistics, start=np.eye(16)[s]),
+            variant).gradient  # type: ignore[arg-type]
+        for s in range(16)])
+    residuals = statistics.feature_counts - expected_given_start[statistics.start_states]
+    np.testing.assert_allclose(residuals.mean(axis=0), at_truth, atol=1e-12)
+    standard_error = residuals.std(axis=0, ddof=1) / np.sqrt(m)
+    assert np.all(np.abs(at_truth) <= 5.0 * standard_error)
+    assert np.linalg.norm(at_truth) < 0.1 * np.linalg.norm(at_zero)
+
+
+# -------------------------------------------------------------------------- bad input
+def test_demonstrations_for_an_infinite_horizon_are_rejected(chain: Chain) -> None:
+    demo = Trajectory(observations=np.array([0, 1]), actions=np.array([1]))
+    with pytest.raises(ValueError, match="MaxEnt IRL needs a finite horizon"):
+        demonstration_statistics(chain(horizon=None, discount=0.9), TrajectorySet((demo,)))
+
+
+def test_short_demonstration_without_terminal_state_is_rejected_naming_it(chain: Chain) -> None:
+    full = Trajectory(observations=np.array([0, 1, 2, 2]), actions=np.array([1, 1, 1]))
+    short = Trajectory(observations=np.array([0, 1, 2]), actions=np.array([1, 1]))
+    with pytest.raises(ValueError, match=r"trajectory 1: 2 actions and no terminal state at the "
+                       r"end; the MaxEnt model of horizon T = 3"):
+        demonstration_statistics(chain(horizon=3), TrajectorySet((full, short)))
+
+
+def test_short_demonstration_ending_in_a_terminal_state_is_accepted(chain: Chain) -> None:
+    ended = Trajectory(observations=np.array([0, 1, 2]), actions=np.array([1, 1]),
+                       terminated=True)
+    statistics = demonstration_statistics(chain(horizon=3, terminal=(2,)),
+                                          TrajectorySet((ended,)))
+    np.testing.assert_allclose(statistics.expert_features, [1.0, 1.0, 1.0])
+
+
+def test_demonstration_with_out_of_range_state_is_rejected_naming_it(chain: Chain) -> None:
+    bad = Trajectory(observations=np.array([0, 1, 7, 2]), actions=np.array([1, 1, 1]))
+    with pytest.raises(ValueError, match=r"trajectory 0, step 2: state 7 is out of range"):
+        demonstration_statistics(chain(horizon=3), TrajectorySet((bad,)))
+
+
+def test_demonstration_with_out_of_range_action_is_rejected_naming_it(chain: Chain) -> None:
+    good = Trajectory(observations=np.array([0, 1, 2, 2]), actions=np.array([1, 1, 1]))
+    bad = Trajectory(observations=np.array([0, 1, 2, 2]), actions=np.array([1, 2, 1]))
+    with pytest.raises(ValueError, match=r"trajectory 1, step 1: action 2 is out of range"):
+        demonstration_statistics(chain(horizon=3), TrajectorySet((good, bad)))
+
+
+def test_demonstration_with_impossible_transition_is_rejected_naming_it(chain: Chain) -> None:
+    jump = Trajectory(observations=np.array([0, 2, 2, 2]), actions=np.array([1, 1, 1]))
+    with pytest.raises(ValueError, match=r"trajectory 0, step 0: transition 0 --1--> 2 has "
+                       r"probability 0"):
+        demonstration_statistics(chain(horizon=3), TrajectorySet((jump,)))
+
+
+def test_empty_demonstrations_and_bad_theta_or_variant_are_rejected(chain: Chain) -> None:
+    mdp = chain(horizon=3)
+    with pytest.raises(ValueError, match="at least one trajectory"):
+        demonstration_statistics(mdp, TrajectorySet())
+    demo = Trajectory(observations=np.array([0, 1, 2, 2]), actions=np.array([1, 1, 1]))
+    statistics = demonstration_statistics(mdp, TrajectorySet((demo,)))
+    with pytest.raises(ValueError, match=r"theta: expected shape \(3,\), got \(2,\)"):
+        maxent_step(mdp, np.zeros(2), statistics)
+    with pytest.raises(ValueError, match="variant: expected 'trajectory' or 'causal'"):
+        maxent_step(mdp, np.zeros(3), statistics, "other")  # type: ignore[arg-type]
+
+
+def test_demonstration_starting_in_a_terminal_state_is_rejected(chain: Chain) -> None:
+    mdp = chain(horizon=3, terminal=(2,), start=np.array([0.5, 0.5, 0.0]))
+    at_end = Trajectory(observations=np.array([2]), actions=np.zeros(0, np.int64),
+                        terminated=True)
+    ended = Trajectory(observations=np.array([0, 1, 2]), actions=np.array([1, 1]),
+                       terminated=True)
+    np.testing.assert_allclose(
+        demonstration_statistics(mdp, TrajectorySet((ended,))).expert_features, [1, 1, 1])
+    with pytest.raises(ValueError, match="trajectory 1: starts in terminal state 2"):
+        demonstration_statistics(mdp, TrajectorySet((ended, at_end)))
+
+
+def test_config_rejects_invalid_settings() -> None:
+    with pytest.raises(ValueError, match="learning_rate: expected > 0"):
+        MaxEntConfig(learning_rate=0.0)
+    with pytest.raises(ValueError, match="max_iterations: expected >= 1"):
+        MaxEntConfig(max_iterations=0)
+    with pytest.raises(ValueError, match="tolerance and l2"):
+        MaxEntConfig(l2=-1.0)
+
+
+def test_start_option_chooses_the_forward_pass_initial_distribution(chain: Chain) -> None:
+    mdp = chain(horizon=3, start=np.array([0.5, 0.5, 0.0]))
+    demo = Trajectory(observations=np.array([0, 1, 2, 2]), actions=np.array([1, 1, 1]))
+    demos = TrajectorySet((demo,))
+    np.testing.assert_array_equal(demonstration_statistics(mdp, demos).start, [1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(demonstration_statistics(mdp, demos, start="mdp").start,
+                                  [0.5, 0.5, 0.0])
+
+
+# ------------------------------------------------------------------------ learning
+@pytest.mark.parametrize("variant", ["trajectory", "causal"])
+@pytest.mark.parametrize("slip", [0.0, 0.3])
+def test_maxent_irl_recovers_a_reward_with_small_expected_value_difference(variant: str,
+                                                                           slip: float) -> None:
+    mdp = gridworld(size=8, macrocells=4, horizon=16, slip=slip)
+    assert mdp.reward is not None
+    demos = demonstrations(mdp, 200, seed=30)
+    result = maxent_irl(mdp, demos, MaxEntConfig(variant=variant), progress=False)  # type: ignore[arg-type]
+    random_evd = expected_value_difference(mdp, mdp.reward,
+                                           policy=np.full((64, 5), 1 / 5))
+    learned_evd = expected_value_difference(mdp, mdp.reward, result.reward)
+    assert random_evd > 1.0
+    assert learned_evd < 0.1 * random_evd
+    assert result.log_likelihood[-1] > result.log_likelihood[0]
+    np.testing.assert_allclose(result.reward, mdp.features @ result.theta)
+    assert result.iterations == len(result.gradient_norm)
+
+
+def test_maxent_irl_stops_when_the_gradient_is_below_tolerance(small_grid: Grid) -> None:
+    mdp = small_grid(slip=0.0, horizon=5)
+    demos = _soft_demonstrations(mdp, np.array([-1.0, 0.5, 0.0, 1.5]), 200, seed=31)
+    result = maxent_irl(mdp, demos, MaxEntConfig(max_iterations=2000, tolerance=1e-4,
+                                                 learning_rate=0.05), progress=False)
+    assert result.converged
+    assert result.iterations < 2000
+    assert result.gradient_norm[-1] / 5 <= 1e-4
+    stuck = maxent_irl(mdp, demos, MaxEntConfig(max_iterations=3), progress=False)
+    assert not stuck.converged and stuck.iterations == 3
