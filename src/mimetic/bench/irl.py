@@ -52,7 +52,7 @@ class IrlBenchConfig:
     """Horizon T of the MaxEnt model."""
     variants: tuple[Variant, ...] = ("trajectory", "causal")
     """MaxEnt variants to time."""
-    repeats: int = 3
+    repeats: int = 5
     """Timed iterations of the sparse implementation (the minimum is reported)."""
     dense_max_gb: float = 1.0
     """Run the dense reference only where its S x A x S model fits in this many GB."""

@@ -344,7 +344,8 @@ def maxent_step(mdp: TabularMDP, theta: np.ndarray, statistics: MaxEntStatistics
         passes = backward_pass(mdp, reward)
         policy, start_values = passes.policy, passes.log_z_state[0]
     elif variant == "causal":
-        plan = soft_value_iteration(mdp, time_rewards(mdp, reward), discount=1.0)
+        plan = soft_value_iteration(mdp, time_rewards(mdp, reward), discount=1.0,
+                                    keep_q_values=False)
         policy, start_values = plan.policy, plan.values[0]
     else:
         raise ValueError(f"variant: expected 'trajectory' or 'causal', got {variant!r}")

@@ -39,13 +39,13 @@ class Plan:
     """Result of (soft) value iteration.
 
     Attributes:
-        q_values: ``(T, S, A)`` or ``(S, A)``.
+        q_values: ``(T, S, A)`` or ``(S, A)``; ``None`` when not requested.
         values: ``(T + 1, S)`` or ``(S,)``.
         policy: ``(T, S, A)`` or ``(S, A)`` action probabilities (rows sum to 1).
         iterations: number of backups performed.
     """
 
-    q_values: np.ndarray
+    q_values: np.ndarray | None
     values: np.ndarray
     policy: np.ndarray
     iterations: int
@@ -151,13 +151,13 @@ def _policy_at(policy: np.ndarray, t: int) -> np.ndarray:
 
 # ------------------------------------------------------------------------- backups (kernel)
 def _finite_horizon_backup(mdp: TabularMDP, rewards: np.ndarray, discount: float,
-                           temperature: float | None) -> Plan:
+                           temperature: float | None, keep_q_values: bool = True) -> Plan:
     """Backward induction over ``T = rewards.shape[0]`` steps; ``temperature=None`` is hard max."""
     horizon, num_states = rewards.shape
     terminal = mdp.terminal_mask
-    q_values = np.empty((horizon, num_states, mdp.num_actions))
+    q_values = np.empty((horizon, num_states, mdp.num_actions)) if keep_q_values else None
     values = np.zeros((horizon + 1, num_states))
-    policy = np.empty_like(q_values)
+    policy = np.empty((horizon, num_states, mdp.num_actions))
     has_terminal = bool(terminal.any())
     for t in range(horizon - 1, -1, -1):
         # The state reward r_t(s) is shared by all actions of s, so it is added to V after the
@@ -165,7 +165,8 @@ def _finite_horizon_backup(mdp: TabularMDP, rewards: np.ndarray, discount: float
         continuation = expected_next_values(mdp, values[t + 1])
         if discount != 1.0:
             continuation *= discount
-        np.add(continuation, rewards[t][:, None], out=q_values[t])
+        if q_values is not None:
+            np.add(continuation, rewards[t][:, None], out=q_values[t])
         if temperature is None:
             values[t] = rewards[t] + row_max(continuation)
             policy[t] = greedy_policy(continuation)
@@ -222,7 +223,7 @@ def value_iteration(mdp: TabularMDP, reward: np.ndarray, *, tolerance: float = 1
 
 def soft_value_iteration(mdp: TabularMDP, reward: np.ndarray, *, temperature: float = 1.0,
                          discount: float | None = None, tolerance: float = 1e-6,
-                         max_iterations: int = 100_000) -> Plan:
+                         max_iterations: int = 100_000, keep_q_values: bool = True) -> Plan:
     """Soft (maximum-causal-entropy) value iteration; the policy is the Boltzmann policy.
 
     Args:
@@ -230,13 +231,15 @@ def soft_value_iteration(mdp: TabularMDP, reward: np.ndarray, *, temperature: fl
         temperature: ``tau``; as ``tau -> 0`` this approaches :func:`value_iteration`.
         discount: overrides ``mdp.discount`` for finite horizons (MaxEnt IRL passes 1 and
             folds ``gamma^t`` into the reward).
+        keep_q_values: ``False`` skips storing the ``(T, S, A)`` Q-values of a finite
+            horizon (``Plan.q_values`` is then ``None``); MaxEnt IRL needs only the policy.
     """
     if temperature <= 0:
         raise ValueError(f"temperature: expected > 0, got {temperature}")
     if mdp.horizon is not None:
         gamma = mdp.discount if discount is None else discount
         return _finite_horizon_backup(mdp, _time_rewards(mdp, reward, mdp.horizon), gamma,
-                                      temperature)
+                                      temperature, keep_q_values)
     return _infinite_horizon_backup(mdp, _state_reward(mdp, reward), temperature, tolerance,
                                     max_iterations)
 
