@@ -281,13 +281,12 @@ def _print_table(summary: dict[str, Any]) -> None:
 
 # ------------------------------------------------------------------------- train entries
 @dataclass(frozen=True)
-class TrainMaxEntConfig:
-    """Train MaxEnt IRL on a gridworld from built-in or saved demonstrations."""
+class TrainConfig:
+    """What every ``mimetic train`` job on a gridworld shares: the world, the demonstrations
+    (sampled, or read from a file) and the output."""
 
     world: Annotated[GridWorldConfig, Flat] = field(default_factory=GridWorldConfig)
     """The gridworld."""
-    algorithm: MaxEntConfig = field(default_factory=MaxEntConfig)
-    """MaxEnt IRL settings."""
     demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
     """Who demonstrates (ignored with --demos)."""
     num_demos: int = 50
@@ -303,26 +302,20 @@ class TrainMaxEntConfig:
 
 
 @dataclass(frozen=True)
-class TrainApprenticeshipConfig:
+class TrainMaxEntConfig(TrainConfig):
+    """Train MaxEnt IRL on a gridworld from built-in or saved demonstrations."""
+
+    algorithm: MaxEntConfig = field(default_factory=MaxEntConfig)
+    """MaxEnt IRL settings."""
+
+
+@dataclass(frozen=True)
+class TrainApprenticeshipConfig(TrainConfig):
     """Train apprenticeship learning on a gridworld from built-in or saved demonstrations."""
 
-    world: Annotated[GridWorldConfig, Flat] = field(default_factory=GridWorldConfig)
-    """The gridworld."""
     algorithm: ApprenticeshipConfig = field(
         default_factory=lambda: ApprenticeshipConfig(epsilon=0.01))
     """Apprenticeship learning settings."""
-    demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
-    """Who demonstrates (ignored with --demos)."""
-    num_demos: int = 50
-    """Demonstrations to sample (ignored with --demos)."""
-    demos: str | None = None
-    """A TrajectorySet .npz to learn from."""
-    seed: int = 0
-    """Seed of the demonstrations."""
-    out_root: str | None = None
-    """Folder that receives the run directory."""
-    progress: bool = True
-    """Show progress bars."""
 
 
 def train(config: TrainMaxEntConfig | TrainApprenticeshipConfig) -> Path:

@@ -45,7 +45,7 @@ from mimetic.tabular.planning import (
     feature_expectations,
     value_iteration,
 )
-from mimetic.tabular.sampling import monte_carlo_feature_expectations
+from mimetic.tabular.sampling import effective_horizon, monte_carlo_feature_expectations
 from mimetic.types import TrajectorySet
 
 
@@ -181,9 +181,9 @@ def apprenticeship_learning(mdp: TabularMDP, demonstrations: TrajectorySet,
     def features_of(policy: np.ndarray) -> np.ndarray:
         if config.feature_estimate == "exact":
             return feature_expectations(mdp, policy, start)
-        horizon = mdp.horizon or int(np.ceil(np.log(1e-3) / np.log(mdp.discount)))
         return monte_carlo_feature_expectations(mdp, policy, config.monte_carlo_trajectories,
-                                                rng, horizon=horizon, initial=start)
+                                                rng, horizon=effective_horizon(mdp),
+                                                initial=start)
 
     shape = (mdp.num_states, mdp.num_actions)
     policies = [np.full(shape, 1.0 / mdp.num_actions)]

@@ -148,12 +148,25 @@ def _epsilon_greedy(policy: np.ndarray, epsilon: float) -> np.ndarray:
     return (1.0 - epsilon) * policy + epsilon / policy.shape[-1]
 
 
+def effective_horizon(mdp: TabularMDP, tolerance: float = 1e-3) -> int:
+    """``mdp.horizon``, or for a discounted infinite horizon the ``H`` with
+    ``gamma^H <= tolerance`` (the truncation used for sampled demonstrations)."""
+    if mdp.horizon is not None:
+        return mdp.horizon
+    return int(np.ceil(np.log(tolerance) / np.log(mdp.discount)))
+
+
 def demonstrations(mdp: TabularMDP, num_trajectories: int, seed: int,
                    config: DemonstratorConfig | None = None,
                    horizon: int | None = None) -> TrajectorySet:
-    """Sample ``num_trajectories`` demonstrations of the MDP's hidden true reward."""
+    """Sample ``num_trajectories`` demonstrations of the MDP's hidden true reward.
+
+    ``horizon`` defaults to :func:`effective_horizon` (the MDP's own, or a truncation where
+    ``gamma^H <= 1e-3`` for infinite horizons).
+    """
     if mdp.reward is None:
         raise ValueError("mdp.reward: demonstrations need the MDP's true reward; got None")
+    horizon = effective_horizon(mdp) if horizon is None else horizon
     config = config or DemonstratorConfig()
     rng = np.random.default_rng(seed)
     if config.kind == "optimal":
