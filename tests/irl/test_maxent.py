@@ -504,3 +504,44 @@ def test_maxent_irl_stops_when_the_gradient_is_below_tolerance(small_grid: Grid)
     assert result.gradient_norm[-1] / 5 <= 1e-4
     stuck = maxent_irl(mdp, demos, MaxEntConfig(max_iterations=3), progress=False)
     assert not stuck.converged and stuck.iterations == 3
+
+
+def _goal_chain(horizon: int) -> TabularMDP:
+    """A deterministic 5-state line, actions left/right, an absorbing goal at state 4."""
+    dense = np.zeros((5, 2, 5))
+    for state in range(5):
+        dense[state, 0, max(state - 1, 0)] = 1.0
+        dense[state, 1, min(state + 1, 4)] = 1.0
+    terminal = np.zeros(5, dtype=bool)
+    terminal[4] = True
+    return TabularMDP.from_dense(dense, initial_distribution=np.array([1.0, 0, 0, 0, 0]),
+                                 features=np.eye(5), terminal=terminal, horizon=horizon)
+
+
+def test_stationary_local_policy_matches_time_indexed_once_z_has_converged() -> None:
+    # Step costs make paths that miss the goal within the horizon negligible, so Z_s (and the
+    # notes' single P(a|s) after N backward iterations) has converged where the mass is.
+    mdp = _goal_chain(horizon=60)
+    demo = Trajectory(observations=np.array([0, 1, 2, 3, 4]), actions=np.array([1, 1, 1, 1]),
+                      terminated=True)
+    statistics = demonstration_statistics(mdp, TrajectorySet((demo,)))
+    theta = np.array([-1.0, -1.0, -1.5, -1.0, 0.0])
+    indexed = maxent_step(mdp, theta, statistics, "trajectory")
+    stationary = maxent_step(mdp, theta, statistics, "trajectory",
+                             local_policy="stationary")
+    assert stationary.policy.shape == (5, 2)
+    np.testing.assert_allclose(stationary.policy, indexed.policy[0])
+    np.testing.assert_allclose(stationary.gradient, indexed.gradient, atol=1e-9)
+    assert stationary.log_likelihood == pytest.approx(indexed.log_likelihood, abs=1e-9)
+
+
+def test_stationary_local_policy_differs_when_the_horizon_binds(small_grid: Grid) -> None:
+    mdp = small_grid(slip=0.0, horizon=4)
+    statistics = demonstration_statistics(
+        mdp, _soft_demonstrations(mdp, np.array([1.0, 0.0, -1.0, 0.5]), 20, seed=29))
+    theta = np.array([2.0, -1.0, 0.0, 1.5])
+    indexed = maxent_step(mdp, theta, statistics, "trajectory")
+    stationary = maxent_step(mdp, theta, statistics, "trajectory", local_policy="stationary")
+    assert np.abs(stationary.gradient - indexed.gradient).max() > 1e-3
+    with pytest.raises(ValueError, match="local_policy: expected"):
+        maxent_step(mdp, theta, statistics, local_policy="sometimes")  # type: ignore[arg-type]

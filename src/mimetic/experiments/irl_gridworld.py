@@ -20,6 +20,7 @@ from typing import Annotated, Any
 
 import numpy as np
 import tyro
+from tqdm.auto import tqdm
 
 from mimetic.irl.apprenticeship import ApprenticeshipConfig, apprenticeship_learning
 from mimetic.irl.maxent import MaxEntConfig, maxent_irl
@@ -169,6 +170,8 @@ def run(config: IrlGridworldConfig, name: str = "irl-gridworld") -> Path:
 
     sweep: dict[str, dict[str, list[float]]] = {"maxent": {}, "apprenticeship": {}}
     counts = sorted(set(config.demo_counts))
+    bar = tqdm(total=len(counts) * config.repetitions, desc="value difference vs demos",
+               disable=not config.progress)
     for repetition in range(config.repetitions if counts else 0):
         pool = demos if repetition == 0 else demonstrations(
             mdp, max(counts), config.seed + 1000 * repetition, config.demonstrator)
@@ -180,11 +183,10 @@ def run(config: IrlGridworldConfig, name: str = "irl-gridworld") -> Path:
                 sweep[method].setdefault(str(count), []).append(values["value_difference"])
                 run_dir.log(f"sweep/{method}", count, repetition=repetition,
                             value_difference=values["value_difference"])
-            if config.progress:
-                print(f"  sweep: repetition {repetition + 1}/{config.repetitions}, "
-                      f"{count} demonstrations: value difference maxent "
-                      f"{me['value_difference']:.4f}, apprenticeship "
-                      f"{ap['value_difference']:.4f}", flush=True)
+            bar.set_postfix(demos=count, maxent=f"{me['value_difference']:.3f}",
+                            apprenticeship=f"{ap['value_difference']:.3f}", refresh=False)
+            bar.update()
+    bar.close()
     run_dir.flush_metrics()
 
     plots = _plots(run_dir, mdp, maxent_result, app_result, sweep, config)

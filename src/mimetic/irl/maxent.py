@@ -27,7 +27,9 @@ Backward pass (the notes' steps 1-3), for ``t = T-1 .. 0``::
 The notes run the recursion "for N iterations" from ``Z_{s_terminal} = 1``; with a finite
 horizon every state may end a path at ``t = T`` (``Z_s[T] = 1``), and terminal states of the
 MDP stop it earlier -- the notes' indicator term. The local action probabilities are kept per
-time step (``P_t``), which makes the forward pass exact for the finite-horizon model.
+time step (``P_t``), which makes the forward pass exact for the finite-horizon model; the
+notes' literal form, one ``P(a|s)`` from the last backward iteration used at every step, is
+``local_policy='stationary'`` (exact once ``Z`` has converged).
 
 Forward pass (the notes' steps 4-6) **with both of the notes' typos corrected**:
 
@@ -82,6 +84,7 @@ from mimetic.tabular.planning import (
 from mimetic.types import TrajectorySet
 
 Variant = Literal["trajectory", "causal"]
+LocalPolicy = Literal["time-indexed", "stationary"]
 
 # Shifted sums below this may have lost precision to underflow; such rows are redone exactly.
 _UNDERFLOW = 1e-200
@@ -105,6 +108,9 @@ class MaxEntConfig:
     """L2 penalty on theta (a Gaussian prior), subtracted from the gradient."""
     start: Literal["demonstrations", "mdp"] = "demonstrations"
     """Initial D: the demonstrations' start states (exact likelihood gradient) or the MDP's p0."""
+    local_policy: LocalPolicy = "time-indexed"
+    """P_t(a|s) per time step (exact), or 'stationary': the notes' literal single P(a|s) from
+    the last of the N backward iterations, used at every forward step."""
 
     def __post_init__(self) -> None:
         if self.learning_rate <= 0:
@@ -322,7 +328,7 @@ class MaxEntStep:
             policy and the true dynamics, ``sum_t log pi_t(a_t|s_t) + log P(s_{t+1}|s_t, a_t)``.
             For the trajectory variant on deterministic MDPs this equals
             ``theta^T f_zeta - log Z_{s_0}`` (see :func:`log_partition`).
-        policy: ``(T, S, A)`` the model's policy.
+        policy: ``(T, S, A)`` the model's policy (``(S, A)`` when stationary).
         visitation: ``(T, S)`` ``D_{s,t}``.
     """
 
@@ -334,8 +340,15 @@ class MaxEntStep:
 
 
 def maxent_step(mdp: TabularMDP, theta: np.ndarray, statistics: MaxEntStatistics,
-                variant: Variant = "trajectory", l2: float = 0.0) -> MaxEntStep:
-    """Backward pass, local action probabilities, forward pass and the gradient at ``theta``."""
+                variant: Variant = "trajectory", l2: float = 0.0,
+                local_policy: LocalPolicy = "time-indexed") -> MaxEntStep:
+    """Backward pass, local action probabilities, forward pass and the gradient at ``theta``.
+
+    ``local_policy='stationary'`` uses one ``P(a|s)``, the one after all ``T`` backward
+    iterations (``policy[0]``), at every step of the forward pass, as the notes' algorithm is
+    written; the gradient is then exact only where ``Z`` has converged (e.g. an absorbing goal
+    reached well within the horizon). ``MaxEntStep.policy`` is ``(S, A)`` in that case.
+    """
     theta = np.asarray(theta, dtype=np.float64)
     if theta.shape != (mdp.num_features,):
         raise ValueError(f"theta: expected shape ({mdp.num_features},), got {theta.shape}")
@@ -349,7 +362,14 @@ def maxent_step(mdp: TabularMDP, theta: np.ndarray, statistics: MaxEntStatistics
         policy, start_values = plan.policy, plan.values[0]
     else:
         raise ValueError(f"variant: expected 'trajectory' or 'causal', got {variant!r}")
-    chosen = policy[statistics.steps, statistics.step_states, statistics.step_actions]
+    if local_policy == "stationary":
+        policy = policy[0]
+        chosen = policy[statistics.step_states, statistics.step_actions]
+    elif local_policy == "time-indexed":
+        chosen = policy[statistics.steps, statistics.step_states, statistics.step_actions]
+    else:
+        raise ValueError(f"local_policy: expected 'time-indexed' or 'stationary', "
+                         f"got {local_policy!r}")
     log_likelihood = float(np.log(np.maximum(chosen, 1e-300)).sum()
                            / len(statistics.start_states))
     visitation = forward_visitation(mdp, policy, statistics.start, mdp.horizon)  # type: ignore[arg-type]
@@ -372,7 +392,7 @@ class MaxEntResult:
     Attributes:
         theta: learned reward weights ``(k,)``.
         reward: learned state reward ``phi theta``, ``(S,)``.
-        policy: ``(T, S, A)`` the MaxEnt policy at ``theta``.
+        policy: ``(T, S, A)`` the MaxEnt policy at ``theta`` (``(S, A)`` when stationary).
         log_likelihood: per iteration (see :class:`MaxEntStep`).
         objective: per iteration, the function the gradient ascends.
         gradient_norm: ``max |gradient|`` per iteration.
@@ -410,7 +430,8 @@ def maxent_irl(mdp: TabularMDP, demonstrations: TrajectorySet,
                disable=not progress, leave=False)
     step = None
     for _ in bar:
-        step = maxent_step(mdp, theta, statistics, config.variant, config.l2)
+        step = maxent_step(mdp, theta, statistics, config.variant, config.l2,
+                           config.local_policy)
         norm = float(np.max(np.abs(step.gradient)))
         log_likelihoods.append(step.log_likelihood)
         objectives.append(step.objective)
@@ -423,7 +444,7 @@ def maxent_irl(mdp: TabularMDP, demonstrations: TrajectorySet,
         theta = optimizer.step(theta, step.gradient)
     bar.close()
     final = step if converged and step is not None else maxent_step(
-        mdp, theta, statistics, config.variant, config.l2)
+        mdp, theta, statistics, config.variant, config.l2, config.local_policy)
     return MaxEntResult(theta=theta, reward=mdp.features @ theta, policy=final.policy,
                         log_likelihood=log_likelihoods, objective=objectives,
                         gradient_norm=gradient_norms,
