@@ -21,7 +21,8 @@ def _tiny(tmp_path: Path) -> IrlGridworldConfig:
 def test_run_writes_the_summary_each_method_and_the_sweep(tmp_path: Path) -> None:
     path = run(_tiny(tmp_path))
     summary = json.loads((path / "summary.json").read_text())
-    for method in ("maxent", "apprenticeship"):
+    assert set(summary["methods"]) == {"maxent-trajectory", "maxent-causal", "apprenticeship"}
+    for method in summary["methods"]:
         metrics = summary["methods"][method]
         assert metrics["value_difference"] >= -1e-9
         assert metrics["feature_expectation_distance"] >= 0
@@ -30,9 +31,9 @@ def test_run_writes_the_summary_each_method_and_the_sweep(tmp_path: Path) -> Non
     for plot in summary["plots"]:
         assert (path / plot).stat().st_size > 1000
     assert {Path(p).stem for p in summary["plots"]} == {
-        "rewards", "maxent_log_likelihood", "apprenticeship_margin",
+        "rewards", "maxent_log_likelihood", "maxent_objective", "apprenticeship_margin",
         "value_difference_vs_demos"}
-    assert "| maxent |" in (path / "summary.md").read_text()
+    assert "| maxent-causal |" in (path / "summary.md").read_text()
     demos = TrajectorySet.load(path / "artifacts" / "demonstrations.npz")
     assert len(demos) == 10
 
@@ -41,14 +42,14 @@ def test_both_methods_beat_the_random_policy_by_far(tmp_path: Path) -> None:
     summary = json.loads((run(_tiny(tmp_path)) / "summary.json").read_text())
     random_gap = summary["random_policy_value_difference"]
     assert random_gap > 0
-    for method in ("maxent", "apprenticeship"):
+    for method in summary["methods"]:
         assert summary["methods"][method]["value_difference"] < 0.25 * random_gap
 
 
 def test_runs_are_reproducible_for_a_seed(tmp_path: Path) -> None:
     first = json.loads((run(_tiny(tmp_path / "a")) / "summary.json").read_text())
     second = json.loads((run(_tiny(tmp_path / "b")) / "summary.json").read_text())
-    for method in ("maxent", "apprenticeship"):
+    for method in first["methods"]:
         assert (first["methods"][method]["value_difference"]
                 == second["methods"][method]["value_difference"])
 

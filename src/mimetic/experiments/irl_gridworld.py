@@ -3,8 +3,10 @@
 
 1. Build the gridworld and its hidden sparse true reward; sample demonstrations from the
    chosen demonstrator (optimal, Boltzmann, or noisy and sometimes suboptimal).
-2. Run both methods on ``num_demos`` demonstrations; report per method the expected value
-   difference, the feature-expectation distance and the reward correlation.
+2. Run both methods -- MaxEnt IRL in each of ``maxent_variants`` (the notes' trajectory model
+   and the causal one) and apprenticeship learning -- on ``num_demos`` demonstrations; report
+   per method the expected value difference, the feature-expectation distance and the reward
+   correlation.
 3. Repeat for each count in ``demo_counts`` (nested subsets of one demonstration pool) to plot
    value difference vs number of demonstrations.
 
@@ -23,7 +25,7 @@ import tyro
 from tqdm.auto import tqdm
 
 from mimetic.irl.apprenticeship import ApprenticeshipConfig, apprenticeship_learning
-from mimetic.irl.maxent import MaxEntConfig, maxent_irl
+from mimetic.irl.maxent import MaxEntConfig, Variant, maxent_irl
 from mimetic.irl.metrics import (
     expected_value_difference,
     feature_expectation_distance,
@@ -62,7 +64,9 @@ class IrlGridworldConfig:
     repetitions: int = 3
     """Independent demonstration pools per sweep point (error bars)."""
     maxent: MaxEntConfig = field(default_factory=MaxEntConfig)
-    """MaxEnt IRL settings."""
+    """MaxEnt IRL settings, shared by every variant in maxent_variants (which sets variant)."""
+    maxent_variants: tuple[Variant, ...] = ("trajectory", "causal")
+    """MaxEnt variants to compare: the notes' 'trajectory' model and the 'causal' one."""
     apprenticeship: ApprenticeshipConfig = field(
         default_factory=lambda: ApprenticeshipConfig(epsilon=0.01))
     """Apprenticeship learning settings."""
@@ -82,6 +86,8 @@ class IrlGridworldConfig:
             raise ValueError(f"repetitions: expected >= 1, got {self.repetitions}")
         if self.world.horizon is None:
             raise ValueError("horizon: MaxEnt IRL needs a finite horizon; got None")
+        if not self.maxent_variants:
+            raise ValueError("maxent_variants: expected at least one variant")
 
 
 def quickstart_config() -> IrlGridworldConfig:
@@ -145,6 +151,17 @@ def run_quickstart(config: IrlGridworldConfig) -> Path:
     return run(config, name="quickstart")
 
 
+def _evaluate_all(mdp: TabularMDP, demos: TrajectorySet, config: IrlGridworldConfig,
+                  progress: bool) -> dict[str, tuple[dict[str, Any], Any]]:
+    """Every method of the comparison: ``name -> (metrics, result)``."""
+    results = {f"maxent-{variant}": evaluate_maxent(
+        mdp, demos, replace(config.maxent, variant=variant), progress)
+        for variant in config.maxent_variants}
+    results["apprenticeship"] = evaluate_apprenticeship(mdp, demos, config.apprenticeship,
+                                                        progress)
+    return results
+
+
 def run(config: IrlGridworldConfig, name: str = "irl-gridworld") -> Path:
     """Run the experiment; returns the run directory."""
     run_dir = RunDirectory.create(name, config.out_root)
@@ -154,21 +171,19 @@ def run(config: IrlGridworldConfig, name: str = "irl-gridworld") -> Path:
     pool_size = max((config.num_demos, *config.demo_counts))
     demos = demonstrations(mdp, pool_size, config.seed, config.demonstrator)
     demos.save(run_dir.file("artifacts/demonstrations.npz"))
-    main_demos = demos[: config.num_demos]
 
     expert_value = optimal_value(mdp, mdp.reward)
     uniform = np.full((mdp.num_states, mdp.num_actions), 1.0 / mdp.num_actions)
     random_gap = expert_value - policy_value(mdp, mdp.reward, uniform)
-    maxent_metrics, maxent_result = evaluate_maxent(mdp, main_demos, config.maxent,
-                                                    config.progress)
-    app_metrics, app_result = evaluate_apprenticeship(mdp, main_demos, config.apprenticeship,
-                                                      config.progress)
-    run_dir.log_series("maxent", log_likelihood=maxent_result.log_likelihood,
-                       objective=maxent_result.objective,
-                       gradient_norm=maxent_result.gradient_norm)
-    run_dir.log_series("apprenticeship", margin=list(app_result.margins))
+    main = _evaluate_all(mdp, demos[: config.num_demos], config, config.progress)
+    for method, (_, result) in main.items():
+        if method.startswith("maxent"):
+            run_dir.log_series(method, log_likelihood=result.log_likelihood,
+                               objective=result.objective, gradient_norm=result.gradient_norm)
+        else:
+            run_dir.log_series(method, margin=list(result.margins))
 
-    sweep: dict[str, dict[str, list[float]]] = {"maxent": {}, "apprenticeship": {}}
+    sweep: dict[str, dict[str, list[float]]] = {method: {} for method in main}
     counts = sorted(set(config.demo_counts))
     bar = tqdm(total=len(counts) * config.repetitions, desc="value difference vs demos",
                disable=not config.progress)
@@ -176,29 +191,26 @@ def run(config: IrlGridworldConfig, name: str = "irl-gridworld") -> Path:
         pool = demos if repetition == 0 else demonstrations(
             mdp, max(counts), config.seed + 1000 * repetition, config.demonstrator)
         for count in counts:
-            subset = pool[:count]
-            me, _ = evaluate_maxent(mdp, subset, config.maxent, False)
-            ap, _ = evaluate_apprenticeship(mdp, subset, config.apprenticeship, False)
-            for method, values in (("maxent", me), ("apprenticeship", ap)):
+            for method, (values, _) in _evaluate_all(mdp, pool[:count], config, False).items():
                 sweep[method].setdefault(str(count), []).append(values["value_difference"])
                 run_dir.log(f"sweep/{method}", count, repetition=repetition,
                             value_difference=values["value_difference"])
-            bar.set_postfix(demos=count, maxent=f"{me['value_difference']:.3f}",
-                            apprenticeship=f"{ap['value_difference']:.3f}", refresh=False)
+            bar.set_postfix(demos=count, refresh=False)
             bar.update()
     bar.close()
     run_dir.flush_metrics()
 
-    plots = _plots(run_dir, mdp, maxent_result, app_result, sweep, config)
+    plots = _plots(run_dir, mdp, {m: r for m, (_, r) in main.items()}, sweep, config)
     summary = {
         "experiment": name,
         "world": {"states": mdp.num_states, "actions": mdp.num_actions,
                   "features": mdp.num_features, "nonzero_transitions": mdp.nnz,
-                  "horizon": mdp.horizon, "discount": mdp.discount},
+                  "horizon": mdp.horizon, "discount": mdp.discount, "slip": config.world.slip},
+        "demonstrator": config.demonstrator.kind,
         "num_demos": config.num_demos,
         "expert_value": expert_value,
         "random_policy_value_difference": random_gap,
-        "methods": {"maxent": maxent_metrics, "apprenticeship": app_metrics},
+        "methods": {method: metrics for method, (metrics, _) in main.items()},
         "sweep": {method: {count: {"mean": float(np.mean(v)), "std": float(np.std(v)),
                                    "values": v} for count, v in per.items()}
                   for method, per in sweep.items()},
@@ -206,31 +218,35 @@ def run(config: IrlGridworldConfig, name: str = "irl-gridworld") -> Path:
     }
     run_dir.write_summary(summary)
     run_dir.write_markdown(_markdown(summary))
+    app = main["apprenticeship"][1]
+    rewards = {f"{m.replace('-', '_')}_theta": r.theta for m, (_, r) in main.items()
+               if m.startswith("maxent")}
     np.savez(run_dir.file("artifacts/rewards.npz"), true=mdp.reward,
-             maxent=maxent_result.reward, maxent_theta=maxent_result.theta,
-             apprenticeship_weights=app_result.weights,
-             apprenticeship_mixture_reward=mdp.features @ app_result.mixture_reward_weights,
-             apprenticeship_mixture=app_result.mixture_weights)
+             apprenticeship_weights=app.weights, apprenticeship_mixture=app.mixture_weights,
+             apprenticeship_mixture_reward=mdp.features @ app.mixture_reward_weights,
+             **rewards)
     _print_table(summary)
     return run_dir.path
 
 
-def _plots(run_dir: RunDirectory, mdp: TabularMDP, maxent_result: Any, app_result: Any,
+def _plots(run_dir: RunDirectory, mdp: TabularMDP, results: dict[str, Any],
            sweep: dict[str, dict[str, list[float]]], config: IrlGridworldConfig) -> list[str]:
     assert mdp.layout is not None and mdp.reward is not None
+    maxent = {m: r for m, r in results.items() if m.startswith("maxent")}
+    app = results["apprenticeship"]
+    learned = {f"MaxEnt IRL ({m.removeprefix('maxent-')})": r.reward for m, r in maxent.items()}
     paths = [reward_heatmaps(run_dir.plot_path("rewards"), mdp.layout, {
-        "true reward": mdp.reward, "MaxEnt IRL": maxent_result.reward,
-        "apprenticeship (mixture w)": mdp.features @ app_result.mixture_reward_weights},
+        "true reward": mdp.reward, **learned,
+        "apprenticeship (mixture w)": mdp.features @ app.mixture_reward_weights},
         title=f"{mdp.name}: true vs learned reward")]
-    steps = range(len(maxent_result.log_likelihood))
-    paths.append(line_plot(run_dir.plot_path("maxent_log_likelihood"), {
-        "log-likelihood": (steps, maxent_result.log_likelihood),
-        "objective": (steps, maxent_result.objective)},
-        xlabel="iteration", ylabel="per demonstration",
-        title=f"MaxEnt IRL ({config.maxent.variant})"))
+    for quantity in ("log_likelihood", "objective"):
+        paths.append(line_plot(run_dir.plot_path(f"maxent_{quantity}"), {
+            m.removeprefix("maxent-"): (range(len(getattr(r, quantity))), getattr(r, quantity))
+            for m, r in maxent.items()},
+            xlabel="iteration", ylabel=f"{quantity.replace('_', '-')} per demonstration",
+            title="MaxEnt IRL"))
     paths.append(line_plot(run_dir.plot_path("apprenticeship_margin"), {
-        config.apprenticeship.method: (range(1, len(app_result.margins) + 1),
-                                       app_result.margins)},
+        config.apprenticeship.method: (range(1, len(app.margins) + 1), app.margins)},
         xlabel="iteration", ylabel="margin t_i", title="Apprenticeship learning", logy=True))
     if any(sweep.values()):
         series = {}
@@ -273,10 +289,10 @@ def _print_table(summary: dict[str, Any]) -> None:
     print(f"\n{summary['experiment']}: {summary['world']['states']} states, "
           f"{summary['num_demos']} demonstrations (random policy value difference "
           f"{summary['random_policy_value_difference']:.4f})")
-    print(f"  {'method':<16}{'value diff':>12}{'feat. dist':>12}{'reward corr':>13}"
+    print(f"  {'method':<20}{'value diff':>12}{'feat. dist':>12}{'reward corr':>13}"
           f"{'seconds':>9}")
     for method, m in summary["methods"].items():
-        print(f"  {method:<16}{m['value_difference']:>12.4f}"
+        print(f"  {method:<20}{m['value_difference']:>12.4f}"
               f"{m['feature_expectation_distance']:>12.4f}{m['reward_correlation']:>13.3f}"
               f"{m['seconds']:>9.2f}")
 
