@@ -43,7 +43,7 @@ def test_both_methods_beat_the_random_policy_by_far(tmp_path: Path) -> None:
     random_gap = summary["random_policy_value_difference"]
     assert random_gap > 0
     for method in summary["methods"]:
-        assert summary["methods"][method]["value_difference"] < 0.25 * random_gap
+        assert summary["methods"][method]["value_difference"] < 0.1 * random_gap
 
 
 def test_runs_are_reproducible_for_a_seed(tmp_path: Path) -> None:

@@ -188,7 +188,7 @@ def test_apprenticeship_mixture_has_small_expected_value_difference(method: str,
     mixture_evd = mixture_value_difference(mdp, mdp.reward, result.policies,
                                            result.mixture_weights)
     assert random_evd > 1.0
-    assert mixture_evd < 0.1 * random_evd
+    assert mixture_evd < 0.03 * random_evd
     assert result.margins[-1] < 0.1 * result.margins[0]
 
 
@@ -202,3 +202,23 @@ def test_start_option_mdp_computes_feature_expectations_from_p0(
         np.testing.assert_allclose(mu, feature_expectations(mdp, policy), atol=1e-12)
     # a uniform walk from a uniform start stays uniform: T * 4 cells / 64 = 1 per macrocell
     np.testing.assert_allclose(result.feature_expectations[0], 1.0, atol=1e-12)
+
+
+def test_apprenticeship_converges_on_an_infinite_discounted_horizon() -> None:
+    # Demonstrations of an infinite horizon are truncated; the policies' mu(pi) must be
+    # truncated alike, or the margin stalls at the truncation gap and never reaches epsilon.
+    mdp = gridworld(size=6, macrocells=3, slip=0.0, horizon=None, discount=0.95)
+    demos = demonstrations(mdp, 30, seed=31)
+    result = apprenticeship_learning(mdp, demos, ApprenticeshipConfig(epsilon=1e-4),
+                                     progress=False)
+    assert result.converged
+    assert result.margins[-1] <= 1e-4
+    assert mixture_value_difference(mdp, mdp.reward, result.policies,  # type: ignore[arg-type]
+                                    result.mixture_weights) < 0.01
+
+
+@pytest.mark.parametrize(("field", "value"), [
+    ("method", "maxmargin"), ("feature_estimate", "mc"), ("start", "p0")])
+def test_config_rejects_a_misspelt_choice(field: str, value: str) -> None:
+    with pytest.raises(ValueError, match=f"{field}: expected one of"):
+        ApprenticeshipConfig(**{field: value})  # type: ignore[arg-type]

@@ -21,18 +21,19 @@ from mimetic.irl.maxent import (
     MaxEntConfig,
     backward_pass,
     demonstration_statistics,
-    local_action_probabilities,
-    log_expected_exp,
     log_partition,
     maxent_irl,
     maxent_step,
-    time_rewards,
 )
 from mimetic.irl.metrics import expected_value_difference
 from mimetic.tabular.gridworld import gridworld
 from mimetic.tabular.mdp import TabularMDP
-from mimetic.tabular.planning import feature_expectations, soft_value_iteration
-from mimetic.tabular.sampling import demonstrations, sample_trajectories
+from mimetic.tabular.planning import (
+    discounted_time_rewards,
+    feature_expectations,
+    soft_value_iteration,
+)
+from mimetic.tabular.sampling import DemonstratorConfig, demonstrations, sample_trajectories
 from mimetic.types import Trajectory, TrajectorySet
 
 Chain = Callable[..., TabularMDP]
@@ -144,13 +145,13 @@ def test_terminal_states_stop_the_path_with_the_discounted_reward(chain: Chain) 
     np.testing.assert_allclose(passes.log_z_state[:3, 2], [1.0, 0.5, 0.25])
     np.testing.assert_allclose(passes.log_z_state[2, :2], [LOG2, LOG2])
     assert passes.log_z_state[1, 1] == pytest.approx(np.log(2 + np.exp(0.25)))
-    np.testing.assert_allclose(time_rewards(mdp, R), [R, 0.5 * R, 0.25 * R])
+    np.testing.assert_allclose(discounted_time_rewards(mdp, R), [R, 0.5 * R, 0.25 * R])
 
 
 def test_local_action_probabilities_are_ratios_of_partition_functions(chain: Chain) -> None:
     mdp = chain(terminal=(2,), horizon=3, discount=0.5)
     passes = backward_pass(mdp, R)
-    policy = local_action_probabilities(mdp, passes)
+    policy = passes.policy  # the notes' step 3
     # at t = 1 in state 1: Z_a(left) = Z_s[2](0) = 2, Z_a(right) = Z_s[2](2) = e^{0.25}
     right = np.exp(0.25) / (2 + np.exp(0.25))
     np.testing.assert_allclose(policy[1, 1], [1 - right, right])
@@ -166,21 +167,6 @@ def test_maxent_needs_a_finite_horizon(chain: Chain) -> None:
 
 
 # -------------------------------------------------------------- log-space numerical range
-def test_log_expected_exp_matches_brute_force_logsumexp_over_a_huge_range(
-        random_mdp: Callable[..., TabularMDP]) -> None:
-    mdp = random_mdp(20, num_states=40, num_actions=3)
-    rng = np.random.default_rng(20)
-    log_values = rng.uniform(-2500.0, 2500.0, size=40)
-    dense = mdp.transitions.toarray()
-    shifted = dense @ np.exp(log_values - log_values.max())
-    assert np.any(shifted == 0.0)  # these rows can only be right through the exact fallback
-    assert np.any(shifted > 1e-100)  # and these go through the fast path
-    expected = np.array([logsumexp(log_values, b=row) for row in dense])
-    result = log_expected_exp(mdp, log_values)
-    assert result.shape == (40, 3)
-    np.testing.assert_allclose(result.ravel(), expected, rtol=1e-13, atol=1e-10)
-
-
 @pytest.mark.parametrize(("slip", "terminal"), [(0.0, ()), (0.3, ()), (0.3, (5, 10))])
 def test_backward_pass_with_huge_rewards_matches_dense_reference(small_grid: Grid, slip: float,
                                                                  terminal: tuple[int, ...]
@@ -255,7 +241,7 @@ def test_trajectory_model_matches_enumeration_of_all_paths_on_deterministic_mdp(
 @pytest.mark.parametrize(("discount", "terminal", "l2"), [
     (1.0, (), 0.0), (0.8, (), 0.0), (0.8, (5,), 0.0), (1.0, (0, 10), 0.3)],
     ids=["plain", "discounted", "discounted-terminal", "terminal-l2"])
-def test_trajectory_gradient_matches_finite_differences_on_deterministic_mdp(
+def test_trajectory_gradient_matches_finite_differences_of_the_objective_on_deterministic_mdp(
         small_grid: Grid, discount: float, terminal: tuple[int, ...], l2: float) -> None:
     mdp = small_grid(slip=0.0, horizon=5, discount=discount, terminal=terminal)
     demos = _soft_demonstrations(mdp, np.array([0.0, 1.0, -1.0, 2.0]), 40, seed=23)
@@ -269,7 +255,7 @@ def test_trajectory_gradient_matches_finite_differences_on_deterministic_mdp(
 
 @pytest.mark.parametrize(("discount", "terminal"), [(1.0, None), (0.8, None), (0.8, (2,))],
                          ids=["plain", "discounted", "discounted-terminal"])
-def test_causal_gradient_matches_finite_differences_on_stochastic_mdp(
+def test_causal_gradient_matches_finite_differences_of_the_objective_on_stochastic_mdp(
         chain: Chain, discount: float, terminal: tuple[int, ...] | None) -> None:
     # Demonstrations whose next-state frequencies equal P, so the causal log-likelihood's
     # gradient has no sampling term: sum_t (E_P[mu_{t+1}(s')] - mu_{t+1}(s_{t+1})) = 0.
@@ -286,7 +272,7 @@ def test_causal_gradient_matches_finite_differences_on_stochastic_mdp(
                                atol=1e-7)
 
 
-def test_causal_gradient_matches_finite_differences_for_sampled_demonstrations(
+def test_causal_gradient_matches_finite_differences_of_the_objective_for_sampled_demos(
         small_grid: Grid) -> None:
     mdp = small_grid(slip=0.3, horizon=5)
     demos = _soft_demonstrations(mdp, np.array([0.0, 1.0, -1.0, 2.0]), 50, seed=25)
@@ -355,7 +341,8 @@ def test_expected_gradient_is_exactly_zero_at_the_true_reward(small_grid: Grid, 
     statistics = demonstration_statistics(mdp, _soft_demonstrations(mdp, theta_star, 20, 28))
     reward = mdp.features @ theta_star
     if variant == "causal":
-        policy = soft_value_iteration(mdp, time_rewards(mdp, reward), discount=1.0).policy
+        policy = soft_value_iteration(mdp, discounted_time_rewards(mdp, reward),
+                                      discount=1.0).policy
     else:
         policy = backward_pass(mdp, reward).policy
     # "expert" features = the model's own expectations at theta*, from the planning module
@@ -462,8 +449,17 @@ def test_config_rejects_invalid_settings() -> None:
         MaxEntConfig(learning_rate=0.0)
     with pytest.raises(ValueError, match="max_iterations: expected >= 1"):
         MaxEntConfig(max_iterations=0)
-    with pytest.raises(ValueError, match="tolerance and l2"):
+    with pytest.raises(ValueError, match=r"l2: expected >= 0, got -1\.0"):
         MaxEntConfig(l2=-1.0)
+    with pytest.raises(ValueError, match="tolerance: expected >= 0"):
+        MaxEntConfig(tolerance=-1.0)
+
+
+@pytest.mark.parametrize(("field", "value"), [
+    ("variant", "causl"), ("optimizer", "sgd"), ("start", "p0"), ("local_policy", "static")])
+def test_config_rejects_a_misspelt_choice_naming_the_field(field: str, value: str) -> None:
+    with pytest.raises(ValueError, match=f"{field}: expected one of .* got '{value}'"):
+        MaxEntConfig(**{field: value})  # type: ignore[arg-type]
 
 
 def test_start_option_chooses_the_forward_pass_initial_distribution(chain: Chain) -> None:
@@ -488,7 +484,7 @@ def test_maxent_irl_recovers_a_reward_with_small_expected_value_difference(varia
                                            policy=np.full((64, 5), 1 / 5))
     learned_evd = expected_value_difference(mdp, mdp.reward, result.reward)
     assert random_evd > 1.0
-    assert learned_evd < 0.1 * random_evd
+    assert learned_evd < 0.03 * random_evd
     assert result.log_likelihood[-1] > result.log_likelihood[0]
     np.testing.assert_allclose(result.reward, mdp.features @ result.theta)
     assert result.iterations == len(result.gradient_norm)
@@ -545,3 +541,24 @@ def test_stationary_local_policy_differs_when_the_horizon_binds(small_grid: Grid
     assert np.abs(stationary.gradient - indexed.gradient).max() > 1e-3
     with pytest.raises(ValueError, match="local_policy: expected"):
         maxent_step(mdp, theta, statistics, local_policy="sometimes")  # type: ignore[arg-type]
+
+
+def test_boltzmann_demonstrations_have_zero_expected_gradient_at_the_true_reward_with_discount(
+        ) -> None:
+    # The Boltzmann demonstrator and causal MaxEnt share one model, gamma^t folded into the
+    # reward, so at theta* the gradient is sampling noise even for gamma < 1 and slip > 0.
+    base = gridworld(size=4, macrocells=2, slip=0.3, horizon=10, discount=0.7)
+    theta_star = np.array([2.0, -1.0, 0.0, 3.0])
+    mdp = base.with_changes(reward=base.features @ theta_star)
+    demos = demonstrations(mdp, 8000, seed=30, config=DemonstratorConfig(kind="boltzmann"))
+    statistics = demonstration_statistics(mdp, demos)
+    at_truth = maxent_step(mdp, theta_star, statistics, "causal").gradient
+    standard_error = statistics.feature_counts.std(axis=0, ddof=1) / np.sqrt(len(demos))
+    assert np.all(np.abs(at_truth) <= 5.0 * standard_error)
+    # ... whereas a demonstrator planning with plain discounted soft VI (Q = r + gamma E V)
+    # follows another model, and the same check rejects it.
+    other = soft_value_iteration(mdp, mdp.reward).policy
+    other_demos = sample_trajectories(mdp, other, 8000, np.random.default_rng(30))
+    other_statistics = demonstration_statistics(mdp, other_demos)
+    at_other = maxent_step(mdp, theta_star, other_statistics, "causal").gradient
+    assert np.max(np.abs(at_other) / standard_error) > 5.0

@@ -294,7 +294,9 @@ def test_stationary_policy_on_infinite_horizon_is_required(chain: Chain) -> None
 def test_check_policy_rejects_rows_that_do_not_sum_to_one_naming_the_row(chain: Chain) -> None:
     policy = np.full((3, 3, 2), 0.5)
     policy[1, 2] = [0.5, 0.6]
-    with pytest.raises(ValueError, match=r"policy: row \(1, 2\) sums to 1\.1, expected 1"):
+    with pytest.raises(ValueError,
+                       match=r"policy: row \(1, 2\) is not a probability distribution "
+                             r"\(sum 1\.1\)"):
         check_policy(chain(), policy)
 
 
@@ -351,3 +353,18 @@ def test_trajectory_states_rejects_non_integer_observations(chain: Chain) -> Non
     floats = Trajectory(observations=np.array([0.0, 1.0]), actions=np.array([1]))
     with pytest.raises(ValueError, match="trajectory 0: expected integer state indices"):
         trajectory_states(chain(), TrajectorySet((floats,)))
+
+
+def test_trajectory_that_continues_past_a_terminal_state_is_rejected(chain: Chain) -> None:
+    mdp = chain(terminal=(2,), horizon=4)
+    demo = Trajectory(observations=np.array([0, 1, 2, 2, 2]), actions=np.array([1, 1, 1, 1]))
+    with pytest.raises(ValueError, match="trajectory 0, step 2: terminal state 2 is not the last"):
+        trajectory_states(mdp, TrajectorySet((demo,)))
+
+
+def test_visitation_rejects_an_initial_distribution_that_is_not_one(chain: Chain) -> None:
+    uniform = np.full((3, 2), 0.5)
+    with pytest.raises(ValueError, match=r"initial: row .* is not a probability distribution"):
+        state_visitation_frequencies(chain(), uniform, initial=np.array([0.5, 0.6, -0.1]))
+    with pytest.raises(ValueError, match=r"initial: expected shape \(3,\)"):
+        state_visitation_frequencies(chain(), uniform, initial=np.array([0.5, 0.5]))

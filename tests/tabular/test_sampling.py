@@ -260,9 +260,10 @@ def test_demonstrator_config_rejects_invalid_settings(fields: dict[str, float],
 def test_tabular_policy_rejects_rows_that_are_not_distributions_naming_the_row() -> None:
     probabilities = np.full((3, 2), 0.5)
     probabilities[2] = [0.7, 0.7]
-    with pytest.raises(ValueError, match=r"row \(2,\) is not a distribution \(sum 1\.4\)"):
+    with pytest.raises(ValueError,
+                       match=r"row \(2,\) is not a probability distribution \(sum 1\.4\)"):
         TabularPolicy(probabilities)
-    with pytest.raises(ValueError, match="not a distribution"):
+    with pytest.raises(ValueError, match="not a probability distribution"):
         TabularPolicy(np.array([[1.5, -0.5]]))
 
 

@@ -3,7 +3,8 @@
 For gridworlds of ``N^2`` states (5 actions, 0% and 30% slip, horizon 100) it times one full
 gradient iteration -- backward pass, local action probabilities, forward pass, gradient -- of
 mimetic's sparse implementation, and, in the same run, of a dense ``S x A x S`` reference
-(:mod:`mimetic.bench.dense_reference`) wherever the dense model fits under ``dense_max_gb``.
+(:mod:`mimetic.bench.dense_reference`) wherever the dense model fits in memory (by default 60%
+of this machine's; ``--dense-max-gb`` sets the limit).
 Both gradients are compared, so a speed-up can never come from computing something else.
 
 Peak memory is the transition model's bytes plus the peak that ``tracemalloc`` (NumPy reports
@@ -13,6 +14,7 @@ its buffers to it) sees during one iteration. Building the dense model is not ti
 from __future__ import annotations
 
 import gc
+import os
 import platform
 import time
 import tracemalloc
@@ -54,8 +56,9 @@ class IrlBenchConfig:
     """MaxEnt variants to time."""
     repeats: int = 5
     """Timed iterations of the sparse implementation (the minimum is reported)."""
-    dense_max_gb: float = 1.0
-    """Run the dense reference only where its S x A x S model fits in this many GB."""
+    dense_max_gb: float | None = None
+    """Run the dense reference where its S x A x S model fits in this many GB; None: where it
+    fits in 60% of this machine's memory."""
     num_demos: int = 20
     """Demonstrations behind the gradient (does not affect the iteration cost)."""
     seed: int = 0
@@ -82,6 +85,10 @@ def _measure(function: Callable[[], Any], repeats: int) -> tuple[float, float, A
     return min(seconds), peak / MIB, result
 
 
+def _physical_memory_gb() -> float:
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 1e9
+
+
 def _sparse_gradient(mdp: TabularMDP, theta: np.ndarray, statistics: MaxEntStatistics,
                      variant: Variant) -> np.ndarray:
     return maxent_step(mdp, theta, statistics, variant).gradient
@@ -92,6 +99,8 @@ def run(config: IrlBenchConfig) -> Path:
     run_dir = RunDirectory.create("bench-irl", config.out_root)
     run_dir.write_config(config)
     rows: list[dict[str, Any]] = []
+    dense_limit = (config.dense_max_gb if config.dense_max_gb is not None
+                   else 0.6 * _physical_memory_gb())
     print(f"MaxEnt IRL gradient iteration, horizon {config.horizon}, 5 actions "
           f"({platform.processor() or platform.machine()}, numpy {np.__version__})")
     header = (f"{'states':>8} {'slip':>5} {'nnz':>9} {'variant':>10} {'sparse s/it':>12} "
@@ -118,7 +127,7 @@ def run(config: IrlBenchConfig) -> Path:
                     "sparse_model_mib": sparse_mib, "dense_model_gb": dense_gb,
                     "dense_seconds": None, "dense_peak_mib": None, "speedup": None,
                     "max_gradient_difference": None}
-                if dense_gb <= config.dense_max_gb:
+                if dense_gb <= dense_limit:
                     dense = dense_transitions(mdp)
                     reference = partial(dense_maxent_gradient, mdp, dense, theta, statistics,
                                         variant)

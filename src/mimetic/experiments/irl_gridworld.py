@@ -24,6 +24,7 @@ import numpy as np
 import tyro
 from tqdm.auto import tqdm
 
+from mimetic.configs import check_choices
 from mimetic.irl.apprenticeship import ApprenticeshipConfig, apprenticeship_learning
 from mimetic.irl.maxent import MaxEntConfig, Variant, maxent_irl
 from mimetic.irl.metrics import (
@@ -39,6 +40,7 @@ from mimetic.tabular.gridworld import GridWorldConfig, gridworld
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import (
     empirical_feature_expectations,
+    empirical_initial_distribution,
     feature_expectations,
     policy_value,
     value_iteration,
@@ -78,6 +80,7 @@ class IrlGridworldConfig:
     """Show progress bars."""
 
     def __post_init__(self) -> None:
+        check_choices(self)
         if self.num_demos < 1:
             raise ValueError(f"num_demos: expected >= 1, got {self.num_demos}")
         if any(n < 1 for n in self.demo_counts):
@@ -109,8 +112,11 @@ def evaluate_maxent(mdp: TabularMDP, demos: TrajectorySet, config: MaxEntConfig,
     policy = value_iteration(mdp, result.reward).policy
     metrics = {
         "value_difference": expected_value_difference(mdp, mdp.reward, policy=policy),
+        # mu(pi) from the demonstrations' own start states, as apprenticeship learning does,
+        # so the distance measures behaviour, not where the few demonstrations started
         "feature_expectation_distance": feature_expectation_distance(
-            empirical_feature_expectations(mdp, demos), feature_expectations(mdp, policy)),
+            empirical_feature_expectations(mdp, demos),
+            feature_expectations(mdp, policy, empirical_initial_distribution(mdp, demos))),
         "reward_correlation": reward_correlation(mdp.reward, result.reward),
         "iterations": result.iterations,
         "converged": result.converged,
@@ -209,6 +215,8 @@ def run(config: IrlGridworldConfig, name: str = "irl-gridworld") -> Path:
         "demonstrator": config.demonstrator.kind,
         "num_demos": config.num_demos,
         "expert_value": expert_value,
+        "demonstration_return": float(np.mean([
+            0.0 if t.rewards is None else np.sum(t.rewards) for t in demos[: config.num_demos]])),
         "random_policy_value_difference": random_gap,
         "methods": {method: metrics for method, (metrics, _) in main.items()},
         "sweep": {method: {count: {"mean": float(np.mean(v)), "std": float(np.std(v)),

@@ -38,6 +38,7 @@ import cvxpy as cp
 import numpy as np
 from tqdm.auto import tqdm
 
+from mimetic.configs import check_choices
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import (
     empirical_feature_expectations,
@@ -45,7 +46,7 @@ from mimetic.tabular.planning import (
     feature_expectations,
     value_iteration,
 )
-from mimetic.tabular.sampling import effective_horizon, monte_carlo_feature_expectations
+from mimetic.tabular.sampling import monte_carlo_feature_expectations
 from mimetic.types import TrajectorySet
 
 
@@ -70,6 +71,7 @@ class ApprenticeshipConfig:
     """Seed for Monte Carlo estimates."""
 
     def __post_init__(self) -> None:
+        check_choices(self)
         if self.epsilon < 0:
             raise ValueError(f"epsilon: expected >= 0, got {self.epsilon}")
         if self.max_iterations < 1:
@@ -162,7 +164,7 @@ def mixture_weights(expert_features: np.ndarray, policy_features: np.ndarray) ->
                                                     - expert_features)),
                          [weights >= 0, cp.sum(weights) == 1])
     problem.solve()
-    if weights.value is None:
+    if problem.status not in ("optimal", "optimal_inaccurate") or weights.value is None:
         raise RuntimeError(f"mixture QP failed with status {problem.status!r}")
     value = np.clip(np.asarray(weights.value, dtype=np.float64), 0.0, None)
     return value / value.sum()
@@ -177,13 +179,16 @@ def apprenticeship_learning(mdp: TabularMDP, demonstrations: TrajectorySet,
     expert = empirical_feature_expectations(mdp, demonstrations)
     start = (empirical_initial_distribution(mdp, demonstrations)
              if config.start == "demonstrations" else mdp.initial_distribution)
+    # mu(pi) over the same span as mu_E: demonstrations of an infinite horizon are truncated
+    # (effective_horizon), so their policies' feature expectations are truncated alike.
+    span = (mdp if mdp.horizon is not None
+            else mdp.with_changes(horizon=max(len(t) for t in demonstrations)))
 
     def features_of(policy: np.ndarray) -> np.ndarray:
         if config.feature_estimate == "exact":
-            return feature_expectations(mdp, policy, start)
-        return monte_carlo_feature_expectations(mdp, policy, config.monte_carlo_trajectories,
-                                                rng, horizon=effective_horizon(mdp),
-                                                initial=start)
+            return feature_expectations(span, policy, start)
+        return monte_carlo_feature_expectations(span, policy, config.monte_carlo_trajectories,
+                                                rng, initial=start)
 
     shape = (mdp.num_states, mdp.num_actions)
     policies = [np.full(shape, 1.0 / mdp.num_actions)]

@@ -71,10 +71,12 @@ from typing import Literal
 import numpy as np
 from tqdm.auto import tqdm
 
+from mimetic.configs import check_choices
 from mimetic.optim import Adam, GradientAscent
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import (
     counted_states,
+    discounted_time_rewards,
     empirical_initial_distribution,
     forward_visitation,
     row_sum,
@@ -113,32 +115,18 @@ class MaxEntConfig:
     the last of the N backward iterations, used at every forward step."""
 
     def __post_init__(self) -> None:
+        check_choices(self)
         if self.learning_rate <= 0:
             raise ValueError(f"learning_rate: expected > 0, got {self.learning_rate}")
         if self.max_iterations < 1:
             raise ValueError(f"max_iterations: expected >= 1, got {self.max_iterations}")
-        if self.tolerance < 0 or self.l2 < 0:
-            raise ValueError("tolerance and l2: expected >= 0")
+        if self.tolerance < 0:
+            raise ValueError(f"tolerance: expected >= 0, got {self.tolerance}")
+        if self.l2 < 0:
+            raise ValueError(f"l2: expected >= 0, got {self.l2}")
 
 
 # ----------------------------------------------------------------------- sparse log-space
-def log_expected_exp(mdp: TabularMDP, log_values: np.ndarray) -> np.ndarray:
-    """``log sum_s' P(s'|s, a) exp(log_values[s'])`` for every ``(s, a)``; ``(S, A)``.
-
-    One sparse mat-vec after a global shift; rows whose sum lost precision (all successors far
-    below the maximum) are recomputed exactly with a per-row shift.
-    """
-    top = float(np.max(log_values))
-    weighted = mdp.transitions @ np.exp(log_values - top)
-    lost = weighted < _UNDERFLOW
-    with np.errstate(divide="ignore"):
-        result = np.log(weighted) + top
-    if np.any(lost):
-        rows = np.flatnonzero(lost)
-        result[rows] = _exact_row_logsumexp(mdp, log_values, rows)
-    return result.reshape(mdp.num_states, mdp.num_actions)
-
-
 def _exact_row_logsumexp(mdp: TabularMDP, log_values: np.ndarray, rows: np.ndarray) -> np.ndarray:
     matrix = mdp.transitions
     begin, end = matrix.indptr[rows], matrix.indptr[rows + 1]
@@ -174,16 +162,10 @@ class BackwardPass:
             return np.log(self.policy) + self.log_z_state[:-1, :, None]
 
 
-def time_rewards(mdp: TabularMDP, reward: np.ndarray) -> np.ndarray:
-    """``(T, S)`` rewards ``gamma^t r(s)`` (discount folded into the reward)."""
-    if mdp.horizon is None:
-        raise ValueError("MaxEnt IRL needs a finite horizon; got an MDP with horizon=None. "
-                         "Use mdp.with_changes(horizon=T)")
-    return (mdp.discount ** np.arange(mdp.horizon))[:, None] * reward[None, :]
-
-
 def backward_pass(mdp: TabularMDP, reward: np.ndarray) -> BackwardPass:
     """The notes' backward pass and local action probabilities (steps 1-3); ``reward`` (S,).
+
+    ``BackwardPass.policy`` is the notes' step 3, ``P_t(a|s) = Z_a / Z_s``.
 
     Because the reward is a state reward, ``e^{r(s)}`` is common to all actions of ``s`` and
     cancels in ``Z_a / Z_s``: with ``y(s, a) = sum_s' P(s'|s, a) exp(log Z_s' - m)`` (one
@@ -191,7 +173,7 @@ def backward_pass(mdp: TabularMDP, reward: np.ndarray) -> BackwardPass:
     ``log Z_s = r_t(s) + m + log sum_a y(s, a)``. States whose ``y`` underflowed (every
     successor far below ``m``) are recomputed exactly in log space.
     """
-    rewards = time_rewards(mdp, np.asarray(reward, dtype=np.float64))
+    rewards = discounted_time_rewards(mdp, np.asarray(reward, dtype=np.float64))
     horizon, num_states = rewards.shape
     num_actions = mdp.num_actions
     terminal = mdp.terminal_mask
@@ -232,12 +214,6 @@ def log_partition(passes: BackwardPass, start_states: np.ndarray) -> np.ndarray:
     return passes.log_z_state[0][np.asarray(start_states)]
 
 
-def local_action_probabilities(mdp: TabularMDP, passes: BackwardPass) -> np.ndarray:
-    """The notes' step 3, ``P_t(a|s) = Z_a / Z_s``; ``(T, S, A)``."""
-    del mdp  # computed by the backward pass, where the shared e^{r(s)} cancels
-    return passes.policy
-
-
 @dataclass(frozen=True)
 class MaxEntStatistics:
     """What the demonstrations contribute to every iteration (computed once).
@@ -272,7 +248,7 @@ def demonstration_statistics(mdp: TabularMDP, demonstrations: TrajectorySet,
             horizon without ending in a terminal state.
     """
     if mdp.horizon is None:
-        time_rewards(mdp, np.zeros(mdp.num_states))  # raises the explanatory error
+        discounted_time_rewards(mdp, np.zeros(mdp.num_states))  # raises the explanatory error
     if len(demonstrations) == 0:
         raise ValueError("demonstrations: expected at least one trajectory")
     states_list = trajectory_states(mdp, demonstrations)
@@ -319,13 +295,17 @@ class MaxEntStep:
         gradient: ``f_bar - sum_s D_s phi(s)`` (minus ``l2 * theta``), ``(k,)``.
         objective: ``theta^T f_bar - mean log Z_{s_0}`` (minus ``l2 |theta|^2 / 2``), with
             ``log Z_{s_0}`` the backward pass's log partition function (trajectory variant) or
-            the soft value ``V_0(s_0)`` (causal variant). ``gradient`` is its exact gradient
-            for the causal variant on any dynamics and for the trajectory variant on
-            deterministic dynamics. (The causal log-likelihood of sampled demonstrations
-            differs from it by a term that is zero in expectation,
-            ``sum_t E_{s'}[V_{t+1}(s')] - V_{t+1}(s_{t+1})``.)
+            the soft value ``V_0(s_0)`` (causal variant), over the demonstrations' start
+            states. With ``start='demonstrations'`` and time-indexed local policies,
+            ``gradient`` is its exact gradient for the causal variant on any dynamics and for
+            the trajectory variant on deterministic dynamics; otherwise (the trajectory
+            variant on stochastic dynamics, ``start='mdp'``, stationary local policies) the
+            gradient is an approximation and the objective need not increase. (The causal
+            log-likelihood of sampled demonstrations differs from it by a term that is zero in
+            expectation, ``sum_t E_{s'}[V_{t+1}(s')] - V_{t+1}(s_{t+1})``.)
         log_likelihood: mean ``log P(zeta | s_0)`` of a demonstration under the model's
-            policy and the true dynamics, ``sum_t log pi_t(a_t|s_t) + log P(s_{t+1}|s_t, a_t)``.
+            policy and the true dynamics, ``sum_t log pi_t(a_t|s_t) + log P(s_{t+1}|s_t, a_t)``
+            (no penalty term).
             For the trajectory variant on deterministic MDPs this equals
             ``theta^T f_zeta - log Z_{s_0}`` (see :func:`log_partition`).
         policy: ``(T, S, A)`` the model's policy (``(S, A)`` when stationary).
@@ -357,7 +337,7 @@ def maxent_step(mdp: TabularMDP, theta: np.ndarray, statistics: MaxEntStatistics
         passes = backward_pass(mdp, reward)
         policy, start_values = passes.policy, passes.log_z_state[0]
     elif variant == "causal":
-        plan = soft_value_iteration(mdp, time_rewards(mdp, reward), discount=1.0,
+        plan = soft_value_iteration(mdp, discounted_time_rewards(mdp, reward), discount=1.0,
                                     keep_q_values=False)
         policy, start_values = plan.policy, plan.values[0]
     else:
@@ -379,7 +359,7 @@ def maxent_step(mdp: TabularMDP, theta: np.ndarray, statistics: MaxEntStatistics
     penalty = 0.5 * l2 * float(theta @ theta)
     objective = float(statistics.expert_features @ theta
                       - np.mean(start_values[statistics.start_states])) - penalty
-    log_likelihood += statistics.dynamics_log_likelihood - penalty
+    log_likelihood += statistics.dynamics_log_likelihood
     return MaxEntStep(gradient=gradient, objective=objective, log_likelihood=log_likelihood,
                       policy=policy, visitation=visitation)
 
@@ -394,7 +374,8 @@ class MaxEntResult:
         reward: learned state reward ``phi theta``, ``(S,)``.
         policy: ``(T, S, A)`` the MaxEnt policy at ``theta`` (``(S, A)`` when stationary).
         log_likelihood: per iteration (see :class:`MaxEntStep`).
-        objective: per iteration, the function the gradient ascends.
+        objective: per iteration (see :class:`MaxEntStep` for when the gradient is exactly
+            its gradient).
         gradient_norm: ``max |gradient|`` per iteration.
         converged: whether the tolerance was met before ``max_iterations``.
     """
@@ -459,10 +440,7 @@ __all__ = [
     "MaxEntStep",
     "backward_pass",
     "demonstration_statistics",
-    "local_action_probabilities",
-    "log_expected_exp",
     "log_partition",
     "maxent_irl",
     "maxent_step",
-    "time_rewards",
 ]

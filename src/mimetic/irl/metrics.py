@@ -1,9 +1,11 @@
 """How well a learned reward explains the expert: the measures of the IRL literature.
 
 * **Expected value difference** (Levine, Popovic & Koltun 2011, "Nonlinear inverse
-  reinforcement learning with Gaussian processes"): the true value of the expert's (optimal)
-  policy minus the true value of the policy that is optimal for the learned reward. Zero is
-  perfect; it is invariant to the scale of the learned reward.
+  reinforcement learning with Gaussian processes"): the true value of the optimal policy minus
+  the true value of the policy that is optimal for the learned reward. Zero is perfect; it is
+  invariant to the scale of the learned reward. The reference is ``V*``, not the
+  demonstrator's own value: with noisy or suboptimal demonstrators the two differ (the
+  experiments also report the demonstrations' mean return).
 * **Feature-expectation distance** (Abbeel & Ng 2004): ``||mu_E - mu(pi)||_2``.
 * **Reward correlation**: Pearson correlation of learned and true state rewards (IRL rewards
   are defined only up to scale and shift, so correlation, not error, is the fair comparison).

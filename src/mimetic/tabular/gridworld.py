@@ -18,6 +18,7 @@ from typing import Literal
 import numpy as np
 import scipy.sparse as sp
 
+from mimetic.configs import check_choices
 from mimetic.tabular.mdp import TabularMDP
 
 ACTION_NAMES = ("up", "down", "left", "right", "stay")
@@ -46,6 +47,7 @@ class GridWorldConfig:
     """Seed of the hidden true reward."""
 
     def __post_init__(self) -> None:
+        check_choices(self)
         if self.size < 1:
             raise ValueError(f"size: expected >= 1, got {self.size}")
         if not 0.0 <= self.slip <= 1.0:

@@ -61,7 +61,7 @@ def _state_reward(mdp: TabularMDP, reward: np.ndarray) -> np.ndarray:
     return reward
 
 
-def _time_rewards(mdp: TabularMDP, reward: np.ndarray, horizon: int) -> np.ndarray:
+def _per_step_rewards(mdp: TabularMDP, reward: np.ndarray, horizon: int) -> np.ndarray:
     """``(T, S)`` rewards: a ``(S,)`` reward repeated, or a ``(T, S)`` one checked."""
     reward = np.asarray(reward, dtype=np.float64)
     if reward.shape == (mdp.num_states,):
@@ -72,6 +72,19 @@ def _time_rewards(mdp: TabularMDP, reward: np.ndarray, horizon: int) -> np.ndarr
     if not np.all(np.isfinite(reward)):
         raise ValueError("reward: expected finite values")
     return reward
+
+
+def discounted_time_rewards(mdp: TabularMDP, reward: np.ndarray) -> np.ndarray:
+    """``(T, S)`` rewards ``gamma^t r(s)``: the discount folded into a time-dependent reward.
+
+    Backing these up with no further discount gives the maximum-entropy models of
+    :mod:`mimetic.irl.maxent` (and its Boltzmann demonstrator) exact likelihood gradients for
+    ``gamma < 1``; note this differs from soft value iteration with discount ``gamma``.
+    """
+    if mdp.horizon is None:
+        raise ValueError("MaxEnt IRL needs a finite horizon; got an MDP with horizon=None. "
+                         "Use mdp.with_changes(horizon=T)")
+    return (mdp.discount ** np.arange(mdp.horizon))[:, None] * _state_reward(mdp, reward)[None, :]
 
 
 def expected_next_values(mdp: TabularMDP, values: np.ndarray) -> np.ndarray:
@@ -135,14 +148,32 @@ def check_policy(mdp: TabularMDP, policy: np.ndarray, horizon: int | None = None
                          f"got {policy.shape}")
     if policy.ndim == 3 and horizon is not None and policy.shape[0] != horizon:
         raise ValueError(f"policy: expected {horizon} time steps, got {policy.shape[0]}")
-    if not np.all(np.isfinite(policy)) or np.any(policy < 0):
-        raise ValueError("policy: expected non-negative, finite probabilities")
-    sums = policy.sum(axis=-1)
-    wrong = np.abs(sums - 1.0) > 1e-6
+    check_probability_rows(policy, "policy")
+    return policy
+
+
+def check_probability_rows(probabilities: np.ndarray, name: str) -> None:
+    """Raise a ValueError naming the first row of ``probabilities`` (last axis) that is not a
+    distribution: negative or non-finite entries, or a sum other than 1."""
+    sums = probabilities.sum(axis=-1)
+    wrong = (~np.all(np.isfinite(probabilities), axis=-1) | np.any(probabilities < 0, axis=-1)
+             | ~(np.abs(sums - 1.0) <= 1e-6))
     if np.any(wrong):
         index = tuple(int(i) for i in np.argwhere(wrong)[0])
-        raise ValueError(f"policy: row {index} sums to {sums[index]:.9g}, expected 1")
-    return policy
+        raise ValueError(f"{name}: row {index} is not a probability distribution (sum "
+                         f"{sums[index]:.9g}); expected non-negative entries summing to 1")
+
+
+def check_distribution(mdp: TabularMDP, distribution: np.ndarray | None,
+                       name: str = "initial") -> np.ndarray:
+    """``distribution`` over states as float64 (default ``mdp.initial_distribution``), checked."""
+    if distribution is None:
+        return mdp.initial_distribution
+    distribution = np.asarray(distribution, dtype=np.float64)
+    if distribution.shape != (mdp.num_states,):
+        raise ValueError(f"{name}: expected shape ({mdp.num_states},), got {distribution.shape}")
+    check_probability_rows(distribution, name)
+    return distribution
 
 
 def _policy_at(policy: np.ndarray, t: int) -> np.ndarray:
@@ -199,7 +230,7 @@ def _infinite_horizon_backup(mdp: TabularMDP, reward: np.ndarray, temperature: f
         if change <= threshold:
             break
         if iteration >= max_iterations:
-                raise RuntimeError(f"value iteration did not converge in {max_iterations} "
+            raise RuntimeError(f"value iteration did not converge in {max_iterations} "
                                f"iterations (last change {change:.3g}, needed {threshold:.3g}); "
                                "raise max_iterations or tolerance")
     q = reward[:, None] + gamma * expected_next_values(mdp, values)
@@ -215,7 +246,7 @@ def value_iteration(mdp: TabularMDP, reward: np.ndarray, *, tolerance: float = 1
     within ``tolerance`` of the fixed point (sup norm).
     """
     if mdp.horizon is not None:
-        return _finite_horizon_backup(mdp, _time_rewards(mdp, reward, mdp.horizon),
+        return _finite_horizon_backup(mdp, _per_step_rewards(mdp, reward, mdp.horizon),
                                       mdp.discount, None)
     return _infinite_horizon_backup(mdp, _state_reward(mdp, reward), None, tolerance,
                                     max_iterations)
@@ -238,7 +269,7 @@ def soft_value_iteration(mdp: TabularMDP, reward: np.ndarray, *, temperature: fl
         raise ValueError(f"temperature: expected > 0, got {temperature}")
     if mdp.horizon is not None:
         gamma = mdp.discount if discount is None else discount
-        return _finite_horizon_backup(mdp, _time_rewards(mdp, reward, mdp.horizon), gamma,
+        return _finite_horizon_backup(mdp, _per_step_rewards(mdp, reward, mdp.horizon), gamma,
                                       temperature, keep_q_values)
     return _infinite_horizon_backup(mdp, _state_reward(mdp, reward), temperature, tolerance,
                                     max_iterations)
@@ -302,9 +333,7 @@ def state_visitation_frequencies(mdp: TabularMDP, policy: np.ndarray,
         ``(per_step, total)``: ``(T, S)`` (or ``None``) and ``(S,)``.
     """
     policy = check_policy(mdp, policy, mdp.horizon)
-    start = mdp.initial_distribution if initial is None else np.asarray(initial, np.float64)
-    if start.shape != (mdp.num_states,):
-        raise ValueError(f"initial: expected shape ({mdp.num_states},), got {start.shape}")
+    start = check_distribution(mdp, initial)
     if mdp.horizon is None:
         if policy.ndim != 2:
             raise ValueError("policy: an infinite-horizon MDP needs a stationary (S, A) policy")
@@ -372,6 +401,11 @@ def trajectory_states(mdp: TabularMDP, trajectories: TrajectorySet) -> list[np.n
         if bad.size:
             raise ValueError(f"trajectory {index}, step {int(bad[0])}: action "
                              f"{int(actions[bad[0]])} is out of range [0, {mdp.num_actions})")
+        early = np.flatnonzero(mdp.terminal_mask[states[:-1]])
+        if early.size:
+            raise ValueError(f"trajectory {index}, step {int(early[0])}: terminal state "
+                             f"{int(states[early[0]])} is not the last state; episodes end on "
+                             "entering a terminal state")
         if mdp.horizon is not None and len(actions) > mdp.horizon:
             raise ValueError(f"trajectory {index}: {len(actions)} actions exceed the horizon "
                              f"T = {mdp.horizon}")

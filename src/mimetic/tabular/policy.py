@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from mimetic.tabular.planning import check_probability_rows
+
 
 class TabularPolicy:
     """Sample actions from ``pi_t(a | s)``.
@@ -23,12 +25,7 @@ class TabularPolicy:
         if probabilities.ndim not in (2, 3):
             raise ValueError(f"probabilities: expected shape (S, A) or (T, S, A), "
                              f"got {probabilities.shape}")
-        sums = probabilities.sum(axis=-1)
-        wrong = np.any(probabilities < 0, axis=-1) | ~np.isclose(sums, 1.0, atol=1e-6)
-        if np.any(wrong):
-            index = tuple(int(i) for i in np.argwhere(wrong)[0])
-            raise ValueError(f"probabilities: row {index} is not a distribution "
-                             f"(sum {sums[index]:.9g}); expected non-negative rows summing to 1")
+        check_probability_rows(probabilities, "probabilities")
         probabilities.setflags(write=False)
         self.probabilities = probabilities
         self._rng = np.random.default_rng(seed)

@@ -7,8 +7,9 @@ next states are drawn from the CSR rows by inverse-CDF search over one global cu
 Demonstrators (the lecture's point that demonstrations may be suboptimal):
 
 * ``optimal`` -- the deterministic optimal policy of the hidden true reward;
-* ``boltzmann`` -- the soft-optimal (maximum causal entropy) policy at a temperature, i.e. a
-  demonstrator that follows exactly the model MaxEnt IRL assumes;
+* ``boltzmann`` -- the soft-optimal (maximum causal entropy) policy at a temperature; at
+  temperature 1 on a finite horizon it follows exactly the model of causal MaxEnt IRL
+  (including its ``gamma^t`` reward scaling);
 * ``noisy`` -- the optimal policy with an ``epsilon`` chance of a uniformly random action at
   each step, and, for a ``suboptimal_fraction`` of the episodes, the optimal policy of a
   *different* (perturbed) reward: sometimes acting optimally for another goal.
@@ -21,9 +22,12 @@ from typing import Literal
 
 import numpy as np
 
+from mimetic.configs import check_choices
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import (
+    check_distribution,
     check_policy,
+    discounted_time_rewards,
     empirical_feature_expectations,
     soft_value_iteration,
     value_iteration,
@@ -78,7 +82,10 @@ def sample_trajectories(mdp: TabularMDP, policy: np.ndarray, num_trajectories: i
     policy = check_policy(mdp, policy)
     if policy.ndim == 3 and policy.shape[0] < steps:
         raise ValueError(f"policy: has {policy.shape[0]} steps, fewer than horizon {steps}")
-    start = mdp.initial_distribution if initial is None else np.asarray(initial)
+    start = check_distribution(mdp, initial)
+    if np.any(mdp.terminal_mask & (start > 0)):
+        raise ValueError("initial: puts probability on a terminal state; episodes start in "
+                         "non-terminal states")
     states = np.empty((num_trajectories, steps + 1), dtype=np.int64)
     actions = np.zeros((num_trajectories, steps), dtype=np.int64)
     states[:, 0] = sample_from_rows(np.broadcast_to(start, (num_trajectories, start.size)), rng)
@@ -136,6 +143,7 @@ class DemonstratorConfig:
     """Scale of the Gaussian perturbation of the reward for those episodes."""
 
     def __post_init__(self) -> None:
+        check_choices(self)
         if self.temperature <= 0:
             raise ValueError(f"temperature: expected > 0, got {self.temperature}")
         for name in ("epsilon", "suboptimal_fraction"):
@@ -173,7 +181,12 @@ def demonstrations(mdp: TabularMDP, num_trajectories: int, seed: int,
         policy = value_iteration(mdp, mdp.reward).policy
         return sample_trajectories(mdp, policy, num_trajectories, rng, horizon=horizon)
     if config.kind == "boltzmann":
-        policy = soft_value_iteration(mdp, mdp.reward, temperature=config.temperature).policy
+        # For a finite horizon, exactly the model MaxEnt IRL fits: gamma^t folded into the
+        # reward (see discounted_time_rewards); for an infinite one, discounted soft VI.
+        reward = (mdp.reward if mdp.horizon is None
+                  else discounted_time_rewards(mdp, mdp.reward))
+        policy = soft_value_iteration(mdp, reward, temperature=config.temperature,
+                                      discount=1.0 if mdp.horizon else None).policy
         return sample_trajectories(mdp, policy, num_trajectories, rng, horizon=horizon)
     good = _epsilon_greedy(value_iteration(mdp, mdp.reward).policy, config.epsilon)
     num_bad = int(rng.binomial(num_trajectories, config.suboptimal_fraction))
