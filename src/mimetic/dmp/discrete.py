@@ -1,0 +1,447 @@
+"""Discrete Dynamic Movement Primitives (Pastor, Hoffmann, Asfour & Schaal 2009, "Learning and
+generalization of motor skills by learning from demonstration", ICRA), as in the lecture notes,
+with the alternative transformation system of Hoffmann, Pastor, Park & Schaal 2009
+("Biologically-inspired dynamical systems for movement generation", ICRA).
+
+Notes' symbols and their names here (``D`` dimensions, ``N`` basis functions)::
+
+    tau v' = K (g - x) - D v + (g - x0) f(s)      transformation system ("pastor2009")
+    tau x' = v
+    tau s' = -alpha s                             canonical system (phase s: 1 -> ~0)
+    f(s)   = sum_i w_i psi_i(s) s / sum_i psi_i(s),   psi_i(s) = exp(-h_i (s - c_i)^2)
+
+    K -> stiffness, D -> damping (default 2 sqrt(K): critically damped), alpha -> alpha,
+    tau -> duration, x0 -> start, g -> goal, w_i -> weights[:, i], c_i -> centres, h_i -> widths
+
+Learning (the notes' J): ``f_target(s) = (-K (g - x) + D v + tau v') / (g - x0)`` from the
+demonstration's position, velocity and acceleration, and ``w`` minimising
+``J = sum_s (f_target(s) - f(s))^2`` -- one linear least-squares problem for all ``D``
+dimensions at once.
+
+The ``(g - x0)`` scaling misbehaves when ``g`` is close to ``x0`` (the forcing term blows up
+or vanishes) and mirrors the movement when ``g - x0`` changes sign. ``"hoffmann2009"`` avoids
+it::
+
+    tau v' = K (g - x) - D v - K (g - x0) s + K f(s)
+    f_target(s) = (tau v' + D v) / K - (g - x) + (g - x0) s
+
+Use ``pastor2009`` (the notes' form) when new goals keep the direction and rough size of
+``g - x0`` (it scales the learned shape with the movement); use ``hoffmann2009`` for point-to-
+point movements whose start and goal may coincide or whose goals move across the start (it
+keeps the shape's absolute size and orientation).
+
+One canonical system drives all ``D`` transformation systems; rollouts are vectorised over a
+batch of ``B`` start/goal/duration triples (e.g. 1,000 new goals at once).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from mimetic.configs import check_choices
+
+Formulation = Literal["pastor2009", "hoffmann2009"]
+
+CouplingTerm = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
+"""``coupling(x (B, D), v (B, D), t) -> (B, D)`` acceleration term added to ``tau v'``."""
+
+
+@dataclass(frozen=True)
+class DMPConfig:
+    """Settings of a discrete DMP."""
+
+    num_basis: int = 50
+    """Gaussian basis functions N of the forcing term."""
+    stiffness: float = 150.0
+    """Spring constant K."""
+    damping: float | None = None
+    """Damping D; None for critical damping 2 sqrt(K)."""
+    alpha: float = 4.0
+    """Canonical-system decay: the phase ends at s = exp(-alpha) ~ 0.018."""
+    width_scale: float = 1.0
+    """Basis widths h_i = width_scale / (c_{i+1} - c_i)^2 (overlap of neighbouring bases)."""
+    formulation: Formulation = "pastor2009"
+    """'pastor2009' (the notes: forcing term scaled by g - x0) or 'hoffmann2009'."""
+    regularization: float = 1e-10
+    """Ridge penalty of the weight regression (relative to the basis energy)."""
+
+    def __post_init__(self) -> None:
+        check_choices(self)
+        if self.num_basis < 1:
+            raise ValueError(f"num_basis: expected >= 1, got {self.num_basis}")
+        if self.stiffness <= 0 or self.alpha <= 0 or self.width_scale <= 0:
+            raise ValueError("stiffness, alpha and width_scale: expected > 0, got "
+                             f"{self.stiffness}, {self.alpha}, {self.width_scale}")
+        if self.damping is not None and self.damping < 0:
+            raise ValueError(f"damping: expected >= 0 or None, got {self.damping}")
+        if self.regularization < 0:
+            raise ValueError(f"regularization: expected >= 0, got {self.regularization}")
+
+    @property
+    def damping_value(self) -> float:
+        """D (critical damping ``2 sqrt(K)`` unless set)."""
+        return 2.0 * np.sqrt(self.stiffness) if self.damping is None else self.damping
+
+
+# ----------------------------------------------------------------------------- basis math
+def basis_centres(config: DMPConfig) -> np.ndarray:
+    """``(N,)`` centres ``c_i = exp(-alpha * i / (N - 1))``: evenly spaced in time."""
+    if config.num_basis == 1:
+        return np.ones(1)
+    return np.exp(-config.alpha * np.linspace(0.0, 1.0, config.num_basis))
+
+
+def basis_widths(config: DMPConfig, centres: np.ndarray) -> np.ndarray:
+    """``(N,)`` widths ``h_i = width_scale / (c_{i+1} - c_i)^2`` (last one repeats)."""
+    if centres.size == 1:
+        return np.full(1, config.width_scale)
+    gaps = np.abs(np.diff(centres))
+    return config.width_scale / np.append(gaps, gaps[-1]) ** 2
+
+
+def forcing_features(phase: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> np.ndarray:
+    """``(..., N)`` regression features ``psi_i(s) s / sum_j psi_j(s)``; ``f = features @ w``."""
+    psi = np.exp(-widths * (phase[..., None] - centres) ** 2)
+    return psi * phase[..., None] / np.maximum(psi.sum(axis=-1, keepdims=True), 1e-300)
+
+
+def canonical_phase(time_fraction: np.ndarray, alpha: float) -> np.ndarray:
+    """Phase ``s = exp(-alpha t / tau)`` of the canonical system for ``t / tau``."""
+    return np.exp(-alpha * np.asarray(time_fraction))
+
+
+# ---------------------------------------------------------------------------- the model
+@dataclass(frozen=True, eq=False)
+class DMP:
+    """A learned discrete DMP for ``D`` dimensions.
+
+    Attributes:
+        weights: ``(D, N)`` forcing-term weights.
+        start: ``(D,)`` demonstrated ``x0``; goal: ``(D,)`` demonstrated ``g``.
+        duration: demonstrated ``tau`` (seconds).
+        config: the settings it was fitted with.
+    """
+
+    weights: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+    duration: float
+    config: DMPConfig = field(default_factory=DMPConfig)
+
+    def __post_init__(self) -> None:
+        weights = np.array(self.weights, dtype=np.float64)
+        dims = weights.shape[0] if weights.ndim == 2 else -1
+        if weights.ndim != 2 or weights.shape[1] != self.config.num_basis:
+            raise ValueError(f"weights: expected shape (D, {self.config.num_basis}), got "
+                             f"{weights.shape}")
+        for name in ("start", "goal"):
+            value = np.array(getattr(self, name), dtype=np.float64)
+            if value.shape != (dims,):
+                raise ValueError(f"{name}: expected shape ({dims},), got {value.shape}")
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+        if not self.duration > 0:
+            raise ValueError(f"duration: expected > 0, got {self.duration}")
+        weights.setflags(write=False)
+        object.__setattr__(self, "weights", weights)
+        object.__setattr__(self, "duration", float(self.duration))
+
+    @property
+    def dims(self) -> int:
+        return int(self.weights.shape[0])
+
+    def rollout(self, *, start: np.ndarray | None = None, goal: np.ndarray | None = None,
+                duration: float | np.ndarray | None = None, num_steps: int = 1000,
+                extra_time: float = 0.0, coupling: CouplingTerm | None = None,
+                actual: Callable[[np.ndarray, int], np.ndarray] | None = None,
+                phase_stop_gain: float = 0.0) -> Rollout:
+        """Integrate from ``start`` to ``goal`` (defaults: the demonstrated ones).
+
+        ``start`` and ``goal`` may be ``(D,)`` or a batch ``(B, D)``; ``duration`` a scalar
+        or ``(B,)``. See :func:`integrate` for the other arguments.
+        """
+        return integrate(self, start=self.start if start is None else start,
+                         goal=self.goal if goal is None else goal,
+                         duration=self.duration if duration is None else duration,
+                         num_steps=num_steps, extra_time=extra_time, coupling=coupling,
+                         actual=actual, phase_stop_gain=phase_stop_gain)
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """An integrated trajectory: ``times (B, T)``, ``positions``/``velocities``/
+    ``accelerations`` ``(B, T, D)`` and ``phase (B, T)``. Velocities are ``x'``."""
+
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    phase: np.ndarray
+
+
+# --------------------------------------------------------------------------------- fitting
+def check_demonstration(positions: np.ndarray, times: np.ndarray,
+                        num_basis: int) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a ``(T, D)`` demonstration and its ``(T,)`` time stamps."""
+    positions = np.asarray(positions, dtype=np.float64)
+    times = np.asarray(times, dtype=np.float64)
+    if positions.ndim == 1:
+        positions = positions[:, None]
+    if positions.ndim != 2:
+        raise ValueError(f"positions: expected shape (T, D), got {positions.shape}")
+    if times.shape != (positions.shape[0],):
+        raise ValueError(f"times: expected shape ({positions.shape[0]},) to match positions, "
+                         f"got {times.shape}")
+    bad = np.argwhere(~np.isfinite(positions))
+    if bad.size:
+        raise ValueError(f"positions: sample {int(bad[0, 0])}, dimension {int(bad[0, 1])} is "
+                         f"{positions[tuple(bad[0])]}; expected finite values (drop or "
+                         "interpolate missing samples)")
+    if not np.all(np.isfinite(times)):
+        raise ValueError(f"times: sample {int(np.flatnonzero(~np.isfinite(times))[0])} is not "
+                         "finite")
+    steps = np.diff(times)
+    if np.any(steps <= 0):
+        index = int(np.flatnonzero(steps <= 0)[0])
+        raise ValueError(f"times: expected strictly increasing time stamps, got "
+                         f"{times[index]} then {times[index + 1]} at samples {index}, "
+                         f"{index + 1}")
+    if positions.shape[0] < max(num_basis, 3):
+        raise ValueError(f"positions: {positions.shape[0]} samples are too few for "
+                         f"{num_basis} basis functions; expected at least "
+                         f"{max(num_basis, 3)} (use fewer basis functions or resample)")
+    return positions, times
+
+
+def forcing_target(positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray,
+                   phase: np.ndarray, start: np.ndarray, goal: np.ndarray, duration: float,
+                   config: DMPConfig) -> np.ndarray:
+    """``(T, D)`` ``f_target`` of the chosen formulation (see the module docstring).
+
+    ``velocities`` and ``accelerations`` are time derivatives ``x'``, ``x''``; the
+    transformation system's ``v = tau x'``.
+    """
+    stiffness, damping = config.stiffness, config.damping_value
+    v = duration * velocities
+    tau_v_dot = duration**2 * accelerations
+    if config.formulation == "pastor2009":
+        return (-stiffness * (goal - positions) + damping * v + tau_v_dot) / (goal - start)
+    return ((tau_v_dot + damping * v) / stiffness - (goal - positions)
+            + (goal - start) * phase[:, None])
+
+
+def fit(positions: np.ndarray, times: np.ndarray,
+        config: DMPConfig | None = None) -> DMP:
+    """Learn a DMP from one ``(T, D)`` demonstration sampled at ``(T,)`` times.
+
+    Velocities and accelerations are finite differences (``np.gradient``, second order,
+    non-uniform spacing allowed). The weights solve the notes' least-squares problem ``J``.
+
+    Raises:
+        ValueError: NaN samples, non-increasing times, too few samples for the basis.
+    Warns:
+        UserWarning: ``g`` close to ``x0`` in some dimension under ``pastor2009`` (and a
+            ValueError when they are equal).
+    """
+    config = config or DMPConfig()
+    positions, times = check_demonstration(positions, times, config.num_basis)
+    duration = float(times[-1] - times[0])
+    start, goal = positions[0].copy(), positions[-1].copy()
+    if config.formulation == "pastor2009":
+        span = np.abs(goal - start)
+        extent = np.maximum(np.ptp(positions, axis=0), 1e-12)
+        equal = np.flatnonzero(span <= 1e-12 * np.maximum(1.0, extent))
+        if equal.size:
+            raise ValueError(
+                f"goal == start in dimension {int(equal[0])}: the notes' forcing term is scaled "
+                "by (g - x0) and cannot be learned there; use "
+                "DMPConfig(formulation='hoffmann2009')")
+        close = np.flatnonzero(span < 1e-2 * extent)
+        if close.size:
+            warnings.warn(
+                f"goal - start is {span[close[0]]:.3g} in dimension {int(close[0])}, small next "
+                f"to the movement's extent {extent[close[0]]:.3g}: the (g - x0) scaling of "
+                "'pastor2009' amplifies the forcing term and new goals distort the shape; use "
+                "DMPConfig(formulation='hoffmann2009')", UserWarning, stacklevel=2)
+    velocities = np.gradient(positions, times, axis=0, edge_order=2)
+    accelerations = np.gradient(velocities, times, axis=0, edge_order=2)
+    phase = canonical_phase((times - times[0]) / duration, config.alpha)
+    target = forcing_target(positions, velocities, accelerations, phase, start, goal,
+                            duration, config)
+    centres = basis_centres(config)
+    features = forcing_features(phase, centres, basis_widths(config, centres))
+    gram = features.T @ features
+    ridge = config.regularization * max(float(np.trace(gram)) / config.num_basis, 1e-300)
+    weights = np.linalg.solve(gram + ridge * np.eye(config.num_basis), features.T @ target)
+    return DMP(weights=weights.T, start=start, goal=goal, duration=duration, config=config)
+
+
+# ----------------------------------------------------------------------------- integration
+def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
+              duration: float | np.ndarray, num_steps: int = 1000, extra_time: float = 0.0,
+              coupling: CouplingTerm | None = None,
+              actual: Callable[[np.ndarray, int], np.ndarray] | None = None,
+              phase_stop_gain: float = 0.0) -> Rollout:
+    """Euler-integrate one DMP for a batch of starts, goals and durations, or a list of ``B``
+    DMPs (same config and dimensions) at once.
+
+    Args:
+        dmp: a DMP, or a list of ``B`` DMPs (``start``/``goal``/``duration`` then per DMP).
+        start, goal: ``(D,)`` or ``(B, D)``.
+        duration: ``tau``, scalar or ``(B,)``; temporal scaling.
+        num_steps: integration steps over ``duration`` (``dt = tau / (num_steps - 1)``).
+        extra_time: integrate this fraction of ``tau`` longer (to see convergence).
+        coupling: optional ``coupling(x, x', t) -> (B, D)`` added to ``tau v'`` (e.g.
+            :func:`obstacle_avoidance`).
+        actual: optional ``actual(desired (B, D), step) -> (B, D)``, the state the system
+            really reached (closed loop): the DMP continues from the actual state.
+        phase_stop_gain: ``alpha_e`` of phase stopping, ``tau s' = -alpha s /
+            (1 + alpha_e ||x_actual - x_desired||^2)``: the phase slows while the tracking
+            error is large (needs ``actual``; 0 disables it). ``x_desired`` is the state the
+            DMP meant to reach this step, so the error is a one-step error and useful gains
+            grow with ``num_steps`` (``1e5`` nearly freezes a 400-step rollout held still).
+
+    While the phase is the same for the whole batch (no phase stopping), the forcing term of
+    every step is computed once, up front: ``(T, B, D)`` from ``(T, N)`` basis features.
+    """
+    dmps = dmp if isinstance(dmp, list) else [dmp]
+    config = dmps[0].config
+    dims = dmps[0].dims
+    for index, other in enumerate(dmps):
+        if other.config != config or other.dims != dims:
+            raise ValueError(f"dmp[{index}]: every DMP of a batch needs the same config and "
+                             f"dimensions ({dims})")
+    weights = np.stack([d.weights for d in dmps])  # (B or 1, D, N)
+    start = np.atleast_2d(np.asarray(start, dtype=np.float64))
+    goal = np.atleast_2d(np.asarray(goal, dtype=np.float64))
+    batch = max(start.shape[0], goal.shape[0], np.size(duration), len(dmps))
+    for name, value in (("start", start), ("goal", goal)):
+        if value.shape[1] != dims or value.shape[0] not in (1, batch):
+            raise ValueError(f"{name}: expected shape ({dims},) or ({batch}, {dims}), "
+                             f"got {value.shape}")
+    if len(dmps) not in (1, batch):
+        raise ValueError(f"dmp: {len(dmps)} DMPs for a batch of {batch}")
+    start = np.broadcast_to(start, (batch, dims)).copy()
+    goal = np.broadcast_to(goal, (batch, dims)).copy()
+    tau = np.broadcast_to(np.asarray(duration, dtype=np.float64), (batch,)).copy()
+    if np.any(tau <= 0):
+        raise ValueError(f"duration: expected > 0, got {tau[tau <= 0][0]}")
+    if num_steps < 2:
+        raise ValueError(f"num_steps: expected >= 2, got {num_steps}")
+    total_steps = round((num_steps - 1) * (1.0 + extra_time)) + 1
+    dt = tau / (num_steps - 1)
+    stiffness, damping = config.stiffness, config.damping_value
+    centres = basis_centres(config)
+    widths = basis_widths(config, centres)
+    pastor = config.formulation == "pastor2009"
+    shared_phase = actual is None or phase_stop_gain == 0.0
+    if shared_phase:
+        # dt / tau = 1 / (num_steps - 1) for every member: one phase sequence for all
+        decay = 1.0 - config.alpha / (num_steps - 1)
+        phase_sequence = decay ** np.arange(total_steps)
+        features = forcing_features(phase_sequence, centres, widths)  # (T, N)
+        forcing_all = np.einsum("tn,bdn->tbd", features, weights)  # (T, B or 1, D)
+
+    x = start.copy()
+    v = np.zeros_like(x)
+    s = np.ones(batch)
+    times = np.zeros((batch, total_steps))
+    positions = np.empty((batch, total_steps, dims))
+    velocities = np.empty_like(positions)
+    accelerations = np.empty_like(positions)
+    phases = np.empty((batch, total_steps))
+    span = goal - start
+    inverse_tau = 1.0 / tau[:, None]
+    for step in range(total_steps):
+        if shared_phase:
+            forcing = forcing_all[step]
+        else:
+            forcing = np.einsum("bn,bdn->bd", forcing_features(s, centres, widths), weights)
+        drive = stiffness * (goal - x) - damping * v
+        if pastor:
+            drive += span * forcing
+        else:
+            drive += stiffness * (forcing - span * s[:, None])
+        if coupling is not None:
+            drive += coupling(x, v * inverse_tau, float(step * dt[0]))
+        v_dot = drive * inverse_tau
+        times[:, step] = step * dt
+        positions[:, step] = x
+        velocities[:, step] = v * inverse_tau
+        accelerations[:, step] = v_dot * inverse_tau
+        phases[:, step] = s
+        x_next = x + dt[:, None] * v * inverse_tau
+        v = v + dt[:, None] * v_dot
+        slowdown = 1.0
+        if actual is not None:
+            reached = np.asarray(actual(x_next, step), dtype=np.float64)
+            if phase_stop_gain > 0:
+                error = np.sum((reached - x_next) ** 2, axis=1)
+                slowdown = 1.0 / (1.0 + phase_stop_gain * error)
+            x_next = reached
+        s = s - dt * config.alpha * s * slowdown / tau
+        x = x_next
+    return Rollout(times=times, positions=positions, velocities=velocities,
+                   accelerations=accelerations, phase=phases)
+
+
+def rollout_many(dmps: list[DMP], num_steps: int = 1000, extra_time: float = 0.0) -> Rollout:
+    """Reproduce ``B`` DMPs (same config) from their own starts to their own goals at once."""
+    return integrate(dmps, start=np.stack([d.start for d in dmps]),
+                     goal=np.stack([d.goal for d in dmps]),
+                     duration=np.array([d.duration for d in dmps]), num_steps=num_steps,
+                     extra_time=extra_time)
+
+
+# -------------------------------------------------------------------------- coupling terms
+def obstacle_avoidance(obstacle: np.ndarray, gain: float = 1000.0,
+                       beta: float = 20.0 / np.pi) -> CouplingTerm:
+    """Pastor et al. (2009) obstacle coupling ``p(x, v) = gamma R v phi exp(-beta phi)``.
+
+    ``phi`` is the angle between the velocity ``v`` and the direction to the obstacle
+    ``o - x``, and ``R`` rotates ``v`` by 90 degrees about ``(o - x) x v``, steering away
+    from the obstacle. Works in 2-D (embedded in 3-D) and 3-D.
+
+    Args:
+        obstacle: ``(D,)`` position, ``D`` in {2, 3}.
+        gain: ``gamma``; beta: ``beta``.
+    """
+    obstacle = np.asarray(obstacle, dtype=np.float64)
+    if obstacle.shape not in ((2,), (3,)):
+        raise ValueError(f"obstacle: expected a 2-D or 3-D point, got shape {obstacle.shape}")
+
+    def term(x: np.ndarray, velocity: np.ndarray, t: float) -> np.ndarray:
+        del t
+        dims = x.shape[1]
+        pad = 3 - dims
+        pos = np.pad(x, ((0, 0), (0, pad)))
+        vel = np.pad(velocity, ((0, 0), (0, pad)))
+        to_obstacle = np.pad(obstacle, (0, pad))[None, :] - pos
+        speed = np.linalg.norm(vel, axis=1)
+        distance = np.linalg.norm(to_obstacle, axis=1)
+        moving = (speed > 1e-10) & (distance > 1e-10)
+        cos_phi = np.zeros_like(speed)
+        cos_phi[moving] = np.einsum("ij,ij->i", to_obstacle[moving], vel[moving]) / (
+            distance[moving] * speed[moving])
+        phi = np.arccos(np.clip(cos_phi, -1.0, 1.0))
+        axis = np.cross(to_obstacle, vel)
+        norm = np.linalg.norm(axis, axis=1)
+        turning = moving & (norm > 1e-12)
+        axis[turning] /= norm[turning, None]
+        # R v for a 90-degree rotation about the unit axis r: r x v (v is orthogonal to r).
+        rotated = np.cross(axis, vel)
+        push = gain * rotated * (phi * np.exp(-beta * phi))[:, None]
+        push[~turning] = 0.0
+        return push[:, :dims]
+
+    return term
+
+
+def with_goal(dmp: DMP, goal: np.ndarray) -> DMP:
+    """The same movement primitive aimed at a new default goal."""
+    return replace(dmp, goal=np.asarray(goal, dtype=np.float64))

@@ -1,0 +1,199 @@
+"""Discrete DMPs: convergence, reproduction, invariances, perturbations, coupling, bad input."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from mimetic.dmp.discrete import (
+    DMP,
+    DMPConfig,
+    basis_centres,
+    canonical_phase,
+    fit,
+    forcing_features,
+    integrate,
+    obstacle_avoidance,
+    rollout_many,
+)
+
+TIMES = np.linspace(0.0, 1.0, 400)
+
+
+def _demo(times: np.ndarray = TIMES) -> np.ndarray:
+    """A smooth 2-D reach that starts and ends at rest (minimum-jerk blend plus a bump)."""
+    u = (times - times[0]) / (times[-1] - times[0])
+    blend = 10 * u**3 - 15 * u**4 + 6 * u**5
+    bump = np.sin(np.pi * u) ** 2
+    return np.stack([2.0 * blend + 0.5 * bump, 1.0 * blend - 0.8 * bump], axis=1)
+
+
+@pytest.mark.parametrize("formulation", ["pastor2009", "hoffmann2009"])
+def test_rollout_converges_to_the_goal(formulation: str) -> None:
+    dmp = fit(_demo(), TIMES, DMPConfig(formulation=formulation))  # type: ignore[arg-type]
+    rollout = dmp.rollout(num_steps=400, extra_time=1.5)
+    np.testing.assert_allclose(rollout.positions[0, -1], dmp.goal, atol=1e-3)
+    assert np.abs(rollout.velocities[0, -1]).max() < 1e-2
+
+
+@pytest.mark.parametrize("formulation", ["pastor2009", "hoffmann2009"])
+def test_reproduction_error_is_small_with_enough_basis_functions(formulation: str) -> None:
+    demo = _demo()
+    errors = []
+    for num_basis in (5, 50):
+        dmp = fit(demo, TIMES, DMPConfig(num_basis=num_basis,
+                                         formulation=formulation))  # type: ignore[arg-type]
+        reproduced = dmp.rollout(num_steps=TIMES.size).positions[0]
+        errors.append(float(np.sqrt(np.mean((reproduced - demo) ** 2))))
+    assert errors[1] < 0.01 * np.ptp(demo)
+    assert errors[1] < errors[0]
+
+
+def test_forcing_features_are_the_normalised_weighted_basis() -> None:
+    config = DMPConfig(num_basis=3, alpha=2.0)
+    centres = basis_centres(config)
+    np.testing.assert_allclose(centres, np.exp(-2.0 * np.array([0.0, 0.5, 1.0])))
+    widths = np.array([1.0, 2.0, 3.0])
+    s = np.array([0.7])
+    psi = np.exp(-widths * (0.7 - centres) ** 2)
+    np.testing.assert_allclose(forcing_features(s, centres, widths)[0], psi * 0.7 / psi.sum())
+    assert canonical_phase(np.array([0.0]), 2.0)[0] == 1.0
+
+
+def test_pastor_generalisation_scales_the_path_with_the_goal() -> None:
+    # With x0 = 0 and goal scaled by c, the notes' formulation predicts x(t) scaled by c.
+    demo = _demo()
+    dmp = fit(demo, TIMES)
+    base = dmp.rollout(num_steps=TIMES.size).positions[0]
+    scaled = dmp.rollout(goal=3.0 * dmp.goal, num_steps=TIMES.size).positions[0]
+    np.testing.assert_allclose(scaled, 3.0 * base, atol=1e-9)
+    shifted = dmp.rollout(start=dmp.start + 1.0, goal=dmp.goal + 1.0,
+                          num_steps=TIMES.size).positions[0]
+    np.testing.assert_allclose(shifted, base + 1.0, atol=1e-9)
+
+
+def test_hoffmann_generalisation_translates_with_start_and_goal() -> None:
+    dmp = fit(_demo(), TIMES, DMPConfig(formulation="hoffmann2009"))
+    base = dmp.rollout(num_steps=TIMES.size).positions[0]
+    offset = np.array([1.0, -2.0])
+    moved = dmp.rollout(start=dmp.start + offset, goal=dmp.goal + offset,
+                        num_steps=TIMES.size).positions[0]
+    np.testing.assert_allclose(moved, base + offset, atol=1e-9)
+
+
+def test_temporal_scaling_stretches_time_only() -> None:
+    dmp = fit(_demo(), TIMES)
+    normal = dmp.rollout(num_steps=TIMES.size)
+    slow = dmp.rollout(duration=3.0 * dmp.duration, num_steps=TIMES.size)
+    np.testing.assert_allclose(slow.positions, normal.positions, atol=1e-12)
+    np.testing.assert_allclose(slow.times, 3.0 * normal.times)
+    np.testing.assert_allclose(slow.velocities, normal.velocities / 3.0, atol=1e-12)
+
+
+def test_batched_rollout_equals_one_at_a_time() -> None:
+    dmp = fit(_demo(), TIMES)
+    goals = np.array([[1.0, 1.0], [3.0, -1.0], [0.5, 2.0]])
+    batch = dmp.rollout(goal=goals, num_steps=100)
+    for index, goal in enumerate(goals):
+        single = dmp.rollout(goal=goal, num_steps=100)
+        np.testing.assert_allclose(batch.positions[index], single.positions[0], atol=1e-12)
+    many = rollout_many([dmp, fit(2.0 * _demo(), TIMES)], num_steps=100)
+    np.testing.assert_allclose(many.positions[0], dmp.rollout(num_steps=100).positions[0])
+
+
+def test_perturbed_closed_loop_rollout_returns_to_the_path() -> None:
+    dmp = fit(_demo(), TIMES, DMPConfig(formulation="hoffmann2009"))
+    free = dmp.rollout(num_steps=400, extra_time=0.5).positions[0]
+
+    def push(desired: np.ndarray, step: int) -> np.ndarray:
+        return desired + (np.array([0.4, -0.4]) if step == 100 else 0.0)
+
+    perturbed = dmp.rollout(num_steps=400, extra_time=0.5, actual=push).positions[0]
+    assert np.abs(perturbed[101] - free[101]).max() > 0.3
+    np.testing.assert_allclose(perturbed[-1], free[-1], atol=5e-3)
+
+
+def test_phase_stopping_slows_the_phase_while_the_arm_is_held() -> None:
+    dmp = fit(_demo(), TIMES, DMPConfig(formulation="hoffmann2009"))
+
+    def hold(desired: np.ndarray, step: int) -> np.ndarray:
+        # the arm is stuck at the start for steps 50..150
+        return np.broadcast_to(dmp.start, desired.shape) if 50 <= step < 150 else desired
+
+    stopped = dmp.rollout(num_steps=400, actual=hold, phase_stop_gain=1e5)
+    plain = dmp.rollout(num_steps=400, actual=hold)
+    assert stopped.phase[0, 150] > 0.85 * stopped.phase[0, 50]  # nearly frozen while held
+    assert plain.phase[0, 150] < 0.5 * plain.phase[0, 50]
+    free = dmp.rollout(num_steps=400)
+    assert plain.phase[0, 150] == pytest.approx(free.phase[0, 150])
+
+
+@pytest.mark.parametrize("dims", [2, 3])
+def test_obstacle_coupling_keeps_the_path_further_from_the_obstacle(dims: int) -> None:
+    times = np.linspace(0.0, 1.0, 300)
+    u = times
+    blend = 10 * u**3 - 15 * u**4 + 6 * u**5
+    demo = np.stack([blend] * dims, axis=1) * np.arange(1, dims + 1)
+    dmp = fit(demo, times, DMPConfig(formulation="hoffmann2009"))
+    obstacle = demo[150] + 0.02
+    free = dmp.rollout(num_steps=300).positions[0]
+    avoided = dmp.rollout(num_steps=300, coupling=obstacle_avoidance(obstacle)).positions[0]
+    distance = lambda path: np.linalg.norm(path - obstacle, axis=1).min()  # noqa: E731
+    assert distance(avoided) > 3.0 * distance(free)
+    np.testing.assert_allclose(dmp.rollout(num_steps=300, extra_time=1.0,
+                                           coupling=obstacle_avoidance(obstacle)
+                                           ).positions[0, -1], dmp.goal, atol=1e-2)
+
+
+# ---------------------------------------------------------------------------- bad input
+def test_nan_samples_are_rejected_naming_the_sample() -> None:
+    demo = _demo()
+    demo[17, 1] = np.nan
+    with pytest.raises(ValueError, match="sample 17, dimension 1 is nan"):
+        fit(demo, TIMES)
+
+
+def test_non_increasing_times_are_rejected() -> None:
+    times = TIMES.copy()
+    times[10] = times[9]
+    with pytest.raises(ValueError, match=r"strictly increasing .* samples 9, 10"):
+        fit(_demo(), times)
+
+
+def test_too_few_samples_for_the_basis_are_rejected_with_the_fix() -> None:
+    with pytest.raises(ValueError, match="too few for 50 basis functions"):
+        fit(_demo(TIMES[:20]), TIMES[:20])
+
+
+def test_goal_equal_to_start_needs_the_alternative_formulation() -> None:
+    angle = 2 * np.pi * (10 * TIMES**3 - 15 * TIMES**4 + 6 * TIMES**5)  # starts, ends at rest
+    loop = np.stack([np.sin(angle), 1 - np.cos(angle)], axis=1)
+    with pytest.raises(ValueError, match="formulation='hoffmann2009'"):
+        fit(loop, TIMES)
+    dmp = fit(loop, TIMES, DMPConfig(formulation="hoffmann2009"))
+    reproduced = dmp.rollout(num_steps=TIMES.size).positions[0]
+    assert np.sqrt(np.mean((reproduced - loop) ** 2)) < 0.05
+
+
+def test_goal_close_to_start_warns_and_names_the_fix() -> None:
+    demo = _demo()
+    demo[:, 1] += 0.995 * (demo[0, 1] - demo[-1, 1]) * TIMES  # ends almost where it began
+    with pytest.warns(UserWarning, match="hoffmann2009"):
+        fit(demo, TIMES)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fit(demo, TIMES, DMPConfig(formulation="hoffmann2009"))
+
+
+def test_config_and_model_check_their_fields() -> None:
+    with pytest.raises(ValueError, match="formulation: expected one of"):
+        DMPConfig(formulation="ijspeert")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="num_basis: expected >= 1"):
+        DMPConfig(num_basis=0)
+    with pytest.raises(ValueError, match=r"weights: expected shape \(D, 50\)"):
+        DMP(weights=np.zeros((2, 3)), start=np.zeros(2), goal=np.ones(2), duration=1.0)
+    dmp = fit(_demo(), TIMES)
+    with pytest.raises(ValueError, match=r"goal: expected shape \(2,\) or \(\d+, 2\)"):
+        integrate(dmp, start=dmp.start, goal=np.ones(3), duration=1.0)
