@@ -273,15 +273,39 @@ def fit(positions: np.ndarray, times: np.ndarray,
     phase = canonical_phase((times - times[0]) / duration, config.alpha)
     target = forcing_target(positions, velocities, accelerations, phase, start, goal,
                             duration, config)
+    weights = regress_forcing_weights(phase, target, config)
+    return DMP(weights=weights, start=start, goal=goal, duration=duration, config=config)
+
+
+def regress_forcing_weights(phase: np.ndarray, target: np.ndarray,
+                            config: DMPConfig) -> np.ndarray:
+    """``(D, N)`` weights minimising the notes' ``J = sum_s (f_target(s) - f(s))^2`` for all
+    ``D`` dimensions at once (ridge-regularised normal equations).
+
+    Args:
+        phase: ``(T,)`` phase of each sample; target: ``(T, D)`` ``f_target``.
+    """
     centres = basis_centres(config)
     features = forcing_features(phase, centres, basis_widths(config, centres))
     gram = features.T @ features
     ridge = config.regularization * max(float(np.trace(gram)) / config.num_basis, 1e-300)
-    weights = np.linalg.solve(gram + ridge * np.eye(config.num_basis), features.T @ target)
-    return DMP(weights=weights.T, start=start, goal=goal, duration=duration, config=config)
+    return np.linalg.solve(gram + ridge * np.eye(config.num_basis), features.T @ target).T
 
 
 # ----------------------------------------------------------------------------- integration
+def transformation_drive(config: DMPConfig, x: np.ndarray, v: np.ndarray, s: np.ndarray,
+                         forcing: np.ndarray, span: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """``tau v'`` of the transformation system (both formulations); ``span = g - x0``.
+
+    Args:
+        x, v, forcing, span, goal: ``(B, D)``; s: ``(B,)`` phase.
+    """
+    drive = config.stiffness * (goal - x) - config.damping_value * v
+    if config.formulation == "pastor2009":
+        return drive + span * forcing
+    return drive + config.stiffness * (forcing - span * s[:, None])
+
+
 def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
               duration: float | np.ndarray, num_steps: int = 1000, extra_time: float = 0.0,
               coupling: CouplingTerm | None = None,
@@ -335,10 +359,8 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
         raise ValueError(f"num_steps: expected >= 2, got {num_steps}")
     total_steps = round((num_steps - 1) * (1.0 + extra_time)) + 1
     dt = tau / (num_steps - 1)
-    stiffness, damping = config.stiffness, config.damping_value
     centres = basis_centres(config)
     widths = basis_widths(config, centres)
-    pastor = config.formulation == "pastor2009"
     shared_phase = actual is None or phase_stop_gain == 0.0
     if shared_phase:
         # dt / tau = 1 / (num_steps - 1) for every member: one phase sequence for all
@@ -362,11 +384,7 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
             forcing = forcing_all[step]
         else:
             forcing = np.einsum("bn,bdn->bd", forcing_features(s, centres, widths), weights)
-        drive = stiffness * (goal - x) - damping * v
-        if pastor:
-            drive += span * forcing
-        else:
-            drive += stiffness * (forcing - span * s[:, None])
+        drive = transformation_drive(config, x, v, s, forcing, span, goal)
         if coupling is not None:
             drive += coupling(x, v * inverse_tau, float(step * dt[0]))
         v_dot = drive * inverse_tau

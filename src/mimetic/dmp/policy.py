@@ -1,0 +1,78 @@
+"""A DMP as a policy: the notes' "deterministic and time dependent" policy class.
+
+:class:`DMPPolicy` follows the small policy interface of :mod:`mimetic.policy`: ``reset()``
+restarts the phase; ``act(observation)`` advances the DMP by one control step and returns the
+desired displacement ``dx`` (the position part of the lecture's delta action
+``a = (dx, dy, dz, ...)``). With ``closed_loop=True`` the observation (the measured position)
+replaces the DMP's own state before each step, so perturbations are absorbed by the attractor.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mimetic.dmp.discrete import (
+    DMP,
+    basis_centres,
+    basis_widths,
+    forcing_features,
+    transformation_drive,
+)
+
+
+class DMPPolicy:
+    """Step a DMP at a fixed control period.
+
+    Args:
+        dmp: the movement primitive.
+        dt: control period in seconds.
+        goal: goal for this episode (default ``dmp.goal``); start is the first observation
+            in closed loop, else ``dmp.start``.
+        closed_loop: feed the observed position back into the DMP state.
+    """
+
+    def __init__(self, dmp: DMP, dt: float, goal: np.ndarray | None = None,
+                 closed_loop: bool = True) -> None:
+        if dt <= 0:
+            raise ValueError(f"dt: expected > 0, got {dt}")
+        self.dmp = dmp
+        self.dt = float(dt)
+        self.goal = np.array(dmp.goal if goal is None else goal, dtype=np.float64)
+        if self.goal.shape != (dmp.dims,):
+            raise ValueError(f"goal: expected shape ({dmp.dims},), got {self.goal.shape}")
+        self.closed_loop = closed_loop
+        self._centres = basis_centres(dmp.config)
+        self._widths = basis_widths(dmp.config, self._centres)
+        self.reset()
+
+    def reset(self, *, seed: int | None = None) -> None:
+        del seed  # deterministic
+        self._x: np.ndarray | None = None
+        self._v = np.zeros((1, self.dmp.dims))
+        self._s = np.ones(1)
+        self._start = self.dmp.start[None, :]
+
+    @property
+    def phase(self) -> float:
+        return float(self._s[0])
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        """Desired displacement ``(D,)`` for this control step from position ``observation``."""
+        measured = np.asarray(observation, dtype=np.float64).reshape(1, -1)
+        if measured.shape[1] != self.dmp.dims:
+            raise ValueError(f"observation: expected a position of shape ({self.dmp.dims},), "
+                             f"got {np.shape(observation)}")
+        if self._x is None:
+            self._x = measured.copy() if self.closed_loop else self._start.copy()
+            self._start = self._x.copy()
+        elif self.closed_loop:
+            self._x = measured.copy()
+        tau = self.dmp.duration
+        forcing = forcing_features(self._s, self._centres, self._widths) @ self.dmp.weights.T
+        drive = transformation_drive(self.dmp.config, self._x, self._v, self._s, forcing,
+                                     self.goal[None, :] - self._start, self.goal[None, :])
+        step = self.dt * self._v / tau
+        self._v = self._v + self.dt * drive / tau
+        self._s = self._s - self.dt * self.dmp.config.alpha * self._s / tau
+        self._x = self._x + step
+        return step[0]

@@ -1,0 +1,63 @@
+"""Quaternion (orientation) DMPs and 6-D pose DMPs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mimetic.dmp.discrete import DMPConfig
+from mimetic.dmp.orientation import fit_orientation, fit_pose
+from mimetic.dmp.rotations import quaternion_difference, rotvec_to_quaternion
+
+TIMES = np.linspace(0.0, 1.0, 400)
+BLEND = 10 * TIMES**3 - 15 * TIMES**4 + 6 * TIMES**5
+
+
+def _turn() -> np.ndarray:
+    rotvecs = np.stack([1.2 * BLEND, -0.5 * BLEND + 0.3 * np.sin(np.pi * BLEND) ** 2,
+                        0.8 * BLEND], axis=1)
+    return rotvec_to_quaternion(rotvecs)
+
+
+def test_orientation_dmp_reproduces_and_converges_with_unit_quaternions() -> None:
+    demo = _turn()
+    dmp = fit_orientation(demo, TIMES)
+    rollout = dmp.rollout(num_steps=TIMES.size, extra_time=1.0)
+    norms = np.linalg.norm(rollout.quaternions, axis=-1)
+    np.testing.assert_allclose(norms, 1.0, atol=1e-12)
+    angle_error = np.linalg.norm(quaternion_difference(rollout.quaternions[0, :TIMES.size],
+                                                       demo), axis=1)
+    assert angle_error.max() < 0.02
+    assert np.linalg.norm(quaternion_difference(rollout.quaternions[0, -1], dmp.goal)) < 1e-3
+
+
+def test_orientation_dmp_reaches_new_goals() -> None:
+    dmp = fit_orientation(_turn(), TIMES)
+    goals = rotvec_to_quaternion(np.array([[0.5, 0.5, 0.0], [-1.0, 0.2, 0.4]]))
+    rollout = dmp.rollout(goal=goals, num_steps=TIMES.size, extra_time=1.5)
+    final = rollout.quaternions[:, -1]
+    assert np.linalg.norm(quaternion_difference(final, goals), axis=1).max() < 1e-3
+
+
+def test_sign_flips_in_the_demonstration_do_not_matter() -> None:
+    demo = _turn()
+    flipped = demo.copy()
+    flipped[::7] *= -1.0  # the same rotations, other hemisphere
+    a = fit_orientation(demo, TIMES).rollout(num_steps=100).quaternions
+    b = fit_orientation(flipped, TIMES).rollout(num_steps=100).quaternions
+    np.testing.assert_allclose(np.abs(np.einsum("btk,btk->bt", a, b)), 1.0, atol=1e-9)
+
+
+def test_pastor_scaling_rejects_an_axis_without_rotation() -> None:
+    about_z = rotvec_to_quaternion(np.stack([0 * BLEND, 0 * BLEND, BLEND], axis=1))
+    with pytest.raises(ValueError, match="hoffmann2009"):
+        fit_orientation(about_z, TIMES, DMPConfig(formulation="pastor2009"))
+    fit_orientation(about_z, TIMES)  # the default formulation handles it
+
+
+def test_pose_dmp_runs_position_and_orientation_on_one_clock() -> None:
+    positions = np.stack([BLEND, 2 * BLEND, np.sin(np.pi * BLEND)], axis=1)
+    pose = fit_pose(positions, _turn(), TIMES)
+    position, orientation = pose.rollout(num_steps=TIMES.size)
+    np.testing.assert_allclose(position.times, orientation.times)
+    assert np.sqrt(np.mean((position.positions[0] - positions) ** 2)) < 0.01
