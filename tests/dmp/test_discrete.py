@@ -197,3 +197,16 @@ def test_config_and_model_check_their_fields() -> None:
     dmp = fit(_demo(), TIMES)
     with pytest.raises(ValueError, match=r"goal: expected shape \(2,\) or \(\d+, 2\)"):
         integrate(dmp, start=dmp.start, goal=np.ones(3), duration=1.0)
+
+
+def test_starting_with_the_demonstrated_velocity_reproduces_a_moving_start_better() -> None:
+    demo = np.stack([np.sin(1.5 * TIMES) + TIMES**3, 0.5 * TIMES - TIMES**2], axis=1)
+    dmp = fit(demo, TIMES, DMPConfig(formulation="hoffmann2009"))
+    initial = np.gradient(demo, TIMES, axis=0, edge_order=2)[0]
+    at_rest = dmp.rollout(num_steps=TIMES.size).positions[0]
+    moving = integrate(dmp, start=dmp.start, goal=dmp.goal, duration=dmp.duration,
+                       num_steps=TIMES.size, start_velocity=initial).positions[0]
+    error = lambda path: np.sqrt(np.mean((path - demo) ** 2))  # noqa: E731
+    assert error(moving) < 0.5 * error(at_rest)
+    with pytest.raises(ValueError, match=r"start_velocity: expected shape \(2,\)"):
+        integrate(dmp, start=dmp.start, goal=dmp.goal, duration=1.0, start_velocity=np.ones(3))

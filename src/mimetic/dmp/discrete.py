@@ -310,7 +310,8 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
               duration: float | np.ndarray, num_steps: int = 1000, extra_time: float = 0.0,
               coupling: CouplingTerm | None = None,
               actual: Callable[[np.ndarray, int], np.ndarray] | None = None,
-              phase_stop_gain: float = 0.0) -> Rollout:
+              phase_stop_gain: float = 0.0,
+              start_velocity: np.ndarray | None = None) -> Rollout:
     """Euler-integrate one DMP for a batch of starts, goals and durations, or a list of ``B``
     DMPs (same config and dimensions) at once.
 
@@ -329,6 +330,8 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
             error is large (needs ``actual``; 0 disables it). ``x_desired`` is the state the
             DMP meant to reach this step, so the error is a one-step error and useful gains
             grow with ``num_steps`` (``1e5`` nearly freezes a 400-step rollout held still).
+        start_velocity: initial ``x'`` (``(D,)`` or ``(B, D)``), default at rest; reproducing a
+            demonstration that starts moving is closer with its own initial velocity.
 
     While the phase is the same for the whole batch (no phase stopping), the forcing term of
     every step is computed once, up front: ``(T, B, D)`` from ``(T, N)`` basis features.
@@ -371,6 +374,12 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
 
     x = start.copy()
     v = np.zeros_like(x)
+    if start_velocity is not None:
+        initial = np.atleast_2d(np.asarray(start_velocity, dtype=np.float64))
+        if initial.shape[1] != dims or initial.shape[0] not in (1, batch):
+            raise ValueError(f"start_velocity: expected shape ({dims},) or ({batch}, {dims}), "
+                             f"got {initial.shape}")
+        v = np.broadcast_to(initial * tau[:, None], (batch, dims)).copy()
     s = np.ones(batch)
     times = np.zeros((batch, total_steps))
     positions = np.empty((batch, total_steps, dims))
@@ -408,12 +417,13 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
                    accelerations=accelerations, phase=phases)
 
 
-def rollout_many(dmps: list[DMP], num_steps: int = 1000, extra_time: float = 0.0) -> Rollout:
+def rollout_many(dmps: list[DMP], num_steps: int = 1000, extra_time: float = 0.0,
+                 start_velocity: np.ndarray | None = None) -> Rollout:
     """Reproduce ``B`` DMPs (same config) from their own starts to their own goals at once."""
     return integrate(dmps, start=np.stack([d.start for d in dmps]),
                      goal=np.stack([d.goal for d in dmps]),
                      duration=np.array([d.duration for d in dmps]), num_steps=num_steps,
-                     extra_time=extra_time)
+                     extra_time=extra_time, start_velocity=start_velocity)
 
 
 # -------------------------------------------------------------------------- coupling terms
