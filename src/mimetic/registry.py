@@ -43,6 +43,10 @@ EXPERIMENTS: dict[str, Entry] = {
     "irl-gridworld": Entry(f"{_GRID}:IrlGridworldConfig", f"{_GRID}:run",
                            "Apprenticeship learning and MaxEnt IRL on an N x N gridworld, "
                            "value difference vs number of demonstrations."),
+    "dmp-lasa": Entry("mimetic.experiments.dmp_lasa:DmpLasaConfig",
+                      "mimetic.experiments.dmp_lasa:run",
+                      "DMPs on the 30 LASA handwriting shapes: reproduction error and a "
+                      "gallery (needs the 'lasa' extra)."),
 }
 
 TRAINERS: dict[str, Entry] = {

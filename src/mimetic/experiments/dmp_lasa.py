@@ -1,0 +1,256 @@
+"""Experiment ``dmp-lasa``: DMPs (Pastor et al. 2009) on the LASA handwriting dataset.
+
+1. Fit a DMP to each of the 7 human demonstrations of each of the 30 shapes and reproduce it;
+   report the reproduction error per shape (RMSE on the demonstration's time grid, and DTW).
+2. Draw a gallery: demonstrations vs reproductions, a fan of generalisations to new goals,
+   temporal scaling, a perturbation with and without phase stopping, and obstacle avoidance
+   in 2-D and 3-D.
+
+Needs the optional extra ``lasa`` (``pip install 'mimetic[lasa]'``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+from tqdm.auto import tqdm
+
+from mimetic.data.lasa import LasaShape, load_lasa
+from mimetic.dmp.discrete import DMP, DMPConfig, fit, integrate, obstacle_avoidance
+from mimetic.evaluation.trajectory import dtw_distance, rmse
+from mimetic.runs import RunDirectory
+
+
+@dataclass(frozen=True)
+class DmpLasaConfig:
+    """DMPs on the LASA handwriting shapes."""
+
+    dmp: DMPConfig = field(default_factory=lambda: DMPConfig(formulation="hoffmann2009"))
+    """DMP settings; the notes' 'pastor2009' cannot learn the shapes whose goal equals the
+    start in one coordinate, so 'hoffmann2009' is the default here."""
+    shapes: tuple[str, ...] = ()
+    """Shapes to fit (empty: all 30)."""
+    demo_start_velocity: bool = True
+    """Reproduce from each demonstration's initial velocity (LASA demos start moving)."""
+    dtw_points: int = 250
+    """Points each path is resampled to for DTW (DTW is quadratic in the length)."""
+    gallery_shape: str = "Angle"
+    """Shape used for the generalisation, timing, perturbation and obstacle figures."""
+    out_root: str | None = None
+    """Folder that receives the run directory."""
+    progress: bool = True
+    """Show progress bars."""
+
+    def __post_init__(self) -> None:
+        if self.dtw_points < 2:
+            raise ValueError(f"dtw_points: expected >= 2, got {self.dtw_points}")
+
+
+def _resample(path: np.ndarray, points: int) -> np.ndarray:
+    index = np.linspace(0, path.shape[0] - 1, points).round().astype(int)
+    return path[index]
+
+
+def fit_shape(shape: LasaShape, config: DmpLasaConfig) -> tuple[list[DMP], list[np.ndarray],
+                                                                 dict[str, float]]:
+    """Fit and reproduce every demonstration of a shape; ``(dmps, reproductions, metrics)``."""
+    dmps, reproductions, errors, warps = [], [], [], []
+    for positions, times in zip(shape.positions, shape.times, strict=True):
+        dmp = fit(positions, times, config.dmp)
+        initial = (np.gradient(positions, times, axis=0, edge_order=2)[0]
+                   if config.demo_start_velocity else None)
+        reproduced = integrate(dmp, start=dmp.start, goal=dmp.goal, duration=dmp.duration,
+                               num_steps=times.size, start_velocity=initial).positions[0]
+        dmps.append(dmp)
+        reproductions.append(reproduced)
+        errors.append(rmse(reproduced, positions))
+        warps.append(dtw_distance(_resample(reproduced, config.dtw_points),
+                                  _resample(positions, config.dtw_points)))
+    return dmps, reproductions, {"rmse": float(np.mean(errors)), "dtw": float(np.mean(warps)),
+                                 "rmse_max": float(np.max(errors))}
+
+
+def run(config: DmpLasaConfig) -> Path:
+    """Run the experiment; returns the run directory."""
+    run_dir = RunDirectory.create("dmp-lasa", config.out_root)
+    run_dir.write_config(config)
+    data = load_lasa()
+    names = list(config.shapes) or list(data)
+    unknown = [n for n in names if n not in data]
+    if unknown:
+        raise ValueError(f"shapes: unknown LASA shape {unknown[0]!r}; expected one of "
+                         f"{', '.join(data)}")
+    per_shape: dict[str, dict[str, float]] = {}
+    fitted: dict[str, tuple[list[DMP], list[np.ndarray]]] = {}
+    start = time.perf_counter()
+    for step, name in enumerate(tqdm(names, desc="DMPs on LASA", disable=not config.progress)):
+        dmps, reproductions, metrics = fit_shape(data[name], config)
+        per_shape[name] = metrics
+        fitted[name] = (dmps, reproductions)
+        run_dir.log("shapes", step, rmse=metrics["rmse"], dtw=metrics["dtw"])
+    seconds = time.perf_counter() - start
+    run_dir.flush_metrics()
+
+    gallery = data.get(config.gallery_shape, data[names[0]])
+    plots = [
+        _reproduction_grid(run_dir.plot_path("reproductions"), data, fitted, per_shape),
+        _goal_fan(run_dir.plot_path("generalisation_goals"), gallery, config),
+        _temporal_scaling(run_dir.plot_path("temporal_scaling"), gallery, config),
+        _perturbation(run_dir.plot_path("perturbation_phase_stopping"), gallery, config),
+        _obstacles(run_dir.plot_path("obstacle_avoidance"), gallery, config),
+    ]
+    rmse_values = [m["rmse"] for m in per_shape.values()]
+    summary: dict[str, Any] = {
+        "experiment": "dmp-lasa",
+        "formulation": config.dmp.formulation,
+        "num_basis": config.dmp.num_basis,
+        "demonstrations": 7 * len(names),
+        "mean_rmse": float(np.mean(rmse_values)),
+        "mean_dtw": float(np.mean([m["dtw"] for m in per_shape.values()])),
+        "seconds_fit_and_reproduce_with_metrics": seconds,
+        "shapes": per_shape,
+        "plots": [str(p.relative_to(run_dir.path)) for p in plots],
+    }
+    run_dir.write_summary(summary)
+    lines = ["# dmp-lasa", "",
+             f"{summary['demonstrations']} demonstrations, {config.dmp.formulation}, "
+             f"{config.dmp.num_basis} basis functions: mean RMSE {summary['mean_rmse']:.4f}, "
+             f"mean DTW {summary['mean_dtw']:.4f}.", "", "| shape | RMSE | DTW |", "|---|---|---|"]
+    lines += [f"| {n} | {m['rmse']:.4f} | {m['dtw']:.4f} |" for n, m in per_shape.items()]
+    lines += [""] + [f"![{Path(p).stem}]({p})" for p in summary["plots"]]
+    run_dir.write_markdown("\n".join(lines) + "\n")
+    print(f"dmp-lasa: {summary['demonstrations']} demonstrations, mean RMSE "
+          f"{summary['mean_rmse']:.4f}, mean DTW {summary['mean_dtw']:.4f} "
+          f"({seconds:.2f} s with metrics)")
+    return run_dir.path
+
+
+# ----------------------------------------------------------------------------- figures
+def _reproduction_grid(path: Path, data: dict[str, LasaShape],
+                       fitted: dict[str, tuple[list[DMP], list[np.ndarray]]],
+                       per_shape: dict[str, dict[str, float]]) -> Path:
+    names = list(fitted)
+    cols = min(6, len(names))
+    rows = int(np.ceil(len(names) / cols))
+    figure = Figure(figsize=(2.2 * cols, 2.2 * rows), layout="constrained")
+    axes = np.atleast_1d(figure.subplots(rows, cols, squeeze=False)).ravel()
+    for axis, name in zip(axes, names, strict=False):
+        for demo, reproduced in zip(data[name].positions, fitted[name][1], strict=True):
+            axis.plot(demo[:, 0], demo[:, 1], color="0.7", linewidth=2.0)
+            axis.plot(reproduced[:, 0], reproduced[:, 1], color="tab:blue", linewidth=0.8)
+        axis.set_title(f"{name}\nRMSE {per_shape[name]['rmse']:.3f}", fontsize=7)
+        axis.set_xticks([])
+        axis.set_yticks([])
+        axis.set_aspect("equal", adjustable="datalim")
+    for axis in axes[len(names):]:
+        axis.axis("off")
+    figure.suptitle("LASA: demonstrations (grey) and DMP reproductions (blue)")
+    figure.savefig(path, dpi=100)
+    return path
+
+
+def _gallery_dmp(shape: LasaShape, config: DmpLasaConfig) -> tuple[DMP, np.ndarray]:
+    positions, times = shape.positions[0], shape.times[0]
+    return fit(positions, times, config.dmp), positions
+
+
+def _goal_fan(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
+    dmp, demo = _gallery_dmp(shape, config)
+    radius = 0.3 * float(np.linalg.norm(dmp.start - dmp.goal))
+    angles = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    goals = dmp.goal + radius * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    fan = dmp.rollout(goal=goals, num_steps=500, extra_time=0.5).positions
+    figure = Figure(figsize=(5, 4.5), layout="constrained")
+    axis = figure.subplots()
+    axis.plot(demo[:, 0], demo[:, 1], color="black", linewidth=2.5, label="demonstration")
+    for index, goal in enumerate(goals):
+        axis.plot(fan[index, :, 0], fan[index, :, 1], linewidth=1.0)
+        axis.plot(*goal, marker="x", color="tab:red")
+    axis.set_title(f"{shape.name}: new goals without refitting ({config.dmp.formulation})")
+    axis.legend()
+    axis.set_aspect("equal", adjustable="datalim")
+    figure.savefig(path, dpi=110)
+    return path
+
+
+def _temporal_scaling(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
+    dmp, _ = _gallery_dmp(shape, config)
+    figure = Figure(figsize=(6, 3.6), layout="constrained")
+    axis = figure.subplots()
+    for factor in (0.5, 1.0, 2.0):
+        rollout = dmp.rollout(duration=factor * dmp.duration, num_steps=500)
+        axis.plot(rollout.times[0], rollout.positions[0, :, 0], label=f"tau x {factor:g}")
+    axis.set_xlabel("time [s]")
+    axis.set_ylabel("x")
+    axis.set_title(f"{shape.name}: temporal scaling (same path, stretched time)")
+    axis.legend()
+    figure.savefig(path, dpi=110)
+    return path
+
+
+def _perturbation(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
+    dmp, demo = _gallery_dmp(shape, config)
+    steps = 600
+    hold = range(steps // 5, steps // 5 + steps // 6)
+    held: dict[str, np.ndarray] = {}
+
+    def actual(desired: np.ndarray, step: int) -> np.ndarray:
+        if step in hold:
+            if "at" not in held:
+                held["at"] = desired.copy()
+            return held["at"]
+        return desired
+
+    figure = Figure(figsize=(10, 4), layout="constrained")
+    left, right = figure.subplots(1, 2)
+    left.plot(demo[:, 0], demo[:, 1], color="0.7", linewidth=3, label="demonstration")
+    for gain, label in ((0.0, "no phase stopping"), (1e5, "phase stopping")):
+        held.clear()
+        rollout = dmp.rollout(num_steps=steps, extra_time=0.3, actual=actual,
+                              phase_stop_gain=gain)
+        left.plot(rollout.positions[0, :, 0], rollout.positions[0, :, 1], label=label)
+        right.plot(rollout.times[0], rollout.phase[0], label=label)
+    left.set_title(f"{shape.name}: arm held still for {len(hold)} steps")
+    left.legend(fontsize=8)
+    left.set_aspect("equal", adjustable="datalim")
+    right.set_xlabel("time [s]")
+    right.set_ylabel("phase s")
+    right.set_title("the phase waits while the arm is held")
+    right.legend(fontsize=8)
+    figure.savefig(path, dpi=110)
+    return path
+
+
+def _obstacles(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
+    dmp, demo = _gallery_dmp(shape, config)
+    obstacle = demo[demo.shape[0] // 2] + 0.5
+    free = dmp.rollout(num_steps=600).positions[0]
+    avoided = dmp.rollout(num_steps=600, coupling=obstacle_avoidance(obstacle)).positions[0]
+    # 3-D: the shape lifted onto a rising ramp, obstacle on the path
+    lift = np.linspace(0.0, 1.0, demo.shape[0]) ** 2 * np.ptp(demo)
+    demo3 = np.column_stack([demo, lift])
+    dmp3 = fit(demo3, shape.times[0], config.dmp)
+    obstacle3 = demo3[demo3.shape[0] // 2] + 0.5
+    free3 = dmp3.rollout(num_steps=600).positions[0]
+    avoided3 = dmp3.rollout(num_steps=600, coupling=obstacle_avoidance(obstacle3)).positions[0]
+    figure = Figure(figsize=(10, 4.5), layout="constrained")
+    left = figure.add_subplot(1, 2, 1)
+    right = figure.add_subplot(1, 2, 2, projection="3d")
+    left.plot(free[:, 0], free[:, 1], label="without coupling")
+    left.plot(avoided[:, 0], avoided[:, 1], label="with obstacle coupling")
+    left.plot(*obstacle, marker="o", markersize=10, color="tab:red", label="obstacle")
+    left.set_aspect("equal", adjustable="datalim")
+    left.legend(fontsize=8)
+    left.set_title("2-D")
+    right.plot(free3[:, 0], free3[:, 1], free3[:, 2], label="without coupling")
+    right.plot(avoided3[:, 0], avoided3[:, 1], avoided3[:, 2], label="with coupling")
+    right.scatter(*obstacle3, s=60, color="tab:red")
+    right.set_title("3-D")
+    figure.suptitle(f"{shape.name}: obstacle avoidance (Pastor et al. 2009 coupling term)")
+    figure.savefig(path, dpi=110)
+    return path

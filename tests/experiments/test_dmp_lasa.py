@@ -1,0 +1,27 @@
+"""The dmp-lasa experiment end to end on two shapes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mimetic.experiments.dmp_lasa import DmpLasaConfig, run
+
+
+def test_run_reports_per_shape_errors_and_draws_the_gallery(tmp_path: Path) -> None:
+    path = run(DmpLasaConfig(shapes=("Angle", "Line"), out_root=str(tmp_path), progress=False))
+    summary = json.loads((path / "summary.json").read_text())
+    assert set(summary["shapes"]) == {"Angle", "Line"}
+    assert summary["demonstrations"] == 14
+    for metrics in summary["shapes"].values():
+        assert 0 < metrics["rmse"] < 0.5 and 0 < metrics["dtw"] < 0.5  # LASA spans ~50 units
+    for plot in summary["plots"]:
+        assert (path / plot).stat().st_size > 5000
+    assert "| Angle |" in (path / "summary.md").read_text()
+
+
+def test_unknown_shapes_are_rejected_with_the_list(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="unknown LASA shape 'Circle'"):
+        run(DmpLasaConfig(shapes=("Circle",), out_root=str(tmp_path), progress=False))
