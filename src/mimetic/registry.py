@@ -60,4 +60,7 @@ BENCHMARKS: dict[str, Entry] = {
     "irl": Entry("mimetic.bench.irl:IrlBenchConfig", "mimetic.bench.irl:run",
                  "Seconds and peak memory per MaxEnt gradient iteration, sparse vs dense, "
                  "gridworlds of 16^2 .. 256^2 states."),
+    "dmp": Entry("mimetic.bench.dmp:DmpBenchConfig", "mimetic.bench.dmp:run",
+                 "Fit and roll out all 210 LASA demonstrations, and one DMP to many goals, "
+                 "beside movement_primitives and pydmps."),
 }

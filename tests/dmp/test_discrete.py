@@ -210,3 +210,17 @@ def test_starting_with_the_demonstrated_velocity_reproduces_a_moving_start_bette
     assert error(moving) < 0.5 * error(at_rest)
     with pytest.raises(ValueError, match=r"start_velocity: expected shape \(2,\)"):
         integrate(dmp, start=dmp.start, goal=dmp.goal, duration=1.0, start_velocity=np.ones(3))
+
+
+def test_substeps_refine_the_integration_on_the_same_output_grid() -> None:
+    dmp = fit(_demo(), TIMES, DMPConfig(formulation="hoffmann2009"))
+    coarse = dmp.rollout(num_steps=100).positions[0]
+    fine = integrate(dmp, start=dmp.start, goal=dmp.goal, duration=dmp.duration,
+                     num_steps=100, substeps=8).positions[0]
+    reference = integrate(dmp, start=dmp.start, goal=dmp.goal, duration=dmp.duration,
+                          num_steps=100, substeps=64).positions[0]
+    assert fine.shape == coarse.shape
+    assert np.abs(fine - reference).max() < 0.2 * np.abs(coarse - reference).max()
+    with pytest.raises(ValueError, match="substeps: the closed loop"):
+        integrate(dmp, start=dmp.start, goal=dmp.goal, duration=1.0, substeps=2,
+                  actual=lambda x, k: x)

@@ -284,12 +284,34 @@ def regress_forcing_weights(phase: np.ndarray, target: np.ndarray,
 
     Args:
         phase: ``(T,)`` phase of each sample; target: ``(T, D)`` ``f_target``.
+
+    The regression operator depends only on the phase samples and the config, so the last
+    one is reused while the phases agree within 1e-12: demonstrations sampled on the same
+    normalised time grid (all of LASA) share it.
     """
+    phase = np.asarray(phase, dtype=np.float64)
+    cached = _LAST_OPERATOR.get(config)
+    if cached is not None and cached[0].shape == phase.shape and np.allclose(
+            cached[0], phase, rtol=0.0, atol=1e-12):
+        operator = cached[1]
+    else:
+        operator = regression_operator(phase, config)
+        _LAST_OPERATOR.clear()
+        _LAST_OPERATOR[config] = (phase.copy(), operator)
+    return (operator @ target).T
+
+
+_LAST_OPERATOR: dict[DMPConfig, tuple[np.ndarray, np.ndarray]] = {}
+"""The last regression operator, reused while phases agree within 1e-12."""
+
+
+def regression_operator(phase: np.ndarray, config: DMPConfig) -> np.ndarray:
+    """``(N, T)`` ``(Phi^T Phi + ridge I)^{-1} Phi^T`` for phase samples ``(T,)``."""
     centres = basis_centres(config)
     features = forcing_features(phase, centres, basis_widths(config, centres))
     gram = features.T @ features
     ridge = config.regularization * max(float(np.trace(gram)) / config.num_basis, 1e-300)
-    return np.linalg.solve(gram + ridge * np.eye(config.num_basis), features.T @ target).T
+    return np.linalg.solve(gram + ridge * np.eye(config.num_basis), features.T)
 
 
 # ----------------------------------------------------------------------------- integration
@@ -311,8 +333,8 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
               coupling: CouplingTerm | None = None,
               actual: Callable[[np.ndarray, int], np.ndarray] | None = None,
               phase_stop_gain: float = 0.0,
-              start_velocity: np.ndarray | None = None) -> Rollout:
-    """Euler-integrate one DMP for a batch of starts, goals and durations, or a list of ``B``
+              start_velocity: np.ndarray | None = None, substeps: int = 1) -> Rollout:
+    """Integrate one DMP for a batch of starts, goals and durations, or a list of ``B``
     DMPs (same config and dimensions) at once.
 
     Args:
@@ -332,10 +354,30 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
             grow with ``num_steps`` (``1e5`` nearly freezes a 400-step rollout held still).
         start_velocity: initial ``x'`` (``(D,)`` or ``(B, D)``), default at rest; reproducing a
             demonstration that starts moving is closer with its own initial velocity.
+        substeps: integration steps per returned sample (finer integration of the forcing
+            and coupling terms, same output grid); not combined with ``actual``, whose calls
+            define the control rate.
+
+    Each step is exact for the linear spring-damper with the forcing (and coupling) held
+    constant over the step (:func:`spring_damper_transition`); the phase is the exact
+    ``exp(-alpha t / tau)``, slowed by phase stopping.
 
     While the phase is the same for the whole batch (no phase stopping), the forcing term of
     every step is computed once, up front: ``(T, B, D)`` from ``(T, N)`` basis features.
     """
+    if substeps != 1:
+        if substeps < 1:
+            raise ValueError(f"substeps: expected >= 1, got {substeps}")
+        if actual is not None:
+            raise ValueError("substeps: the closed loop (actual=...) runs one step per "
+                             "control sample; raise num_steps instead")
+        fine = integrate(dmp, start=start, goal=goal, duration=duration,
+                         num_steps=(num_steps - 1) * substeps + 1, extra_time=extra_time,
+                         coupling=coupling, start_velocity=start_velocity)
+        pick = slice(None, None, substeps)
+        return Rollout(times=fine.times[:, pick], positions=fine.positions[:, pick],
+                       velocities=fine.velocities[:, pick],
+                       accelerations=fine.accelerations[:, pick], phase=fine.phase[:, pick])
     dmps = dmp if isinstance(dmp, list) else [dmp]
     config = dmps[0].config
     dims = dmps[0].dims
@@ -367,8 +409,7 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
     shared_phase = actual is None or phase_stop_gain == 0.0
     if shared_phase:
         # dt / tau = 1 / (num_steps - 1) for every member: one phase sequence for all
-        decay = 1.0 - config.alpha / (num_steps - 1)
-        phase_sequence = decay ** np.arange(total_steps)
+        phase_sequence = canonical_phase(np.arange(total_steps) / (num_steps - 1), config.alpha)
         features = forcing_features(phase_sequence, centres, widths)  # (T, N)
         forcing_all = np.einsum("tn,bdn->tbd", features, weights)  # (T, B or 1, D)
 
@@ -388,6 +429,7 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
     phases = np.empty((batch, total_steps))
     span = goal - start
     inverse_tau = 1.0 / tau[:, None]
+    transition = spring_damper_transition(config, 1.0 / (num_steps - 1))
     for step in range(total_steps):
         if shared_phase:
             forcing = forcing_all[step]
@@ -402,28 +444,48 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
         velocities[:, step] = v * inverse_tau
         accelerations[:, step] = v_dot * inverse_tau
         phases[:, step] = s
-        x_next = x + dt[:, None] * v * inverse_tau
-        v = v + dt[:, None] * v_dot
-        slowdown = 1.0
+        x_next, v = transformation_step(config, x, v, drive, transition)
+        slowdown: float | np.ndarray = 1.0
         if actual is not None:
             reached = np.asarray(actual(x_next, step), dtype=np.float64)
             if phase_stop_gain > 0:
                 error = np.sum((reached - x_next) ** 2, axis=1)
                 slowdown = 1.0 / (1.0 + phase_stop_gain * error)
             x_next = reached
-        s = s - dt * config.alpha * s * slowdown / tau
+        s = s * np.exp(-config.alpha * slowdown / (num_steps - 1))
         x = x_next
     return Rollout(times=times, positions=positions, velocities=velocities,
                    accelerations=accelerations, phase=phases)
 
 
+def spring_damper_transition(config: DMPConfig, step_fraction: float) -> np.ndarray:
+    """``(2, 2)`` exact transition of ``(x - c, v)`` over a step ``dt = step_fraction * tau``
+    for ``tau x' = v``, ``tau v' = -K (x - c) - D v``: ``expm(A dt)``, where ``A dt`` depends
+    only on ``dt / tau`` (an exponential integrator: exact for forcing held over the step)."""
+    from scipy.linalg import expm
+
+    generator = np.array([[0.0, 1.0], [-config.stiffness, -config.damping_value]])
+    return np.asarray(expm(generator * step_fraction))
+
+
+def transformation_step(config: DMPConfig, x: np.ndarray, v: np.ndarray, drive: np.ndarray,
+                        transition: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Advance ``(x, v)`` one step given ``drive = tau v'``: the spring-damper exactly, the
+    other terms of ``drive`` held. Around ``c = g + extra / K`` (``extra`` being everything
+    in ``drive`` but ``K (g - x) - D v``), ``(x - c, v)`` evolves by ``transition``."""
+    offset = -(drive + config.damping_value * v) / config.stiffness  # x - c
+    centre = x - offset
+    return (centre + transition[0, 0] * offset + transition[0, 1] * v,
+            transition[1, 0] * offset + transition[1, 1] * v)
+
+
 def rollout_many(dmps: list[DMP], num_steps: int = 1000, extra_time: float = 0.0,
-                 start_velocity: np.ndarray | None = None) -> Rollout:
+                 start_velocity: np.ndarray | None = None, substeps: int = 1) -> Rollout:
     """Reproduce ``B`` DMPs (same config) from their own starts to their own goals at once."""
     return integrate(dmps, start=np.stack([d.start for d in dmps]),
                      goal=np.stack([d.goal for d in dmps]),
                      duration=np.array([d.duration for d in dmps]), num_steps=num_steps,
-                     extra_time=extra_time, start_velocity=start_velocity)
+                     extra_time=extra_time, start_velocity=start_velocity, substeps=substeps)
 
 
 # -------------------------------------------------------------------------- coupling terms

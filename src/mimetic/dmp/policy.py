@@ -16,7 +16,9 @@ from mimetic.dmp.discrete import (
     basis_centres,
     basis_widths,
     forcing_features,
+    spring_damper_transition,
     transformation_drive,
+    transformation_step,
 )
 
 
@@ -41,6 +43,7 @@ class DMPPolicy:
         if self.goal.shape != (dmp.dims,):
             raise ValueError(f"goal: expected shape ({dmp.dims},), got {self.goal.shape}")
         self.closed_loop = closed_loop
+        self._transition = spring_damper_transition(dmp.config, self.dt / dmp.duration)
         self._centres = basis_centres(dmp.config)
         self._widths = basis_widths(dmp.config, self._centres)
         self.reset()
@@ -71,8 +74,9 @@ class DMPPolicy:
         forcing = forcing_features(self._s, self._centres, self._widths) @ self.dmp.weights.T
         drive = transformation_drive(self.dmp.config, self._x, self._v, self._s, forcing,
                                      self.goal[None, :] - self._start, self.goal[None, :])
-        step = self.dt * self._v / tau
-        self._v = self._v + self.dt * drive / tau
-        self._s = self._s - self.dt * self.dmp.config.alpha * self._s / tau
-        self._x = self._x + step
+        moved, self._v = transformation_step(self.dmp.config, self._x, self._v, drive,
+                                             self._transition)
+        step = moved - self._x
+        self._s = self._s * np.exp(-self.dmp.config.alpha * self.dt / tau)
+        self._x = moved
         return step[0]
