@@ -20,6 +20,8 @@ def test_run_reports_per_shape_errors_and_draws_the_gallery(tmp_path: Path) -> N
     for plot in summary["plots"]:
         assert (path / plot).stat().st_size > 5000
     assert "| Angle |" in (path / "summary.md").read_text()
+    arm = summary["arm_tracking"]
+    assert arm["shape"] == "Angle" and 0 < arm["max_error_m"] < 5e-3
 
 
 def test_unknown_shapes_are_rejected_with_the_list(tmp_path: Path) -> None:

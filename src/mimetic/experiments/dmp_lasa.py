@@ -40,7 +40,11 @@ class DmpLasaConfig:
     dtw_points: int = 250
     """Points each path is resampled to for DTW (DTW is quadratic in the length)."""
     gallery_shape: str = "Angle"
-    """Shape used for the generalisation, timing, perturbation and obstacle figures."""
+    """Shape used for the generalisation, timing, perturbation, obstacle and arm figures."""
+    arm: bool = True
+    """Draw the gallery shape with the simulated MuJoCo arm (needs the 'mujoco' extra)."""
+    arm_size: float = 0.3
+    """Size of the drawn shape in the arm's workspace (metres)."""
     out_root: str | None = None
     """Folder that receives the run directory."""
     progress: bool = True
@@ -104,6 +108,10 @@ def run(config: DmpLasaConfig) -> Path:
         _perturbation(run_dir.plot_path("perturbation_phase_stopping"), gallery, config),
         _obstacles(run_dir.plot_path("obstacle_avoidance"), gallery, config),
     ]
+    arm_summary: dict[str, Any] | None = None
+    if config.arm:
+        arm_plot, arm_summary = _arm(run_dir.plot_path("arm_tracking"), gallery, config)
+        plots.append(arm_plot)
     rmse_values = [m["rmse"] for m in per_shape.values()]
     summary: dict[str, Any] = {
         "experiment": "dmp-lasa",
@@ -114,6 +122,7 @@ def run(config: DmpLasaConfig) -> Path:
         "mean_dtw": float(np.mean([m["dtw"] for m in per_shape.values()])),
         "seconds_fit_and_reproduce_with_metrics": seconds,
         "shapes": per_shape,
+        "arm_tracking": arm_summary,
         "plots": [str(p.relative_to(run_dir.path)) for p in plots],
     }
     run_dir.write_summary(summary)
@@ -127,6 +136,10 @@ def run(config: DmpLasaConfig) -> Path:
     print(f"dmp-lasa: {summary['demonstrations']} demonstrations, mean RMSE "
           f"{summary['mean_rmse']:.4f}, mean DTW {summary['mean_dtw']:.4f} "
           f"({seconds:.2f} s with metrics)")
+    if arm_summary is not None:
+        print(f"  arm drawing {gallery.name} ({config.arm_size:g} m): max tracking error "
+              f"{1000 * arm_summary['max_error_m']:.2f} mm, RMS "
+              f"{1000 * arm_summary['rms_error_m']:.2f} mm")
     return run_dir.path
 
 
@@ -228,21 +241,26 @@ def _perturbation(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
 
 def _obstacles(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
     dmp, demo = _gallery_dmp(shape, config)
-    obstacle = demo[demo.shape[0] // 2] + 0.5
-    free = dmp.rollout(num_steps=600).positions[0]
-    avoided = dmp.rollout(num_steps=600, coupling=obstacle_avoidance(obstacle)).positions[0]
-    # 3-D: the shape lifted onto a rising ramp, obstacle on the path
-    lift = np.linspace(0.0, 1.0, demo.shape[0]) ** 2 * np.ptp(demo)
+    obstacle = demo[demo.shape[0] // 2] + 0.5  # right next to the demonstrated path
+    coupling = obstacle_avoidance(obstacle, gain=1000.0, beta=3.0)
+    free = dmp.rollout(num_steps=600, extra_time=0.5).positions[0]
+    avoided = dmp.rollout(num_steps=600, extra_time=0.5, coupling=coupling).positions[0]
+    # 3-D: the shape lifted onto a rising ramp, obstacle next to the path
+    lift = np.linspace(0.0, 1.0, demo.shape[0]) ** 2 * 0.3 * np.ptp(demo)
     demo3 = np.column_stack([demo, lift])
     dmp3 = fit(demo3, shape.times[0], config.dmp)
     obstacle3 = demo3[demo3.shape[0] // 2] + 0.5
-    free3 = dmp3.rollout(num_steps=600).positions[0]
-    avoided3 = dmp3.rollout(num_steps=600, coupling=obstacle_avoidance(obstacle3)).positions[0]
+    coupling3 = obstacle_avoidance(obstacle3, gain=1000.0, beta=3.0)
+    free3 = dmp3.rollout(num_steps=600, extra_time=0.5).positions[0]
+    avoided3 = dmp3.rollout(num_steps=600, extra_time=0.5, coupling=coupling3).positions[0]
     figure = Figure(figsize=(10, 4.5), layout="constrained")
     left = figure.add_subplot(1, 2, 1)
     right = figure.add_subplot(1, 2, 2, projection="3d")
-    left.plot(free[:, 0], free[:, 1], label="without coupling")
-    left.plot(avoided[:, 0], avoided[:, 1], label="with obstacle coupling")
+    gap = float(np.linalg.norm(free - obstacle, axis=1).min())
+    avoided_gap = float(np.linalg.norm(avoided - obstacle, axis=1).min())
+    left.plot(free[:, 0], free[:, 1], label=f"without coupling (closest {gap:.1f})")
+    left.plot(avoided[:, 0], avoided[:, 1],
+              label=f"with obstacle coupling (closest {avoided_gap:.1f})")
     left.plot(*obstacle, marker="o", markersize=10, color="tab:red", label="obstacle")
     left.set_aspect("equal", adjustable="datalim")
     left.legend(fontsize=8)
@@ -254,3 +272,39 @@ def _obstacles(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
     figure.suptitle(f"{shape.name}: obstacle avoidance (Pastor et al. 2009 coupling term)")
     figure.savefig(path, dpi=110)
     return path
+
+
+def _arm(path: Path, shape: LasaShape, config: DmpLasaConfig) -> tuple[Path, dict[str, Any]]:
+    """The shape drawn by the MuJoCo arm in a vertical plane: DMP -> IK -> computed torque."""
+    from mimetic.dmp.execution import HOME, SimulatedArm, execute
+
+    arm = SimulatedArm()
+    home, _ = arm.forward_kinematics(HOME)
+    positions, times = shape.positions[0], shape.times[0]
+    scale = config.arm_size / float(np.ptp(positions, axis=0).max())
+    planar = (positions - positions[-1]) * scale
+    task = home + np.column_stack([np.zeros(len(planar)), planar[:, 0], planar[:, 1]])
+    dmp = fit(task, times, config.dmp)
+    initial = np.gradient(task, times, axis=0, edge_order=2)[0]
+    rollout = integrate(dmp, start=dmp.start, goal=dmp.goal, duration=dmp.duration,
+                        num_steps=times.size, start_velocity=initial)
+    result = execute(rollout.positions[0], rollout.velocities[0], rollout.times[0], arm=arm)
+    figure = Figure(figsize=(10, 4), layout="constrained")
+    left, right = figure.subplots(1, 2)
+    left.plot(result.desired[:, 1], result.desired[:, 2], color="0.6", linewidth=3,
+              label="DMP x_d")
+    left.plot(result.end_effector[:, 1], result.end_effector[:, 2], color="tab:blue",
+              linewidth=1, label="arm end effector")
+    left.set_aspect("equal", adjustable="datalim")
+    left.set_xlabel("y [m]")
+    left.set_ylabel("z [m]")
+    left.legend(fontsize=8)
+    left.set_title(f"{shape.name} drawn by the simulated arm")
+    right.plot(result.times, 1000 * result.errors)
+    right.set_xlabel("time [s]")
+    right.set_ylabel("||x - x_d|| [mm]")
+    right.set_title("tracking error (damped least-squares IK + computed torque)")
+    figure.savefig(path, dpi=110)
+    return path, {"shape": shape.name, "size_m": config.arm_size,
+                  "max_error_m": result.max_error, "rms_error_m": result.rms_error,
+                  "steps": int(result.times.size)}
