@@ -111,23 +111,34 @@ def test_perturbed_closed_loop_rollout_returns_to_the_path() -> None:
         return desired + (np.array([0.4, -0.4]) if step == 100 else 0.0)
 
     perturbed = dmp.rollout(num_steps=400, extra_time=0.5, actual=push).positions[0]
-    assert np.abs(perturbed[101] - free[101]).max() > 0.3
+    gap = np.linalg.norm(perturbed - free, axis=1)
+    assert gap[101] > 0.3
+    assert gap[200] < 0.5 * gap[101] and gap[250] < 0.1 * gap[101]  # back onto the path
     np.testing.assert_allclose(perturbed[-1], free[-1], atol=5e-3)
 
 
-def test_phase_stopping_slows_the_phase_while_the_arm_is_held() -> None:
+def test_phase_stopping_waits_for_a_held_arm_and_resumes_smoothly() -> None:
     dmp = fit(_demo(), TIMES, DMPConfig(formulation="hoffmann2009"))
+    held: dict[str, np.ndarray] = {}
 
     def hold(desired: np.ndarray, step: int) -> np.ndarray:
-        # the arm is stuck at the start for steps 50..150
-        return np.broadcast_to(dmp.start, desired.shape) if 50 <= step < 150 else desired
+        # the arm is stuck where it was at step 50 until step 150, then follows again
+        if 50 <= step < 150:
+            held.setdefault("at", desired.copy())
+            return held["at"]
+        return desired
 
-    stopped = dmp.rollout(num_steps=400, actual=hold, phase_stop_gain=1e5)
-    plain = dmp.rollout(num_steps=400, actual=hold)
-    assert stopped.phase[0, 150] > 0.85 * stopped.phase[0, 50]  # nearly frozen while held
-    assert plain.phase[0, 150] < 0.5 * plain.phase[0, 50]
-    free = dmp.rollout(num_steps=400)
-    assert plain.phase[0, 150] == pytest.approx(free.phase[0, 150])
+    stopped = dmp.rollout(num_steps=400, extra_time=1.0, actual=hold,
+                          phase_stop_gain=1e5)
+    free = dmp.rollout(num_steps=400, extra_time=1.0)
+    assert stopped.phase[0, 150] > 0.8 * stopped.phase[0, 50]  # the phase waited
+    assert free.phase[0, 150] < 0.5 * free.phase[0, 50]
+    # the desired path stayed near the held arm, and resumed without a jump
+    assert np.linalg.norm(stopped.positions[0, 149] - held["at"][0]) < 0.05
+    steps = np.linalg.norm(np.diff(stopped.positions[0], axis=0), axis=1)
+    free_steps = np.linalg.norm(np.diff(free.positions[0], axis=0), axis=1)
+    assert steps.max() < 1.1 * free_steps.max()
+    np.testing.assert_allclose(stopped.positions[0, -1], dmp.goal, atol=5e-2)
 
 
 @pytest.mark.parametrize("dims", [2, 3])
@@ -197,6 +208,8 @@ def test_config_and_model_check_their_fields() -> None:
     dmp = fit(_demo(), TIMES)
     with pytest.raises(ValueError, match=r"goal: expected shape \(2,\) or \(\d+, 2\)"):
         integrate(dmp, start=dmp.start, goal=np.ones(3), duration=1.0)
+    with pytest.warns(UserWarning, match="goal == start in dimension 0"):
+        dmp.rollout(goal=np.array([dmp.start[0], 5.0]))
 
 
 def test_starting_with_the_demonstrated_velocity_reproduces_a_moving_start_better() -> None:

@@ -60,4 +60,5 @@ def test_pose_dmp_runs_position_and_orientation_on_one_clock() -> None:
     pose = fit_pose(positions, _turn(), TIMES)
     position, orientation = pose.rollout(num_steps=TIMES.size)
     np.testing.assert_allclose(position.times, orientation.times)
+    np.testing.assert_allclose(position.phase, orientation.phase, rtol=1e-12)
     assert np.sqrt(np.mean((position.positions[0] - positions) ** 2)) < 0.01

@@ -99,7 +99,7 @@ def run(config: DmpBenchConfig) -> Path:
     for name in ("movement_primitives", "pydmps"):
         rows[name] = references.get(name, {"error": references.get("error", "not run")})
     header = (f"{'library':<22}{'fit+rollout 210 [s]':>21}{'mean RMSE':>11}"
-              f"{'end error':>11}{'goals':>7}{'goals [s]':>11}")
+              f"{'end error':>11}{'goals':>7}{'goals [s]':>11}{'ms/goal':>9}")
     lines = [header]
     for name, row in rows.items():
         if "error" in row:
@@ -107,7 +107,8 @@ def run(config: DmpBenchConfig) -> Path:
             continue
         lines.append(f"{name:<22}{row['fit_and_rollout_seconds']:>21.3f}"
                      f"{row['mean_rmse']:>11.3f}{row['mean_end_error']:>11.3f}"
-                     f"{row['goals']:>7}{row['goals_seconds']:>11.3f}")
+                     f"{row['goals']:>7}{row['goals_seconds']:>11.3f}"
+                     f"{1000 * row['goals_seconds'] / row['goals']:>9.2f}")
     ours = rows["mimetic"]
     lines.append(f"{'mimetic (demo v0)':<22}{'':>21}{ours['mean_rmse_demo_start_velocity']:>11.3f}"
                  f"{ours['mean_end_error_demo_start_velocity']:>11.3f}")

@@ -47,8 +47,8 @@ from mimetic.configs import check_choices
 
 Formulation = Literal["pastor2009", "hoffmann2009"]
 
-CouplingTerm = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
-"""``coupling(x (B, D), v (B, D), t) -> (B, D)`` acceleration term added to ``tau v'``."""
+CouplingTerm = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""``coupling(x (B, D), x' (B, D), t (B,)) -> (B, D)`` term added to ``tau v'``."""
 
 
 @dataclass(frozen=True)
@@ -343,15 +343,18 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
         duration: ``tau``, scalar or ``(B,)``; temporal scaling.
         num_steps: integration steps over ``duration`` (``dt = tau / (num_steps - 1)``).
         extra_time: integrate this fraction of ``tau`` longer (to see convergence).
-        coupling: optional ``coupling(x, x', t) -> (B, D)`` added to ``tau v'`` (e.g.
-            :func:`obstacle_avoidance`).
+        coupling: optional ``coupling(x, x', t) -> (B, D)`` added to ``tau v'``, ``t`` the
+            ``(B,)`` times (e.g. :func:`obstacle_avoidance`).
         actual: optional ``actual(desired (B, D), step) -> (B, D)``, the state the system
-            really reached (closed loop): the DMP continues from the actual state.
-        phase_stop_gain: ``alpha_e`` of phase stopping, ``tau s' = -alpha s /
-            (1 + alpha_e ||x_actual - x_desired||^2)``: the phase slows while the tracking
-            error is large (needs ``actual``; 0 disables it). ``x_desired`` is the state the
-            DMP meant to reach this step, so the error is a one-step error and useful gains
-            grow with ``num_steps`` (``1e5`` nearly freezes a 400-step rollout held still).
+            really reached. Without phase stopping this is the closed loop of the notes: the
+            DMP continues from the actual state, so its attractor absorbs perturbations.
+        phase_stop_gain: ``alpha_e`` of phase stopping (Ijspeert et al. 2013, Sec. 3.3.1):
+            the DMP keeps its own state ``x`` as the desired one, and its time runs slower
+            while the tracking error is large, ``dt_eff = dt / (1 + alpha_e ||x_actual -
+            x||^2)`` for the phase and the transformation system alike, so the movement
+            waits for the arm and resumes smoothly (needs ``actual``; 0 disables it). The
+            error is in the task's units: ``alpha_e = 1 / e0^2`` halves the speed at error
+            ``e0``.
         start_velocity: initial ``x'`` (``(D,)`` or ``(B, D)``), default at rest; reproducing a
             demonstration that starts moving is closer with its own initial velocity.
         substeps: integration steps per returned sample (finer integration of the forcing
@@ -428,8 +431,19 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
     accelerations = np.empty_like(positions)
     phases = np.empty((batch, total_steps))
     span = goal - start
+    if config.formulation == "pastor2009":
+        learned = np.stack([np.abs(d.goal - d.start) for d in dmps])
+        flat = np.abs(span) < 1e-9 * np.maximum(learned, 1e-12)
+        if np.any(flat):
+            member, dim = (int(i) for i in np.argwhere(flat)[0])
+            warnings.warn(f"goal == start in dimension {dim} (batch member {member}): the "
+                          "pastor2009 forcing term vanishes there and the movement is a plain "
+                          "spring; use DMPConfig(formulation='hoffmann2009')", UserWarning,
+                          stacklevel=2)
     inverse_tau = 1.0 / tau[:, None]
     transition = spring_damper_transition(config, 1.0 / (num_steps - 1))
+    phase_stopping = actual is not None and phase_stop_gain > 0
+    clock = np.zeros(batch)
     for step in range(total_steps):
         if shared_phase:
             forcing = forcing_all[step]
@@ -437,23 +451,30 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
             forcing = np.einsum("bn,bdn->bd", forcing_features(s, centres, widths), weights)
         drive = transformation_drive(config, x, v, s, forcing, span, goal)
         if coupling is not None:
-            drive += coupling(x, v * inverse_tau, float(step * dt[0]))
+            drive += coupling(x, v * inverse_tau, clock.copy())
         v_dot = drive * inverse_tau
-        times[:, step] = step * dt
+        times[:, step] = clock
         positions[:, step] = x
         velocities[:, step] = v * inverse_tau
         accelerations[:, step] = v_dot * inverse_tau
         phases[:, step] = s
+        if phase_stopping:
+            reached = np.asarray(actual(x, step), dtype=np.float64)  # type: ignore[misc]
+            error = np.sum((reached - x) ** 2, axis=1)
+            rate = 1.0 / (1.0 + phase_stop_gain * error)  # (B,) share of dt that elapses
+            step_dt = dt * rate
+            # semi-implicit Euler on the slowed clock (the exact step needs a fixed dt)
+            v = v + step_dt[:, None] * v_dot
+            x = x + step_dt[:, None] * v * inverse_tau
+            s = s * np.exp(-config.alpha * rate / (num_steps - 1))
+            clock = clock + dt
+            continue
         x_next, v = transformation_step(config, x, v, drive, transition)
-        slowdown: float | np.ndarray = 1.0
         if actual is not None:
-            reached = np.asarray(actual(x_next, step), dtype=np.float64)
-            if phase_stop_gain > 0:
-                error = np.sum((reached - x_next) ** 2, axis=1)
-                slowdown = 1.0 / (1.0 + phase_stop_gain * error)
-            x_next = reached
-        s = s * np.exp(-config.alpha * slowdown / (num_steps - 1))
+            x_next = np.asarray(actual(x_next, step), dtype=np.float64)
+        s = s * np.exp(-config.alpha / (num_steps - 1))
         x = x_next
+        clock = clock + dt
     return Rollout(times=times, positions=positions, velocities=velocities,
                    accelerations=accelerations, phase=phases)
 
@@ -505,7 +526,7 @@ def obstacle_avoidance(obstacle: np.ndarray, gain: float = 1000.0,
     if obstacle.shape not in ((2,), (3,)):
         raise ValueError(f"obstacle: expected a 2-D or 3-D point, got shape {obstacle.shape}")
 
-    def term(x: np.ndarray, velocity: np.ndarray, t: float) -> np.ndarray:
+    def term(x: np.ndarray, velocity: np.ndarray, t: np.ndarray) -> np.ndarray:
         del t
         dims = x.shape[1]
         pad = 3 - dims

@@ -193,6 +193,7 @@ def execute(desired: np.ndarray, desired_velocity: np.ndarray, times: np.ndarray
     end_effector = np.empty((steps, 3))
     inertia_times_command = np.zeros(arm.dof)
     for k in range(steps):
+        mujoco.mj_forward(arm.model, data)  # positions, M(q) and c(q, q') of the current state
         reference_joints[k] = theta_r
         joints[k] = data.qpos
         end_effector[k] = data.site_xpos[arm.site]

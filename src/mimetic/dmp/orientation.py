@@ -156,8 +156,8 @@ def integrate_orientation(dmp: OrientationDMP, *, start: np.ndarray, goal: np.nd
         raise ValueError(f"num_steps: expected >= 2, got {num_steps}")
     total_steps = round((num_steps - 1) * (1.0 + extra_time)) + 1
     dt = tau / (num_steps - 1)
-    decay = 1.0 - config.alpha / (num_steps - 1)
-    phase_sequence = decay ** np.arange(total_steps)
+    # the same canonical system as the position DMP (and as the fit): s = exp(-alpha t / tau)
+    phase_sequence = canonical_phase(np.arange(total_steps) / (num_steps - 1), config.alpha)
     centres = basis_centres(config)
     forcing_all = forcing_features(phase_sequence, centres,
                                    basis_widths(config, centres)) @ dmp.weights.T  # (T, 3)
@@ -176,8 +176,8 @@ def integrate_orientation(dmp: OrientationDMP, *, start: np.ndarray, goal: np.nd
             drive += stiffness * (forcing - span * phase_sequence[step])
         quaternions[:, step] = q
         omegas[:, step] = eta / tau[:, None]
+        # the exponential map keeps q on the unit sphere (no renormalisation needed)
         q = quaternion_multiply(quaternion_exp((dt / (2.0 * tau))[:, None] * eta), q)
-        q /= np.linalg.norm(q, axis=1, keepdims=True)  # remove rounding drift
         eta = eta + dt[:, None] * drive / tau[:, None]
     times = dt[:, None] * np.arange(total_steps)
     return OrientationRollout(times=times, quaternions=quaternions, angular_velocities=omegas,

@@ -81,14 +81,14 @@ def fit_shape(shape: LasaShape, config: DmpLasaConfig) -> tuple[list[DMP], list[
 
 def run(config: DmpLasaConfig) -> Path:
     """Run the experiment; returns the run directory."""
-    run_dir = RunDirectory.create("dmp-lasa", config.out_root)
-    run_dir.write_config(config)
     data = load_lasa()
     names = list(config.shapes) or list(data)
-    unknown = [n for n in names if n not in data]
+    unknown = [n for n in (*names, config.gallery_shape) if n not in data]
     if unknown:
         raise ValueError(f"shapes: unknown LASA shape {unknown[0]!r}; expected one of "
                          f"{', '.join(data)}")
+    run_dir = RunDirectory.create("dmp-lasa", config.out_root)
+    run_dir.write_config(config)
     per_shape: dict[str, dict[str, float]] = {}
     fitted: dict[str, tuple[list[DMP], list[np.ndarray]]] = {}
     start = time.perf_counter()
@@ -100,7 +100,7 @@ def run(config: DmpLasaConfig) -> Path:
     seconds = time.perf_counter() - start
     run_dir.flush_metrics()
 
-    gallery = data.get(config.gallery_shape, data[names[0]])
+    gallery = data[config.gallery_shape]
     plots = [
         _reproduction_grid(run_dir.plot_path("reproductions"), data, fitted, per_shape),
         _goal_fan(run_dir.plot_path("generalisation_goals"), gallery, config),
