@@ -21,6 +21,8 @@ commands:
   run EXPERIMENT   run a registered experiment end to end      (mimetic run --list)
   train ALGO       train one algorithm on a built-in problem   (mimetic train --list)
   bench NAME       run a benchmark and print its figures       (mimetic bench --list)
+  data info FILE   summarise a demonstration store (HDF5, robomimic layout)
+  data check FILE  check a demonstration store; exit 1 and list problems if damaged
 
   mimetic COMMAND NAME --help   shows every option of NAME, from its config dataclass.
   Each run writes a run directory (config.json, metrics.csv, summary.json, summary.md,
@@ -57,6 +59,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mimetic {__version__}")
         return 0
     command, rest = args[0], args[1:]
+    if command == "data":
+        return _data(rest)
     if command not in TABLES:
         print(f"mimetic: unknown command {command!r}; expected one of "
               f"{', '.join(TABLES)}\n\n{USAGE}", file=sys.stderr)
@@ -79,6 +83,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     result = entry.load_run()(config)
     if result is not None:
         print(f"run directory: {result}")
+    return 0
+
+
+def _data(rest: list[str]) -> int:
+    """``mimetic data info|check FILE``."""
+    if len(rest) != 2 or rest[0] not in ("info", "check"):
+        print("usage: mimetic data info FILE | mimetic data check FILE", file=sys.stderr)
+        return 2
+    import json
+
+    from mimetic.data.store import DemonstrationStore, check_store
+
+    action, path = rest
+    if action == "check":
+        problems = check_store(path)
+        for problem in problems:
+            print(problem)
+        print(f"{path}: {'OK' if not problems else f'{len(problems)} problem(s)'}")
+        return 1 if problems else 0
+    try:
+        info = DemonstrationStore(path).info()
+    except ValueError as error:
+        print(f"mimetic data info: {error}", file=sys.stderr)
+        return 1
+    print(json.dumps(info, indent=2))
     return 0
 
 

@@ -1,0 +1,314 @@
+"""The demonstration store: episodes in HDF5, in the robomimic layout.
+
+robomimic's own tools open these files; mimetic adds a format version and the final
+observation of each episode (robomimic stores ``T`` observations, mimetic's
+:class:`~mimetic.types.Trajectory` has ``T + 1``)::
+
+    /data                         attrs: total, env_args (JSON: env_name, type, env_kwargs),
+                                         mimetic_format, mimetic_format_version
+    /data/demo_<i>                attrs: num_samples = T
+        obs/<key>                 (T, ...)   o_0 .. o_{T-1}
+        final_obs/<key>           (1, ...)   o_T (mimetic; robomimic ignores it)
+        actions                   (T, ...)
+        rewards                   (T,)       (zeros when the episode has none)
+        dones                     (T,)       dones[-1] = terminated
+
+Camera images (uint8 arrays with at least 3 dimensions per sample) are stored chunked one
+frame per chunk and gzip-compressed; reading an episode touches only that episode's data.
+Array (non-dict) observations are stored under the key ``state``.
+
+Appending is atomic: the new episodes are written to a copy of the file, which is flushed and
+renamed over the original, so a process killed mid-append leaves the file as it was.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mimetic.types import Trajectory
+
+STORE_FORMAT = "mimetic.demonstrations"
+STORE_FORMAT_VERSION = 1
+ARRAY_KEY = "state"
+
+
+def _h5py() -> Any:
+    import h5py
+
+    return h5py
+
+
+def _is_image(array: np.ndarray) -> bool:
+    return array.dtype == np.uint8 and array.ndim >= 4 and array.shape[-1] in (1, 3, 4)
+
+
+def _write_dataset(group: Any, name: str, array: np.ndarray) -> None:
+    if _is_image(array):
+        group.create_dataset(name, data=array, chunks=(1, *array.shape[1:]),
+                             compression="gzip", compression_opts=4)
+    else:
+        group.create_dataset(name, data=array)
+
+
+class DemonstrationStore:
+    """An HDF5 file of demonstrations; see the module docstring for the layout.
+
+    Args:
+        path: an existing store (use :meth:`create` for a new one).
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        problems = header_problems(self.path)
+        if problems:
+            raise ValueError(problems[0])
+
+    # ---------------------------------------------------------------------------- creation
+    @classmethod
+    def create(cls, path: str | os.PathLike[str], env_name: str,
+               env_kwargs: dict[str, Any] | None = None, *,
+               overwrite: bool = False) -> DemonstrationStore:
+        """Write an empty store (atomically); refuses to replace a file unless ``overwrite``."""
+        path = Path(path)
+        if path.exists() and not overwrite:
+            raise FileExistsError(f"{path}: exists; pass overwrite=True to replace it")
+        h5py = _h5py()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+        try:
+            with h5py.File(tmp, "w") as handle:
+                data = handle.create_group("data")
+                data.attrs["total"] = 0
+                data.attrs["env_args"] = json.dumps({"env_name": env_name, "type": 0,
+                                                     "env_kwargs": env_kwargs or {}})
+                data.attrs["mimetic_format"] = STORE_FORMAT
+                data.attrs["mimetic_format_version"] = STORE_FORMAT_VERSION
+            _fsync(tmp)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return cls(path)
+
+    # ------------------------------------------------------------------------------- writing
+    def append(self, trajectories: Iterable[Trajectory]) -> list[int]:
+        """Add episodes atomically; returns their indices."""
+        episodes = list(trajectories)
+        for index, trajectory in enumerate(episodes):
+            if not isinstance(trajectory, Trajectory):
+                raise TypeError(f"trajectories[{index}]: expected a Trajectory, got "
+                                f"{type(trajectory).__name__}")
+        self._check_compatible(episodes)
+        h5py = _h5py()
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp",
+                                   dir=self.path.parent)
+        os.close(fd)
+        try:
+            shutil.copyfile(self.path, tmp)
+            with h5py.File(tmp, "r+") as handle:
+                data = handle["data"]
+                first = int(data.attrs["total"])
+                for offset, trajectory in enumerate(episodes):
+                    _write_episode(data, first + offset, trajectory)
+                data.attrs["total"] = first + len(episodes)
+            _fsync(tmp)
+            os.replace(tmp, self.path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return list(range(first, first + len(episodes)))
+
+    def _check_compatible(self, episodes: list[Trajectory]) -> None:
+        if len(self) == 0 or not episodes:
+            return
+        reference = self.episode(0)
+        keys = reference.observation_keys
+        for index, trajectory in enumerate(episodes):
+            if trajectory.observation_keys != keys:
+                raise ValueError(f"{self.path}: new episode {index} has observation keys "
+                                 f"{trajectory.observation_keys}, the store has {keys}")
+            if trajectory.actions.shape[1:] != reference.actions.shape[1:]:
+                raise ValueError(f"{self.path}: new episode {index} has action shape "
+                                 f"{trajectory.actions.shape[1:]}, the store has "
+                                 f"{reference.actions.shape[1:]}")
+
+    # ------------------------------------------------------------------------------- reading
+    def __len__(self) -> int:
+        with _h5py().File(self.path, "r") as handle:
+            return int(handle["data"].attrs["total"])
+
+    def __iter__(self) -> Iterator[Trajectory]:
+        for index in range(len(self)):
+            yield self.episode(index)
+
+    @property
+    def env_args(self) -> dict[str, Any]:
+        with _h5py().File(self.path, "r") as handle:
+            return dict(json.loads(handle["data"].attrs["env_args"]))
+
+    def episode(self, index: int) -> Trajectory:
+        """Load episode ``index`` (only its own datasets are read)."""
+        total = len(self)
+        if not 0 <= index < total:
+            raise IndexError(f"{self.path}: episode {index} out of range [0, {total})")
+        with _h5py().File(self.path, "r") as handle:
+            group = handle["data"][f"demo_{index}"]
+            keys = list(group["obs"].keys())
+            observations = {key: np.concatenate([group["obs"][key][()],
+                                                 group["final_obs"][key][()]])
+                            for key in keys}
+            dones = group["dones"][()]
+            rewards = group["rewards"][()]
+            has_rewards = bool(group.attrs.get("has_rewards", True))
+            obs: Any = observations[ARRAY_KEY] if keys == [ARRAY_KEY] and bool(
+                group.attrs.get("array_observations", False)) else observations
+            return Trajectory(observations=obs, actions=group["actions"][()],
+                              rewards=rewards if has_rewards else None,
+                              terminated=bool(dones[-1]) if dones.size else False)
+
+    def info(self) -> dict[str, Any]:
+        """Episodes, transitions, observation keys with shapes and dtypes, env arguments."""
+        with _h5py().File(self.path, "r") as handle:
+            data = handle["data"]
+            total = int(data.attrs["total"])
+            lengths = [int(data[f"demo_{i}"].attrs["num_samples"]) for i in range(total)]
+            keys: dict[str, Any] = {}
+            actions: Any = None
+            if total:
+                first = data["demo_0"]
+                keys = {k: {"shape": list(v.shape[1:]), "dtype": str(v.dtype),
+                            "compression": v.compression}
+                        for k, v in first["obs"].items()}
+                actions = {"shape": list(first["actions"].shape[1:]),
+                           "dtype": str(first["actions"].dtype)}
+            return {"file": str(self.path), "format_version": int(
+                data.attrs["mimetic_format_version"]), "episodes": total,
+                "transitions": int(sum(lengths)), "lengths": lengths,
+                "observations": keys, "actions": actions,
+                "env_args": json.loads(data.attrs["env_args"])}
+
+
+def _write_episode(data: Any, index: int, trajectory: Trajectory) -> None:
+    group = data.create_group(f"demo_{index}")
+    length = len(trajectory)
+    group.attrs["num_samples"] = length
+    observations = trajectory.observations
+    array_observations = not isinstance(observations, dict)
+    group.attrs["array_observations"] = array_observations
+    group.attrs["has_rewards"] = trajectory.rewards is not None
+    obs_map = {ARRAY_KEY: observations} if array_observations else dict(observations)
+    obs_group = group.create_group("obs")
+    final_group = group.create_group("final_obs")
+    for key, values in obs_map.items():
+        values = np.asarray(values)
+        _write_dataset(obs_group, key, values[:length])
+        _write_dataset(final_group, key, values[length:])
+    group.create_dataset("actions", data=trajectory.actions)
+    rewards = trajectory.rewards if trajectory.rewards is not None else np.zeros(length)
+    group.create_dataset("rewards", data=rewards)
+    dones = np.zeros(length, dtype=np.int64)
+    if length and trajectory.terminated:
+        dones[-1] = 1
+    group.create_dataset("dones", data=dones)
+
+
+def _fsync(path: str) -> None:
+    with open(path, "rb") as handle:
+        os.fsync(handle.fileno())
+
+
+# ------------------------------------------------------------------------------- checking
+def header_problems(path: Path) -> list[str]:
+    """Problems that make ``path`` unusable as a store (empty when it opens fine)."""
+    h5py = _h5py()
+    if not path.is_file():
+        return [f"{path}: no such file"]
+    try:
+        with h5py.File(path, "r") as handle:
+            if "data" not in handle:
+                return [f"{path}: missing group 'data'; not a robomimic/mimetic file"]
+            attrs = handle["data"].attrs
+            for key in ("total", "env_args", "mimetic_format_version"):
+                if key not in attrs:
+                    return [f"{path}: data is missing attribute {key!r}"]
+            if int(attrs["mimetic_format_version"]) != STORE_FORMAT_VERSION:
+                return [f"{path}: format version {int(attrs['mimetic_format_version'])}, "
+                        f"expected {STORE_FORMAT_VERSION}"]
+    except OSError as error:
+        return [f"{path}: not a readable HDF5 file (truncated or damaged?): {error}"]
+    return []
+
+
+def check_store(path: str | os.PathLike[str]) -> list[str]:
+    """Every problem found, each naming the file, episode and key; empty when the file is
+    sound. Checks the header, lengths, dtypes, NaN values and the episode count."""
+    path = Path(path)
+    problems = header_problems(path)
+    if problems:
+        return problems
+    h5py = _h5py()
+    try:
+        with h5py.File(path, "r") as handle:
+            data = handle["data"]
+            total = int(data.attrs["total"])
+            demos = [k for k in data.keys() if k.startswith("demo_")]
+            if len(demos) != total:
+                problems.append(f"{path}: data.attrs['total'] is {total} but there are "
+                                f"{len(demos)} episodes")
+            reference_keys: list[str] | None = None
+            for index in range(total):
+                name = f"demo_{index}"
+                if name not in data:
+                    problems.append(f"{path}: episode {index}: group data/{name} is missing")
+                    continue
+                problems.extend(_episode_problems(path, index, data[name], reference_keys))
+                if reference_keys is None and "obs" in data[name]:
+                    reference_keys = sorted(data[name]["obs"].keys())
+    except OSError as error:
+        problems.append(f"{path}: read error (truncated or damaged?): {error}")
+    return problems
+
+
+def _episode_problems(path: Path, index: int, group: Any,
+                      reference_keys: list[str] | None) -> list[str]:
+    where = f"{path}: episode {index}"
+    problems = []
+    for required in ("obs", "final_obs", "actions", "rewards", "dones"):
+        if required not in group:
+            problems.append(f"{where}: missing key {required!r}")
+    if problems:
+        return problems
+    length = int(group.attrs.get("num_samples", -1))
+    keys = sorted(group["obs"].keys())
+    if reference_keys is not None and keys != reference_keys:
+        problems.append(f"{where}: observation keys {keys} differ from episode 0's "
+                        f"{reference_keys}")
+    for key in keys:
+        values = group["obs"][key]
+        if values.shape[0] != length:
+            problems.append(f"{where}, key obs/{key}: {values.shape[0]} samples, expected "
+                            f"num_samples = {length}")
+        if key not in group["final_obs"] or group["final_obs"][key].shape[0] != 1:
+            problems.append(f"{where}, key final_obs/{key}: expected one final observation")
+        if values.ndim >= 4 and values.dtype != np.uint8:
+            problems.append(f"{where}, key obs/{key}: images must be uint8, got "
+                            f"{values.dtype}")
+        if np.issubdtype(values.dtype, np.floating) and not np.all(np.isfinite(values[()])):
+            problems.append(f"{where}, key obs/{key}: contains NaN or infinite values")
+    for key in ("actions", "rewards", "dones"):
+        values = group[key]
+        if values.shape[0] != length:
+            problems.append(f"{where}, key {key}: {values.shape[0]} samples, expected "
+                            f"num_samples = {length}")
+        if np.issubdtype(values.dtype, np.floating) and not np.all(np.isfinite(values[()])):
+            problems.append(f"{where}, key {key}: contains NaN or infinite values")
+    return problems

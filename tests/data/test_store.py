@@ -1,0 +1,150 @@
+"""The HDF5 demonstration store: round trip, robomimic layout, checks, atomic append."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import signal
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from mimetic.cli import main
+from mimetic.data.store import DemonstrationStore, check_store
+from mimetic.types import Trajectory
+
+
+def _episode(length: int, seed: int, terminated: bool = False) -> Trajectory:
+    rng = np.random.default_rng(seed)
+    return Trajectory(
+        observations={"agentview_image": rng.integers(0, 255, (length + 1, 8, 8, 3),
+                                                      dtype=np.uint8),
+                      "robot0_eef_pos": rng.normal(size=(length + 1, 3))},
+        actions=rng.normal(size=(length, 7)), rewards=rng.normal(size=length),
+        terminated=terminated)
+
+
+def test_round_trip_keeps_every_array_and_flag(tmp_path: Path) -> None:
+    store = DemonstrationStore.create(tmp_path / "demos.hdf5", "Lift", {"horizon": 10})
+    episodes = [_episode(5, 0), _episode(3, 1, terminated=True)]
+    assert store.append(episodes) == [0, 1]
+    assert len(store) == 2
+    for original, loaded in zip(episodes, store, strict=True):
+        for key in ("agentview_image", "robot0_eef_pos"):
+            np.testing.assert_array_equal(loaded.observations[key],  # type: ignore[index]
+                                          original.observations[key])  # type: ignore[index]
+        np.testing.assert_array_equal(loaded.actions, original.actions)
+        np.testing.assert_array_equal(loaded.rewards, original.rewards)  # type: ignore[arg-type]
+        assert loaded.terminated == original.terminated
+    assert store.env_args["env_name"] == "Lift"
+
+
+def test_files_follow_the_robomimic_layout(tmp_path: Path) -> None:
+    store = DemonstrationStore.create(tmp_path / "demos.hdf5", "Lift")
+    store.append([_episode(4, 2)])
+    with h5py.File(store.path, "r") as handle:
+        demo = handle["data/demo_0"]
+        assert demo.attrs["num_samples"] == 4
+        assert demo["obs/agentview_image"].shape == (4, 8, 8, 3)
+        assert demo["obs/agentview_image"].compression == "gzip"
+        assert demo["obs/agentview_image"].chunks == (1, 8, 8, 3)
+        assert demo["actions"].shape == (4, 7) and demo["dones"].shape == (4,)
+        assert json.loads(handle["data"].attrs["env_args"])["env_name"] == "Lift"
+        assert handle["data"].attrs["total"] == 1
+
+
+def test_array_observations_round_trip(tmp_path: Path) -> None:
+    store = DemonstrationStore.create(tmp_path / "demos.hdf5", "gridworld")
+    episode = Trajectory(observations=np.arange(4.0).reshape(4, 1), actions=np.zeros((3, 2)))
+    store.append([episode])
+    loaded = store.episode(0)
+    np.testing.assert_array_equal(loaded.observations, episode.observations)
+    assert loaded.rewards is None
+
+
+def test_append_rejects_episodes_that_do_not_match_the_store(tmp_path: Path) -> None:
+    store = DemonstrationStore.create(tmp_path / "demos.hdf5", "Lift")
+    store.append([_episode(3, 0)])
+    other = Trajectory(observations={"state": np.zeros((4, 2))}, actions=np.zeros((3, 7)))
+    with pytest.raises(ValueError, match="observation keys"):
+        store.append([other])
+    assert len(store) == 1
+
+
+def _append_forever(path: str) -> None:
+    store = DemonstrationStore(path)
+    while True:
+        store.append([_episode(50, 9)])
+
+
+def test_a_writer_killed_mid_append_leaves_a_sound_file(tmp_path: Path) -> None:
+    path = tmp_path / "demos.hdf5"
+    store = DemonstrationStore.create(path, "Lift")
+    store.append([_episode(5, 0)])
+    context = multiprocessing.get_context("fork")
+    for delay in (0.05, 0.15, 0.3):
+        before = len(store)
+        writer = context.Process(target=_append_forever, args=(str(path),))
+        writer.start()
+        time.sleep(delay)
+        os.kill(writer.pid, signal.SIGKILL)  # type: ignore[arg-type]
+        writer.join()
+        assert check_store(path) == []
+        assert len(store) >= before
+        np.testing.assert_array_equal(store.episode(0).actions, _episode(5, 0).actions)
+
+
+def test_check_names_the_episode_and_key_of_each_kind_of_damage(tmp_path: Path) -> None:
+    path = tmp_path / "demos.hdf5"
+    DemonstrationStore.create(path, "Lift").append([_episode(4, 0), _episode(4, 1)])
+    assert check_store(path) == []
+    with h5py.File(path, "r+") as handle:
+        handle["data/demo_1/actions"][2, 0] = np.nan
+        del handle["data/demo_1/rewards"]
+        handle["data/demo_1/rewards"] = np.zeros(3)
+        del handle["data/demo_0/obs/agentview_image"]
+        handle["data/demo_0/obs/agentview_image"] = np.zeros((4, 8, 8, 3), dtype=np.float32)
+    problems = "\n".join(check_store(path))
+    assert "episode 1, key actions: contains NaN" in problems
+    assert "episode 1, key rewards: 3 samples, expected num_samples = 4" in problems
+    assert "episode 0, key obs/agentview_image: images must be uint8" in problems
+
+
+def test_check_reports_missing_keys_and_wrong_counts(tmp_path: Path) -> None:
+    path = tmp_path / "demos.hdf5"
+    DemonstrationStore.create(path, "Lift").append([_episode(4, 0)])
+    with h5py.File(path, "r+") as handle:
+        del handle["data/demo_0/dones"]
+        handle["data"].attrs["total"] = 2
+    problems = "\n".join(check_store(path))
+    assert "episode 0: missing key 'dones'" in problems
+    assert "total'] is 2 but there are 1 episodes" in problems
+
+
+def test_a_truncated_file_is_reported_naming_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "demos.hdf5"
+    DemonstrationStore.create(path, "Lift").append([_episode(30, 0)])
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    (problem,) = check_store(path)
+    assert str(path) in problem and "truncated or damaged" in problem
+    with pytest.raises(ValueError, match="truncated or damaged"):
+        DemonstrationStore(path)
+
+
+def test_cli_info_and_check(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "demos.hdf5"
+    DemonstrationStore.create(path, "Lift").append([_episode(4, 0), _episode(6, 1)])
+    assert main(["data", "info", str(path)]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["episodes"] == 2 and info["transitions"] == 10
+    assert info["observations"]["agentview_image"]["dtype"] == "uint8"
+    assert main(["data", "check", str(path)]) == 0
+    assert "OK" in capsys.readouterr().out
+    with h5py.File(path, "r+") as handle:
+        handle["data/demo_0/actions"][0, 0] = np.nan
+    assert main(["data", "check", str(path)]) == 1
+    assert "episode 0, key actions: contains NaN" in capsys.readouterr().out
