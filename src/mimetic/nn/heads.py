@@ -1,0 +1,92 @@
+"""Action heads (torch): each maps features to an action distribution, with the loss of the
+notes' behaviour cloning, ``L(theta) = -E_(s,a)~D [log pi_theta(a|s)]``.
+
+* :class:`DeterministicHead` -- mean squared error (the Gaussian NLL with fixed variance);
+* :class:`GaussianHead` -- diagonal Gaussian, negative log-likelihood;
+* :class:`GMMHead` -- a mixture of diagonal Gaussians (multimodal demonstrations);
+* :class:`CategoricalHead` -- discrete actions, cross-entropy.
+
+Each has ``loss(features, actions) -> scalar`` and ``act(features, deterministic) ->
+actions``.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import distributions as D
+from torch import nn
+
+
+class DeterministicHead(nn.Module):
+    def __init__(self, in_dim: int, action_dim: int) -> None:
+        super().__init__()
+        self.linear = nn.Linear(in_dim, action_dim)
+
+    def loss(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return ((self.linear(features) - actions) ** 2).sum(-1).mean()
+
+    def act(self, features: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+        return self.linear(features)
+
+
+class GaussianHead(nn.Module):
+    def __init__(self, in_dim: int, action_dim: int, min_std: float = 1e-3) -> None:
+        super().__init__()
+        self.linear = nn.Linear(in_dim, 2 * action_dim)
+        self.min_std = min_std
+
+    def distribution(self, features: torch.Tensor) -> D.Distribution:
+        mean, raw = self.linear(features).chunk(2, dim=-1)
+        std = nn.functional.softplus(raw) + self.min_std
+        return D.Independent(D.Normal(mean, std), 1)
+
+    def loss(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return -self.distribution(features).log_prob(actions).mean()
+
+    def act(self, features: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+        dist = self.distribution(features)
+        return dist.mean if deterministic else dist.sample()
+
+
+class GMMHead(nn.Module):
+    def __init__(self, in_dim: int, action_dim: int, modes: int = 5,
+                 min_std: float = 1e-3) -> None:
+        super().__init__()
+        self.modes, self.action_dim, self.min_std = modes, action_dim, min_std
+        self.linear = nn.Linear(in_dim, modes * (1 + 2 * action_dim))
+
+    def distribution(self, features: torch.Tensor) -> D.Distribution:
+        out = self.linear(features)
+        logits = out[..., : self.modes]
+        rest = out[..., self.modes:].reshape(*out.shape[:-1], self.modes, 2 * self.action_dim)
+        mean, raw = rest.chunk(2, dim=-1)
+        std = nn.functional.softplus(raw) + self.min_std
+        return D.MixtureSameFamily(D.Categorical(logits=logits),
+                                   D.Independent(D.Normal(mean, std), 1))
+
+    def loss(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return -self.distribution(features).log_prob(actions).mean()
+
+    def act(self, features: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+        dist = self.distribution(features)
+        if not deterministic:
+            return dist.sample()
+        # the mean of the most likely mode (the mixture mean can fall between modes)
+        best = dist.mixture_distribution.logits.argmax(-1)  # type: ignore[attr-defined]
+        means = dist.component_distribution.mean  # type: ignore[attr-defined]
+        return means[torch.arange(means.shape[0]), best]
+
+
+class CategoricalHead(nn.Module):
+    def __init__(self, in_dim: int, num_actions: int) -> None:
+        super().__init__()
+        self.linear = nn.Linear(in_dim, num_actions)
+
+    def loss(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return nn.functional.cross_entropy(self.linear(features), actions.long().reshape(-1))
+
+    def act(self, features: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+        logits = self.linear(features)
+        if deterministic:
+            return logits.argmax(-1)
+        return D.Categorical(logits=logits).sample()
