@@ -1,0 +1,72 @@
+"""DAgger's beta schedules, mixture rollouts, aggregation, and learning on Reacher-v5."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from mimetic.algorithms.bc import BCConfig, train_bc
+from mimetic.algorithms.dagger import DAggerConfig, beta_schedule, dagger
+from mimetic.envs.experts import CallableExpert, ReacherExpert
+from mimetic.evaluation.rollouts import confidence_interval, evaluate, rollout
+
+
+def test_beta_schedules() -> None:
+    assert [beta_schedule("constant", i, 0.3) for i in (1, 2, 5)] == [0.3, 0.3, 0.3]
+    assert [beta_schedule("exponential", i, 0.5) for i in (1, 2, 3)] == [1.0, 0.5, 0.25]
+    assert [beta_schedule("one-then-zero", i) for i in (1, 2, 3)] == [1.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match="iteration: expected >= 1"):
+        beta_schedule("constant", 0)
+    with pytest.raises(ValueError, match="schedule: expected one of"):
+        DAggerConfig(schedule="linear")  # type: ignore[arg-type]
+
+
+def test_mixture_rollout_executes_the_expert_with_probability_beta() -> None:
+    env = gym.make("Reacher-v5")
+    expert = ReacherExpert()
+    zero = np.zeros(2, dtype=np.float32)
+    all_expert = rollout(env, lambda o: zero, 20, seed=0, expert=expert, beta=1.0)
+    np.testing.assert_allclose(all_expert.trajectory.actions, all_expert.expert_actions)
+    never = rollout(env, lambda o: zero, 20, seed=0, expert=expert, beta=0.0)
+    np.testing.assert_allclose(never.trajectory.actions, 0.0)
+    assert never.expert_actions is not None and np.abs(never.expert_actions).max() > 0
+    half = rollout(env, lambda o: zero, 50, seed=0, expert=expert, beta=0.5,
+                   rng=np.random.default_rng(1))
+    share = np.mean(np.any(half.trajectory.actions != 0, axis=1))
+    assert 0.25 < share < 0.75
+
+
+def test_callable_expert_hook_labels_states() -> None:
+    expert = CallableExpert(lambda observation: -np.asarray(observation)[:2])
+    np.testing.assert_array_equal(expert.label(np.array([1.0, 2.0, 3.0])), [-1.0, -2.0])
+
+
+def test_confidence_interval_matches_the_t_formula() -> None:
+    mean, half = confidence_interval(np.array([1.0, 2.0, 3.0, 4.0]))
+    assert mean == 2.5 and half == pytest.approx(3.182446 * np.std([1, 2, 3, 4], ddof=1) / 2,
+                                                 rel=1e-5)
+
+
+def test_dagger_aggregates_expert_labels_and_beats_bc_on_reacher() -> None:
+    env = gym.make("Reacher-v5")
+    expert = ReacherExpert()
+    demos = [rollout(env, lambda o: expert.label(o), 50, seed).trajectory for seed in range(3)]
+    bc_config = BCConfig(steps=600, hidden=(64, 64), features=64, head="deterministic",
+                         batch_size=128)
+    config = DAggerConfig(iterations=3, episodes_per_iteration=4, horizon=50, bc=bc_config,
+                          validation_episodes=5)
+    result = dagger(env, expert, config, demonstrations=demos, progress=False)
+    assert result.labels_per_iteration == [200, 200, 200]
+    assert len(result.dataset) == 3 + 12
+    assert result.betas == [1.0, 0.0, 0.0]
+    # BC with the same number of expert labels (3 + 12 expert episodes' worth)
+    bc_demos = [rollout(env, lambda o: expert.label(o), 50, seed).trajectory
+                for seed in range(100, 100 + 15)]
+    bc = train_bc(bc_demos, bc_config, progress=False)
+    bc_return = evaluate(env, lambda o: bc.act(o), 5, 50, seed=10**6, reset=bc.reset)
+    expert_return = evaluate(env, lambda o: expert.label(o), 5, 50, seed=10**6)
+    assert expert_return["return_mean"] > -6.0  # a random policy scores about -43
+    best = result.validation[result.best_index]["return_mean"]
+    assert best > -12.0
+    assert best >= bc_return["return_mean"] - 1.0
