@@ -43,6 +43,11 @@ EXPERIMENTS: dict[str, Entry] = {
     "irl-gridworld": Entry(f"{_GRID}:IrlGridworldConfig", f"{_GRID}:run",
                            "Apprenticeship learning and MaxEnt IRL on an N x N gridworld, "
                            "value difference vs number of demonstrations."),
+    "compounding-errors": Entry(
+        "mimetic.experiments.compounding_errors:CompoundingErrorsConfig",
+        "mimetic.experiments.compounding_errors:run",
+        "BC vs DAgger on Reacher-v5: on-policy cost against the horizon, growth exponents "
+        "beside the notes' T^2 and T bounds (needs the 'mujoco' extra)."),
     "dmp-lasa": Entry("mimetic.experiments.dmp_lasa:DmpLasaConfig",
                       "mimetic.experiments.dmp_lasa:run",
                       "DMPs on the 30 LASA handwriting shapes: reproduction error and a "

@@ -1,0 +1,174 @@
+"""Experiment ``compounding-errors``: how imitation error grows with the horizon, BC vs DAgger.
+
+The lecture notes' bounds (Ross & Bagnell 2010, Theorem 2.1; Ross, Gordon & Bagnell 2011,
+Theorem 2.2): with per-step error ``epsilon`` under the expert's state distribution, behaviour
+cloning's cost can grow as ``T^2 epsilon``, DAgger's as ``u T epsilon``.
+
+For each horizon ``T`` both learners get the same number of expert labels:
+
+* BC: ``episodes`` expert demonstrations of ``T`` steps;
+* DAgger: one expert round, then rounds of pure learner rollouts (``one-then-zero``) labelled
+  by the expert, until the label budget is spent.
+
+Cost = the learner's deviation from the expert *on its own rollouts*,
+``sum_t ||pi_hat(s_t) - pi*(s_t)||^2`` per episode (the quantity the bounds are about),
+plus the lost return ``J(pi*) - J(pi_hat)``. The growth exponent is the slope of
+``log cost`` against ``log T``. Runs on Gymnasium's Reacher-v5 with the IK+PD expert (needs
+the ``mujoco`` extra).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from mimetic.algorithms.bc import BCConfig, BCPolicy, train_bc
+from mimetic.algorithms.dagger import DAggerConfig, dagger
+from mimetic.envs.experts import ReacherExpert
+from mimetic.evaluation.rollouts import confidence_interval, rollout
+from mimetic.plots import line_plot
+from mimetic.runs import RunDirectory
+
+
+@dataclass(frozen=True)
+class CompoundingErrorsConfig:
+    """BC vs DAgger cost as a function of the horizon."""
+
+    horizons: tuple[int, ...] = (10, 20, 40, 80)
+    """Horizons T to test."""
+    episodes: int = 6
+    """Expert episodes worth of labels per learner (labels = episodes * T)."""
+    dagger_rounds: int = 3
+    """DAgger rounds the label budget is split over (the first follows the expert)."""
+    evaluation_episodes: int = 10
+    """Learner rollouts per horizon for the cost."""
+    bc: BCConfig = field(default_factory=lambda: BCConfig(
+        head="deterministic", steps=600, hidden=(64, 64), features=64, batch_size=128))
+    """How every learner is trained."""
+    seed: int = 0
+    """Seed of demonstrations, rollouts and training."""
+    out_root: str | None = None
+    """Folder that receives the run directory."""
+    progress: bool = True
+    """Show progress bars."""
+
+    def __post_init__(self) -> None:
+        if not self.horizons or min(self.horizons) < 2:
+            raise ValueError(f"horizons: expected horizons >= 2, got {self.horizons}")
+        if self.dagger_rounds < 2 or self.episodes % self.dagger_rounds:
+            raise ValueError(f"dagger_rounds: expected >= 2 and dividing episodes = "
+                             f"{self.episodes} (equal label budgets), got {self.dagger_rounds}")
+
+
+def _make_env(horizon: int) -> Any:
+    try:
+        import gymnasium as gym
+
+        return gym.make("Reacher-v5", max_episode_steps=horizon)
+    except Exception as error:  # gymnasium raises DependencyNotInstalled and friends
+        raise ModuleNotFoundError(f"compounding-errors runs Reacher-v5 and needs the "
+                                  f"optional extra 'mujoco' (pip install 'mimetic[mujoco]'): "
+                                  f"{error}") from error
+
+
+def on_policy_cost(env: Any, policy: BCPolicy, expert: ReacherExpert, horizon: int,
+                   episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per episode: ``sum_t ||pi_hat(s_t) - pi*(s_t)||^2`` on the learner's rollout, and its
+    return."""
+    costs, returns = [], []
+    for episode in range(episodes):
+        policy.reset()
+        result = rollout(env, lambda o: policy.act(o), horizon, seed + episode, expert=expert,
+                         beta=0.0)
+        assert result.expert_actions is not None
+        deviation = result.trajectory.actions - result.expert_actions
+        costs.append(float(np.sum(deviation**2)))
+        returns.append(result.episode_return)
+    return np.array(costs), np.array(returns)
+
+
+def growth_exponent(horizons: np.ndarray, costs: np.ndarray) -> float:
+    """Least-squares slope of ``log cost`` on ``log T``."""
+    return float(np.polyfit(np.log(horizons), np.log(np.maximum(costs, 1e-12)), 1)[0])
+
+
+def run(config: CompoundingErrorsConfig) -> Path:
+    """Run the study; returns the run directory."""
+    run_dir = RunDirectory.create("compounding-errors", config.out_root)
+    run_dir.write_config(config)
+    expert = ReacherExpert()
+    rows: list[dict[str, Any]] = []
+    for horizon in tqdm(config.horizons, desc="horizons", disable=not config.progress):
+        env = _make_env(horizon)
+        seed = config.seed + 7919 * horizon
+        demos = [rollout(env, lambda o: expert.label(o), horizon, seed + k).trajectory
+                 for k in range(config.episodes)]
+        bc_policy = train_bc(demos, replace(config.bc, seed=seed), progress=False)
+        per_round = config.episodes // config.dagger_rounds
+        dagger_result = dagger(env, expert, DAggerConfig(
+            iterations=config.dagger_rounds, episodes_per_iteration=per_round,
+            horizon=horizon, schedule="one-then-zero", validation_episodes=3,
+            bc=replace(config.bc, seed=seed), seed=seed), progress=False)
+        dagger_policy = dagger_result.policies[-1]
+        evaluation_seed = seed + 10**6
+        expert_returns = np.array([rollout(env, lambda o: expert.label(o), horizon,
+                                           evaluation_seed + k).episode_return
+                                   for k in range(config.evaluation_episodes)])
+        row: dict[str, Any] = {"horizon": horizon, "expert_return": float(expert_returns.mean()),
+                               "labels_bc": config.episodes * horizon,
+                               "labels_dagger": int(sum(dagger_result.labels_per_iteration))}
+        for name, policy in (("bc", bc_policy), ("dagger", dagger_policy)):
+            costs, returns = on_policy_cost(env, policy, expert, horizon,
+                                            config.evaluation_episodes, evaluation_seed)
+            mean, half = confidence_interval(costs)
+            row[f"{name}_cost"] = mean
+            row[f"{name}_cost_ci95"] = half
+            row[f"{name}_lost_return"] = float(expert_returns.mean() - returns.mean())
+        rows.append(row)
+        run_dir.log("horizons", horizon, **{k: v for k, v in row.items() if k != "horizon"})
+    run_dir.flush_metrics()
+
+    horizons = np.array([r["horizon"] for r in rows], dtype=np.float64)
+    summary: dict[str, Any] = {"experiment": "compounding-errors", "env": "Reacher-v5",
+                               "rows": rows}
+    for name in ("bc", "dagger"):
+        summary[f"{name}_exponent"] = growth_exponent(horizons,
+                                                      np.array([r[f"{name}_cost"] for r in rows]))
+    first_bc, first_dagger = rows[0]["bc_cost"], rows[0]["dagger_cost"]
+    ratio = horizons / horizons[0]
+    grid = horizons.tolist()
+    plot = line_plot(run_dir.plot_path("cost_vs_horizon"), {
+        "BC": (grid, [r["bc_cost"] for r in rows]),
+        "DAgger": (grid, [r["dagger_cost"] for r in rows]),
+        "T^2 epsilon bound shape (from BC at the first T)": (grid,
+                                                             (first_bc * ratio**2).tolist()),
+        "u T epsilon bound shape (from DAgger at the first T)": (grid,
+                                                                 (first_dagger * ratio).tolist())},
+        errors={"BC": [r["bc_cost_ci95"] for r in rows],
+                "DAgger": [r["dagger_cost_ci95"] for r in rows]},
+        xlabel="horizon T", ylabel="sum_t ||pi_hat(s_t) - pi*(s_t)||^2 on own rollouts",
+        logx=True, logy=True,
+        title=f"Reacher-v5: growth exponent BC {summary['bc_exponent']:.2f}, "
+              f"DAgger {summary['dagger_exponent']:.2f}")
+    summary["plots"] = [str(plot.relative_to(run_dir.path))]
+    run_dir.write_summary(summary)
+    lines = ["# compounding-errors", "",
+             f"Growth exponent of the on-policy cost in T: BC {summary['bc_exponent']:.2f}, "
+             f"DAgger {summary['dagger_exponent']:.2f} (the notes' bounds: 2 and 1).", "",
+             "| T | labels | BC cost | DAgger cost | BC lost return | DAgger lost return |",
+             "|---|---|---|---|---|---|"]
+    lines += [f"| {r['horizon']} | {r['labels_bc']} | {r['bc_cost']:.3f} | "
+              f"{r['dagger_cost']:.3f} | {r['bc_lost_return']:.3f} | "
+              f"{r['dagger_lost_return']:.3f} |" for r in rows]
+    lines += ["", f"![cost]({summary['plots'][0]})"]
+    run_dir.write_markdown("\n".join(lines) + "\n")
+    print(f"compounding-errors: growth exponent BC {summary['bc_exponent']:.2f}, DAgger "
+          f"{summary['dagger_exponent']:.2f}")
+    for r in rows:
+        print(f"  T={r['horizon']:>4}  BC cost {r['bc_cost']:.3f}  DAgger cost "
+              f"{r['dagger_cost']:.3f}  (labels {r['labels_bc']} / {r['labels_dagger']})")
+    return run_dir.path

@@ -1,0 +1,36 @@
+"""The compounding-errors study end to end on a tiny budget, and its exponent fit."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mimetic.algorithms.bc import BCConfig
+from mimetic.experiments.compounding_errors import CompoundingErrorsConfig, growth_exponent, run
+
+
+def test_growth_exponent_recovers_power_laws() -> None:
+    horizons = np.array([10.0, 20.0, 40.0, 80.0])
+    assert growth_exponent(horizons, 3.0 * horizons**2) == pytest.approx(2.0)
+    assert growth_exponent(horizons, 0.5 * horizons) == pytest.approx(1.0)
+
+
+def test_run_gives_both_learners_equal_labels_and_reports_exponents(tmp_path: Path) -> None:
+    config = CompoundingErrorsConfig(
+        horizons=(5, 10), episodes=2, dagger_rounds=2, evaluation_episodes=2,
+        bc=BCConfig(head="deterministic", steps=30, hidden=(16,), features=16),
+        out_root=str(tmp_path), progress=False)
+    summary = json.loads((run(config) / "summary.json").read_text())
+    assert [r["horizon"] for r in summary["rows"]] == [5, 10]
+    for row in summary["rows"]:
+        assert row["labels_bc"] == row["labels_dagger"] == 2 * row["horizon"]
+        assert row["bc_cost"] >= 0 and row["dagger_cost"] >= 0
+    assert np.isfinite(summary["bc_exponent"]) and np.isfinite(summary["dagger_exponent"])
+
+
+def test_label_budgets_must_split_evenly() -> None:
+    with pytest.raises(ValueError, match="dagger_rounds: expected >= 2 and dividing"):
+        CompoundingErrorsConfig(episodes=5, dagger_rounds=2)
