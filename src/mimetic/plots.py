@@ -48,7 +48,11 @@ def line_plot(path: Path, series: Mapping[str, tuple[Sequence[float], Sequence[f
     if logx:
         axis.set_xscale("log")
     if logy:
-        axis.set_yscale("symlog", linthresh=1e-3)
+        values = np.concatenate([np.asarray(y, dtype=np.float64) for _, y in series.values()])
+        if np.all(values > 0):
+            axis.set_yscale("log")
+        else:  # zeros or negatives: linear near zero, logarithmic beyond
+            axis.set_yscale("symlog", linthresh=1e-3)
     axis.grid(alpha=0.3)
     axis.legend()
     if title:
