@@ -65,6 +65,9 @@ BENCHMARKS: dict[str, Entry] = {
     "irl": Entry("mimetic.bench.irl:IrlBenchConfig", "mimetic.bench.irl:run",
                  "Seconds and peak memory per MaxEnt gradient iteration, sparse vs dense, "
                  "gridworlds of 16^2 .. 256^2 states."),
+    "bc": Entry("mimetic.bench.bc:BcBenchConfig", "mimetic.bench.bc:run",
+                "Samples per second of the BC trainer vs a bare PyTorch loop on the same "
+                "network and data."),
     "dmp": Entry("mimetic.bench.dmp:DmpBenchConfig", "mimetic.bench.dmp:run",
                  "Fit and roll out all 210 LASA demonstrations, and one DMP to many goals, "
                  "beside movement_primitives and pydmps."),

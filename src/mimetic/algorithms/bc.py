@@ -131,27 +131,39 @@ class BCPolicy(nn.Module):
                 inputs[key] = torch.from_numpy(np.array(value))  # a writable copy
         return inputs
 
+    def _time(self, steps: np.ndarray | None) -> torch.Tensor | None:
+        if not self.config.time_input:
+            return None
+        if steps is None:
+            raise ValueError("steps: a time-input policy needs the step of each sample")
+        return torch.as_tensor(np.asarray(steps, dtype=np.float32)[:, None] / self.horizon)
+
     def _features(self, observations: dict[str, np.ndarray],
                   steps: np.ndarray | None) -> torch.Tensor:
-        extra = None
-        if self.config.time_input:
-            if steps is None:
-                raise ValueError("steps: a time-input policy needs the step of each sample")
-            extra = torch.as_tensor(np.asarray(steps, dtype=np.float32)[:, None] / self.horizon)
-        return self.encoder(self._inputs(observations), extra)
+        return self.encoder(self._inputs(observations), self._time(steps))
 
     # ------------------------------------------------------------------------ interface
-    def loss(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
-        """``batch``: ``observations`` (key -> (B, ...)), ``actions`` (B, ...), ``steps`` (B,)."""
-        features = self._features(batch["observations"], batch.get("steps"))
+    def prepare(self, batch: dict[str, Any]) -> dict[str, Any]:
+        """Normalised tensors for ``batch`` (``observations``, ``actions``, ``steps``); the
+        trainer prepares the whole dataset once and indexes the tensors."""
         actions = np.asarray(batch["actions"])
         if self.config.head == "categorical":
             target = torch.as_tensor(actions.reshape(-1), dtype=torch.long)
         else:
             target = torch.as_tensor(self.stats.standardize(
                 "actions", actions.reshape(len(actions), -1)), dtype=torch.float32)
-        loss = self.head.loss(features, target)  # type: ignore[operator]
+        return {"inputs": self._inputs(batch["observations"]),
+                "time": self._time(batch.get("steps")), "target": target}
+
+    def prepared_loss(self, prepared: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
+        """The loss of a batch from :meth:`prepare`."""
+        features = self.encoder(prepared["inputs"], prepared["time"])
+        loss = self.head.loss(features, prepared["target"])  # type: ignore[operator]
         return loss, {"loss": float(loss.detach())}
+
+    def loss(self, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
+        """``batch``: ``observations`` (key -> (B, ...)), ``actions`` (B, ...), ``steps`` (B,)."""
+        return self.prepared_loss(self.prepare(batch))
 
     @torch.no_grad()
     def act(self, observation: dict[str, np.ndarray] | np.ndarray,
@@ -174,7 +186,8 @@ class BCPolicy(nn.Module):
 
 
 # ------------------------------------------------------------------------------- training
-def _flatten(trajectories: Sequence[Trajectory]) -> dict[str, Any]:
+def flatten_trajectories(trajectories: Sequence[Trajectory]) -> dict[str, Any]:
+    """All transitions: ``observations`` (key -> (N, ...)), ``actions``, ``steps`` (N,)."""
     observations: dict[str, list[np.ndarray]] = {}
     actions, steps = [], []
     for trajectory in trajectories:
@@ -210,7 +223,7 @@ def train_bc(trajectories: Sequence[Trajectory], config: BCConfig | None = None,
     reproducing the uninterrupted run exactly.
     """
     config = config or BCConfig()
-    data = _flatten(trajectories)
+    data = flatten_trajectories(trajectories)
     count = len(data["actions"])
     if resume is not None:
         policy, optimizer, generator, start = load_training_state(resume)
@@ -220,12 +233,14 @@ def train_bc(trajectories: Sequence[Trajectory], config: BCConfig | None = None,
         generator = torch.Generator().manual_seed(config.seed)
         start = 0
     policy.train()
+    prepared = policy.prepare(data)  # normalise once; each step indexes tensors
     bar = tqdm(range(start, config.steps), desc="BC", disable=not progress, leave=False)
     for step in bar:
-        index = torch.randint(0, count, (config.batch_size,), generator=generator).numpy()
-        batch = {"observations": {k: v[index] for k, v in data["observations"].items()},
-                 "actions": data["actions"][index], "steps": data["steps"][index]}
-        loss, metrics = policy.loss(batch)
+        index = torch.randint(0, count, (config.batch_size,), generator=generator)
+        batch = {"inputs": {k: v[index] for k, v in prepared["inputs"].items()},
+                 "time": None if prepared["time"] is None else prepared["time"][index],
+                 "target": prepared["target"][index]}
+        loss, metrics = policy.prepared_loss(batch)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
