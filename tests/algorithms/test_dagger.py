@@ -70,3 +70,13 @@ def test_dagger_aggregates_expert_labels_and_beats_bc_on_reacher() -> None:
     best = result.validation[result.best_index]["return_mean"]
     assert best > -12.0
     assert best >= bc_return["return_mean"] - 1.0
+
+
+def test_parallel_evaluation_in_worker_processes_equals_the_serial_one() -> None:
+    from mimetic.evaluation.rollouts import evaluate_parallel
+
+    expert = ReacherExpert()
+    serial = evaluate(gym.make("Reacher-v5"), expert, 4, 30, seed=7)
+    parallel = evaluate_parallel("Reacher-v5", expert, 4, 30, seed=7, workers=2)
+    assert parallel["return_mean"] == pytest.approx(serial["return_mean"], abs=1e-9)
+    assert parallel["return_ci95"] == pytest.approx(serial["return_ci95"], abs=1e-9)

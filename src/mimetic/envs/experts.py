@@ -63,6 +63,10 @@ class ReacherExpert:
             return float(np.sum(np.angle(np.exp(1j * (solution - elbow_up))) ** 2))
         return min(solutions, key=gap)
 
+    def __call__(self, observation: Any) -> np.ndarray:
+        """The expert as a policy (picklable, for worker processes)."""
+        return self.label(observation)
+
     def label(self, observation: Any, env: Any = None) -> np.ndarray:
         del env
         obs = np.asarray(observation, dtype=np.float64)

@@ -1,5 +1,8 @@
 """Rolling policies out in Gymnasium environments and summarising their returns.
 
+``evaluate_parallel`` runs the episodes in worker processes (one environment each), with the
+same seeds and hence the same results as ``evaluate``.
+
 ``rollout`` runs one episode with an optional expert in the loop: every visited state is
 labelled by the expert, and each executed action is the expert's with probability ``beta``,
 else the learner's (DAgger's ``pi_i = beta_i pi* + (1 - beta_i) pi_hat_i``). ``evaluate``
@@ -90,3 +93,44 @@ def evaluate(env: Any, act: ActionFunction, episodes: int, horizon: int,
     mean, half = confidence_interval(np.array(returns))
     return {"return_mean": mean, "return_ci95": half,
             "success_rate": float(np.mean(successes)), "episodes": float(episodes)}
+
+
+def _worker_episode(arguments: tuple[str, dict[str, Any], ActionFunction, int, int]
+                    ) -> tuple[float, bool]:
+    import gymnasium as gym
+
+    import mimetic.envs  # noqa: F401  (registers mimetic's environments in the worker)
+
+    env_id, env_kwargs, act, horizon, seed = arguments
+    env = gym.make(env_id, **env_kwargs)
+    try:
+        reset = getattr(act, "reset", None)
+        if callable(reset):
+            reset()
+        result = rollout(env, act, horizon, seed)
+        return result.episode_return, result.success
+    finally:
+        env.close()
+
+
+def evaluate_parallel(env_id: str, act: ActionFunction, episodes: int, horizon: int,
+                      seed: int = 0, workers: int = 2,
+                      env_kwargs: dict[str, Any] | None = None) -> dict[str, float]:
+    """:func:`evaluate` with the episodes spread over ``workers`` processes.
+
+    ``act`` must be picklable (a policy object with ``__call__`` or a module-level function);
+    an object with a ``reset()`` method is reset before each episode.
+    """
+    import multiprocessing
+
+    if workers < 1:
+        raise ValueError(f"workers: expected >= 1, got {workers}")
+    jobs = [(env_id, env_kwargs or {}, act, horizon, seed + k) for k in range(episodes)]
+    context = multiprocessing.get_context("fork")
+    with context.Pool(processes=min(workers, episodes)) as pool:
+        outcomes = pool.map(_worker_episode, jobs)
+    returns = np.array([r for r, _ in outcomes])
+    mean, half = confidence_interval(returns)
+    return {"return_mean": mean, "return_ci95": half,
+            "success_rate": float(np.mean([s for _, s in outcomes])),
+            "episodes": float(episodes)}
