@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -551,8 +551,3 @@ def obstacle_avoidance(obstacle: np.ndarray, gain: float = 1000.0,
         return push[:, :dims]
 
     return term
-
-
-def with_goal(dmp: DMP, goal: np.ndarray) -> DMP:
-    """The same movement primitive aimed at a new default goal."""
-    return replace(dmp, goal=np.asarray(goal, dtype=np.float64))
