@@ -9,6 +9,7 @@ With ``slip`` the agent moves the *other* way with that probability.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 
 import numpy as np
@@ -16,6 +17,10 @@ import pytest
 
 from mimetic.tabular.gridworld import grid_successors, macrocell_features, slippery_transitions
 from mimetic.tabular.mdp import TabularMDP
+
+# headless offscreen rendering for MuJoCo scenes; MuJoCo reads this when first imported
+if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
 LEFT, RIGHT = 0, 1
 

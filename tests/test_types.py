@@ -248,3 +248,16 @@ def test_loading_checks_that_lengths_match_the_stored_rows(tmp_path: Path) -> No
     wrong = _rewrite(good, tmp_path / "rows.npz", observations=np.zeros(6))
     with pytest.raises(ValueError, match=r"rows\.npz: key 'observations' has 6 rows"):
         TrajectorySet.load(wrong)
+
+
+def test_select_keeps_only_some_observation_keys() -> None:
+    trajectory = Trajectory(observations={"camera": np.zeros((3, 4, 4, 3), np.uint8),
+                                          "state": np.ones((3, 2))}, actions=np.zeros((2, 1)),
+                            rewards=np.ones(2))
+    state_only = trajectory.select(["state"])
+    assert state_only.observation_keys == ("state",)
+    np.testing.assert_array_equal(state_only.rewards, trajectory.rewards)  # type: ignore[arg-type]
+    with pytest.raises(KeyError, match="'depth' not among the observation keys"):
+        trajectory.select(["depth"])
+    with pytest.raises(TypeError, match="array observations"):
+        Trajectory(observations=np.zeros((3, 2)), actions=np.zeros((2, 1))).select(["x"])

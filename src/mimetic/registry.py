@@ -52,6 +52,16 @@ EXPERIMENTS: dict[str, Entry] = {
                       "mimetic.experiments.dmp_lasa:run",
                       "DMPs on the 30 LASA handwriting shapes: reproduction error and a "
                       "gallery (needs the 'lasa' extra)."),
+    "dagger-carracing": Entry(
+        "mimetic.experiments.dagger_carracing:DaggerCarRacingConfig",
+        "mimetic.experiments.dagger_carracing:run",
+        "BC vs DAgger from 96x96 pixels on CarRacing-v3 with a privileged track-following "
+        "expert: return vs expert labels, videos (needs the 'box2d' extra)."),
+    "bc-metaworld": Entry(
+        "mimetic.experiments.bc_metaworld:BcMetaWorldConfig",
+        "mimetic.experiments.bc_metaworld:run",
+        "BC from Meta-World's scripted experts, from state and from two cameras + "
+        "proprioception: success rates, videos (needs the 'metaworld' extra)."),
 }
 
 TRAINERS: dict[str, Entry] = {

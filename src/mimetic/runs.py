@@ -5,6 +5,7 @@ Layout (stable; later algorithms add files, never move these)::
     runs/<name>-<YYYYmmdd-HHMMSS>/
         config.json     the resolved configuration (every default filled in)
         metrics.csv     one row per logged step; columns: series, step, then metric names
+        tensorboard/    the same metrics as TensorBoard scalars, tagged <series>/<metric>
         summary.json    machine-readable results (what tests and reports read)
         summary.md      a short human-readable report linking the plots
         plots/*.png     figures
@@ -57,10 +58,12 @@ def to_jsonable(value: Any) -> Any:
 class RunDirectory:
     """A run's output folder; see the module docstring for its layout."""
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], tensorboard: bool = True) -> None:
         self.path = Path(path)
         self.path.mkdir(parents=True, exist_ok=True)
         self._rows: list[dict[str, Any]] = []
+        self.tensorboard = tensorboard
+        self._writer: Any = None
 
     @classmethod
     def create(cls, name: str, root: str | os.PathLike[str] | None = None) -> RunDirectory:
@@ -105,9 +108,28 @@ class RunDirectory:
 
     # ------------------------------------------------------------------------ metrics
     def log(self, series: str, step: int, **metrics: float) -> None:
-        """Record one row of ``metrics.csv`` (written by :meth:`flush_metrics`)."""
-        self._rows.append({"series": series, "step": int(step),
-                           **{k: float(v) for k, v in metrics.items()}})
+        """Record one row of ``metrics.csv`` (written by :meth:`flush_metrics`) and the same
+        values as TensorBoard scalars ``<series>/<metric>``."""
+        row = {k: float(v) for k, v in metrics.items()}
+        self._rows.append({"series": series, "step": int(step), **row})
+        if self.tensorboard:
+            writer = self._tensorboard_writer()
+            for name, value in row.items():
+                writer.add_scalar(f"{series}/{name}", value, int(step))
+
+    def _tensorboard_writer(self) -> Any:
+        if self._writer is None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._writer = SummaryWriter(log_dir=str(self.file("tensorboard/.keep").parent))
+        return self._writer
+
+    def close(self) -> None:
+        """Flush the metrics and close the TensorBoard writer."""
+        self.flush_metrics()
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
 
     def log_series(self, series: str, **columns: Any) -> None:
         """Record whole per-step sequences at once: ``log_series('maxent', loss=[...])``."""
@@ -128,4 +150,6 @@ class RunDirectory:
         writer.writerows(self._rows)
         path = self.file("metrics.csv")
         atomic_write_text(path, buffer.getvalue())
+        if self._writer is not None:
+            self._writer.flush()
         return path

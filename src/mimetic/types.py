@@ -127,6 +127,19 @@ class Trajectory:
             return tuple(self.observations)
         return None
 
+    def select(self, keys: Sequence[str]) -> Trajectory:
+        """The same episode observing only ``keys`` of its dict observations (e.g. the
+        cameras and proprioception of a rollout that also recorded the true state)."""
+        if not isinstance(self.observations, Mapping):
+            raise TypeError("select: the trajectory has array observations, not a dict")
+        missing = [key for key in keys if key not in self.observations]
+        if missing or not keys:
+            raise KeyError(f"select: key {missing[0] if missing else None!r} not among the "
+                           f"observation keys {list(self.observations)}")
+        return Trajectory(observations={key: self.observations[key] for key in keys},
+                          actions=self.actions, rewards=self.rewards, infos=self.infos,
+                          terminated=self.terminated)
+
 
 @dataclass(frozen=True, eq=False)
 class TrajectorySet(Sequence[Trajectory]):

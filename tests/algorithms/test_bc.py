@@ -119,3 +119,41 @@ def test_config_and_observations_are_checked() -> None:
     with pytest.raises(ValueError, match=r"observation\['proprio'\]: expected per-sample "
                                          r"shape \(3,\)"):
         policy.act({"proprio": np.zeros(4)})
+
+
+def test_periodic_evaluation_and_tensorboard_logs(tmp_path: Path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    calls: list[int] = []
+
+    def evaluator(policy: object) -> dict[str, float]:
+        calls.append(1)
+        assert not policy.training  # type: ignore[attr-defined]
+        return {"return_mean": float(len(calls))}
+
+    run_dir = RunDirectory(tmp_path)
+    train_bc(_linear_demos(count=2), BCConfig(steps=20, eval_every=8, log_every=5,
+                                              hidden=(8,), features=8, batch_size=8),
+             run_dir=run_dir, progress=False, evaluator=evaluator)
+    run_dir.close()
+    assert len(calls) == 3  # steps 8, 16 and the end (20)
+    events = EventAccumulator(str(tmp_path / "tensorboard"))
+    events.Reload()
+    assert [e.step for e in events.Scalars("bc_eval/return_mean")] == [8, 16, 20]
+    assert [e.value for e in events.Scalars("bc_eval/return_mean")] == [1.0, 2.0, 3.0]
+    assert [e.step for e in events.Scalars("bc/loss")] == [0, 5, 10, 15, 19]
+    assert "bc_eval" in (tmp_path / "metrics.csv").read_text()
+
+
+def test_strided_encoder_trains_on_images() -> None:
+    rng = np.random.default_rng(0)
+    episodes = [Trajectory(observations={"camera": rng.integers(0, 255, (5, 24, 24, 3),
+                                                                dtype=np.uint8)},
+                           actions=rng.normal(size=(4, 2))) for _ in range(2)]
+    config = BCConfig(steps=3, conv_strides=(2, 2, 1), hidden=(8,), features=8, keypoints=4,
+                      batch_size=4)
+    policy = train_bc(episodes, config, progress=False)
+    assert policy.act({"camera": episodes[0].observations["camera"][0]}).shape == (2,)
+    with pytest.raises(ValueError, match="strides"):
+        from mimetic.nn.encoders import KeypointEncoder
+        KeypointEncoder((24, 24, 3), 4, strides=(2, 0, 1))

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -50,6 +50,8 @@ class BCConfig:
     """Feature size between encoder and head."""
     keypoints: int = 32
     """Spatial-softmax keypoints per camera."""
+    conv_strides: tuple[int, int, int] = (2, 1, 1)
+    """Strides of each camera's three convolutions ((2, 2, 1) is ~4x cheaper)."""
     gmm_modes: int = 5
     """Mixture components of the gmm head."""
     time_input: bool = False
@@ -65,7 +67,9 @@ class BCConfig:
     checkpoint_every: int = 500
     """Steps between checkpoints (0: only at the end)."""
     log_every: int = 50
-    """Steps between metric rows."""
+    """Steps between metric rows (metrics.csv and TensorBoard)."""
+    eval_every: int = 0
+    """Steps between evaluation rollouts by the trainer's evaluator (0: none)."""
 
     def __post_init__(self) -> None:
         check_choices(self)
@@ -103,7 +107,8 @@ class BCPolicy(nn.Module):
         self.stats = stats
         self.encoder = ObservationEncoder(self.shapes, config.hidden, config.features,
                                           config.keypoints,
-                                          extra_inputs=1 if config.time_input else 0)
+                                          extra_inputs=1 if config.time_input else 0,
+                                          strides=config.conv_strides)
         width, size = config.features, int(np.prod(self.action_shape))
         self.head: nn.Module = {
             "deterministic": lambda: DeterministicHead(width, size),
@@ -216,11 +221,15 @@ def make_policy(trajectories: Sequence[Trajectory], config: BCConfig) -> BCPolic
 
 def train_bc(trajectories: Sequence[Trajectory], config: BCConfig | None = None, *,
              run_dir: RunDirectory | None = None, resume: str | os.PathLike[str] | None = None,
-             progress: bool = True) -> BCPolicy:
+             progress: bool = True,
+             evaluator: Callable[[BCPolicy], dict[str, float]] | None = None) -> BCPolicy:
     """Train a :class:`BCPolicy`; checkpoints go to ``run_dir/checkpoints``.
 
     ``resume`` continues from a checkpoint written by this function (same data, same config),
-    reproducing the uninterrupted run exactly.
+    reproducing the uninterrupted run exactly. ``evaluator(policy)`` (e.g. rollouts with
+    :func:`mimetic.evaluation.rollouts.evaluate`) runs every ``config.eval_every`` steps and
+    at the end; its metrics are logged as the ``bc_eval`` series. It must not draw from
+    torch's global generator if the run is to stay reproducible.
     """
     config = config or BCConfig()
     data = flatten_trajectories(trajectories)
@@ -248,6 +257,15 @@ def train_bc(trajectories: Sequence[Trajectory], config: BCConfig | None = None,
             run_dir.log("bc", step, **metrics)
             bar.set_postfix(loss=f"{metrics['loss']:.4f}", refresh=False)
         done = step + 1
+        if evaluator is not None and config.eval_every and (
+                done % config.eval_every == 0 or done == config.steps):
+            policy.eval()
+            scores = evaluator(policy)
+            policy.train()
+            if run_dir is not None:
+                run_dir.log("bc_eval", done, **scores)
+            bar.set_postfix(loss=f"{metrics['loss']:.4f}",
+                            **{k: f"{v:.3g}" for k, v in list(scores.items())[:2]})
         if run_dir is not None and config.checkpoint_every and done % config.checkpoint_every == 0:
             save_training_state(run_dir.file(f"checkpoints/step_{done:07d}.safetensors"),
                                 policy, optimizer, generator, done)
@@ -299,7 +317,9 @@ def load_training_state(path: str | os.PathLike[str]) -> tuple[
         tensors = {name: handle.get_tensor(name) for name in handle.keys()}
     stats = NormalizationStats.from_tensors({k: v.numpy() for k, v in tensors.items()})
     config_fields = json.loads(metadata["config"])
-    config_fields["hidden"] = tuple(config_fields["hidden"])
+    for name in ("hidden", "conv_strides"):
+        if name in config_fields:
+            config_fields[name] = tuple(config_fields[name])
     config = BCConfig(**config_fields)
     policy = BCPolicy({k: tuple(v) for k, v in json.loads(metadata["shapes"]).items()},
                       json.loads(metadata["action_shape"]), stats, config,

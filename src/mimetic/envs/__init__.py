@@ -7,6 +7,10 @@
 
 Registration uses string entry points, so importing this package builds nothing and imports
 no environment module; ``gymnasium.make("mimetic/ObjectWorld-v0", size=8)`` does.
+* ``mimetic/MetaWorld-v0`` -- :class:`mimetic.envs.metaworld.MetaWorldEnv` (extra
+  ``metaworld``); keyword arguments ``task``, ``observation`` (``state`` or ``pixels``),
+  ``cameras``, ``image_size``, ``max_episode_steps``, ``render_mode``.
+
 The environments truncate episodes at the MDP's own horizon, so no ``max_episode_steps``.
 """
 
@@ -17,6 +21,7 @@ import gymnasium
 ENTRY_POINTS = {
     "mimetic/GridWorld-v0": "mimetic.envs.tabular:make_gridworld_env",
     "mimetic/ObjectWorld-v0": "mimetic.envs.tabular:make_objectworld_env",
+    "mimetic/MetaWorld-v0": "mimetic.envs.metaworld:MetaWorldEnv",
 }
 
 

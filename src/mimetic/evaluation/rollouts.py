@@ -35,6 +35,14 @@ class Episode:
     success: bool
 
 
+def stack_observations(observations: list[Any]) -> Any:
+    """Per-step observations (arrays, or dicts of arrays) -> one array or dict of arrays."""
+    if observations and isinstance(observations[0], dict):
+        return {key: np.stack([np.asarray(o[key]) for o in observations])
+                for key in observations[0]}
+    return np.asarray(observations)
+
+
 def rollout(env: Any, act: ActionFunction, horizon: int, seed: int, *,
             expert: Expert | None = None, beta: float = 0.0,
             rng: np.random.Generator | None = None) -> Episode:
@@ -61,7 +69,7 @@ def rollout(env: Any, act: ActionFunction, horizon: int, seed: int, *,
         success = success or bool(info.get("success", False))
         if terminated or truncated:
             break
-    trajectory = Trajectory(observations=np.asarray(observations),
+    trajectory = Trajectory(observations=stack_observations(observations),
                             actions=np.asarray(actions), rewards=np.asarray(rewards),
                             terminated=bool(terminated))
     return Episode(trajectory=trajectory,

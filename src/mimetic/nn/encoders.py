@@ -52,15 +52,22 @@ class SpatialSoftmax(nn.Module):
 
 
 class KeypointEncoder(nn.Module):
-    """A small CNN + spatial softmax for ``(B, H, W, 3)`` uint8 images -> ``(B, 2K)``."""
+    """A small CNN + spatial softmax for ``(B, H, W, 3)`` uint8 images -> ``(B, 2K)``.
 
-    def __init__(self, image_shape: Sequence[int], keypoints: int = 32) -> None:
+    ``strides`` of the three convolutions: ``(2, 1, 1)`` keeps keypoint maps at half the
+    image size; ``(2, 2, 1)`` quarters them and costs about 4x less (large images, CPU).
+    """
+
+    def __init__(self, image_shape: Sequence[int], keypoints: int = 32,
+                 strides: Sequence[int] = (2, 1, 1)) -> None:
         super().__init__()
         height, width, channels = image_shape
+        if len(strides) != 3 or min(strides) < 1:
+            raise ValueError(f"strides: expected three positive strides, got {tuple(strides)}")
         self.conv = nn.Sequential(
-            nn.Conv2d(channels, 32, 5, stride=2, padding=2), nn.ReLU(),
-            nn.Conv2d(32, 32, 3, stride=1, padding=1), nn.ReLU(),
-            nn.Conv2d(32, keypoints, 3, stride=1, padding=1))
+            nn.Conv2d(channels, 32, 5, stride=strides[0], padding=2), nn.ReLU(),
+            nn.Conv2d(32, 32, 3, stride=strides[1], padding=1), nn.ReLU(),
+            nn.Conv2d(32, keypoints, 3, stride=strides[2], padding=1))
         with torch.no_grad():
             out = self.conv(torch.zeros(1, channels, height, width))
         self.softmax = SpatialSoftmax(out.shape[2], out.shape[3])
@@ -79,10 +86,12 @@ class ObservationEncoder(nn.Module):
         shapes: key -> per-sample shape; ``(H, W, 3)`` keys are images, 1-D keys vectors.
         hidden: fusion MLP widths; out_dim: feature size.
         extra_inputs: scalars appended before fusion (e.g. 1 for a time input).
+        strides: convolution strides of every camera's :class:`KeypointEncoder`.
     """
 
     def __init__(self, shapes: Mapping[str, Sequence[int]], hidden: Sequence[int] = (256,),
-                 out_dim: int = 256, keypoints: int = 32, extra_inputs: int = 0) -> None:
+                 out_dim: int = 256, keypoints: int = 32, extra_inputs: int = 0,
+                 strides: Sequence[int] = (2, 1, 1)) -> None:
         super().__init__()
         self.image_keys = sorted(k for k, s in shapes.items() if len(s) == 3)
         self.vector_keys = sorted(k for k, s in shapes.items() if len(s) == 1)
@@ -90,7 +99,7 @@ class ObservationEncoder(nn.Module):
         if unknown:
             raise ValueError(f"shapes: key {unknown[0]!r} has shape {tuple(shapes[unknown[0]])}; "
                              "expected (H, W, C) images or 1-D vectors")
-        self.cameras = nn.ModuleDict({k: KeypointEncoder(shapes[k], keypoints)
+        self.cameras = nn.ModuleDict({k: KeypointEncoder(shapes[k], keypoints, strides)
                                       for k in self.image_keys})
         width = sum(int(shapes[k][0]) for k in self.vector_keys) + extra_inputs + sum(
             e.out_dim for e in self.cameras.values())  # type: ignore[misc]

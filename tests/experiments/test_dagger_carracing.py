@@ -1,0 +1,32 @@
+"""dagger-carracing end to end on a tiny budget (needs the box2d extra)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mimetic.algorithms.bc import BCConfig
+from mimetic.experiments.dagger_carracing import DaggerCarRacingConfig, run
+
+pytest.importorskip("Box2D")
+
+
+def test_run_compares_bc_and_dagger_at_equal_labels(tmp_path: Path) -> None:
+    config = DaggerCarRacingConfig(
+        iterations=2, episodes_per_iteration=1, horizon=25, evaluation_episodes=1,
+        bc=BCConfig(head="deterministic", steps=4, batch_size=8, hidden=(8,), features=8,
+                    keypoints=4, conv_strides=(2, 2, 1)),
+        out_root=str(tmp_path), progress=False)
+    path = run(config)
+    summary = json.loads((path / "summary.json").read_text())
+    rows = summary["rows"]
+    assert [r["labels_bc"] for r in rows] == [r["labels_dagger"] for r in rows] == [25, 50]
+    # round 1 of DAgger follows the expert on the same seeds: the same learner as BC's first
+    assert rows[0]["bc_return"] == pytest.approx(rows[0]["dagger_return"])
+    assert summary["expert_return"] > summary["random_return"]
+    for relative in summary["plots"] + summary["videos"]:
+        assert (path / relative).stat().st_size > 0
+    assert len(summary["videos"]) == 3
+    assert any((path / "tensorboard").iterdir())
