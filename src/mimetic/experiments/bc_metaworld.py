@@ -39,7 +39,7 @@ VALIDATION_OFFSET = 10**6
 class BcMetaWorldConfig:
     """BC success rates on Meta-World tasks, from state and from images."""
 
-    tasks: tuple[str, ...] = ("reach-v3", "drawer-open-v3", "push-v3")
+    tasks: tuple[str, ...] = ("reach-v3", "drawer-open-v3")
     """Meta-World v3 task names."""
     demonstrations: int = 20
     """Expert episodes per task."""
@@ -55,7 +55,7 @@ class BcMetaWorldConfig:
         head="deterministic", steps=3000, hidden=(256, 256), features=256, batch_size=256))
     """Training of the state learner."""
     pixel_bc: BCConfig = field(default_factory=lambda: BCConfig(
-        head="deterministic", steps=1500, hidden=(256,), features=256, batch_size=64,
+        head="deterministic", steps=1000, hidden=(256,), features=256, batch_size=64,
         keypoints=32, conv_strides=(2, 2, 1)))
     """Training of the pixel learner."""
     videos: bool = True
