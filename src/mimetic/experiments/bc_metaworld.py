@@ -79,10 +79,6 @@ def _state_actor(policy: BCPolicy) -> Any:
     return lambda observation: policy.act({"state": np.asarray(observation)})
 
 
-def _pixel_actor(policy: BCPolicy) -> Any:
-    return lambda observation: policy.act(observation)
-
-
 def run(config: BcMetaWorldConfig) -> Path:
     """Run the study; returns the run directory."""
     run_dir = RunDirectory.create("bc-metaworld", config.out_root)
@@ -150,7 +146,7 @@ def _run_task(config: BcMetaWorldConfig, run_dir: RunDirectory, task_index: int,
     state_score = evaluate(state_env, _state_actor(state_policy),
                            config.evaluation_episodes, config.horizon,
                            seed=evaluation_seed, reset=state_policy.reset)
-    pixel_score = evaluate(pixel_env, _pixel_actor(pixel_policy),
+    pixel_score = evaluate(pixel_env, pixel_policy.act,
                            config.evaluation_episodes, config.horizon,
                            seed=evaluation_seed, reset=pixel_policy.reset)
     row = {"task": task, "demonstrations": config.demonstrations,
@@ -166,7 +162,7 @@ def _run_task(config: BcMetaWorldConfig, run_dir: RunDirectory, task_index: int,
         video_env = MetaWorldEnv(observation="all", render_mode="rgb_array", **env_kwargs)
         actors = {"expert": lambda o: expert.label(o),
                   "state": lambda o: state_policy.act({"state": o["state"]}),
-                  "pixels": _pixel_actor(pixel_policy)}
+                  "pixels": pixel_policy.act}
         for name, actor in actors.items():
             state_policy.reset()
             pixel_policy.reset()

@@ -69,10 +69,6 @@ class DaggerCarRacingConfig:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
 
 
-def _policy_act(policy: BCPolicy) -> Any:
-    return lambda observation: policy.act(observation)
-
-
 def run(config: DaggerCarRacingConfig) -> Path:
     """Run the comparison; returns the run directory."""
     env = make_carracing()
@@ -111,7 +107,7 @@ def run(config: DaggerCarRacingConfig) -> Path:
             demos.append(rollout(env, expert_act, config.horizon, seed).trajectory)
         bc_policy = train_bc(demos, replace(config.bc, seed=config.seed + iteration),
                              progress=False)
-        score = evaluate(env, _policy_act(bc_policy), config.evaluation_episodes,
+        score = evaluate(env, bc_policy.act, config.evaluation_episodes,
                          config.horizon, seed=evaluation_seed, reset=bc_policy.reset)
         dagger_score = result.validation[iteration - 1]
         row = {"iteration": iteration,
@@ -156,7 +152,7 @@ def run(config: DaggerCarRacingConfig) -> Path:
                                 leave=False):
             if isinstance(actor, BCPolicy):
                 actor.reset()
-                actor = _policy_act(actor)
+                actor = actor.act
             path, _ = record_episode(video_env, actor, config.horizon, evaluation_seed,
                                      run_dir.file(f"videos/{name}.mp4"), fps=50)
             summary["videos"].append(str(path.relative_to(run_dir.path)))
