@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mimetic.algorithms.bc import BCConfig, train_bc
-from mimetic.algorithms.dagger import DAggerConfig, beta_schedule, dagger
+from mimetic.algorithms.dagger import DAggerConfig, beta_schedule, dagger, training_steps
 from mimetic.envs.experts import CallableExpert, ReacherExpert
 from mimetic.evaluation.rollouts import confidence_interval, evaluate, rollout
 
@@ -20,6 +20,28 @@ def test_beta_schedules() -> None:
         beta_schedule("constant", 0)
     with pytest.raises(ValueError, match="schedule: expected one of"):
         DAggerConfig(schedule="linear")  # type: ignore[arg-type]
+
+
+def test_training_steps_keep_the_passes_over_a_growing_aggregate_constant(
+        tmp_path: object) -> None:
+    bc = BCConfig(steps=100)
+    assert training_steps(bc, 1000, 0.0) is bc
+    assert training_steps(bc, 1000, 0.5).steps == 500
+    assert training_steps(bc, 50, 0.5).steps == 100  # never below bc.steps
+    with pytest.raises(ValueError, match="steps_per_label: expected >= 0"):
+        DAggerConfig(steps_per_label=-1.0)
+    from mimetic.runs import RunDirectory
+
+    env = gym.make("Reacher-v5")
+    run_dir = RunDirectory.create("dagger-test", str(tmp_path))
+    dagger(env, ReacherExpert(), DAggerConfig(
+        iterations=3, episodes_per_iteration=1, horizon=10, validation_episodes=1,
+        steps_per_label=0.5, bc=BCConfig(steps=2, batch_size=4, hidden=(8,), features=8)),
+        run_dir=run_dir, progress=False)
+    run_dir.close()
+    rows = [line.split(",") for line in (run_dir.path / "metrics.csv").read_text().splitlines()]
+    column = rows[0].index("training_steps")
+    assert [float(r[column]) for r in rows[1:] if r[0] == "dagger"] == [5.0, 10.0, 15.0]
 
 
 def test_mixture_rollout_executes_the_expert_with_probability_beta() -> None:

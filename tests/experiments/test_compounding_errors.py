@@ -34,3 +34,19 @@ def test_run_gives_both_learners_equal_labels_and_reports_exponents(tmp_path: Pa
 def test_label_budgets_must_split_evenly() -> None:
     with pytest.raises(ValueError, match="dagger_rounds: expected >= 2 and dividing"):
         CompoundingErrorsConfig(episodes=5, dagger_rounds=2)
+
+
+def test_carracing_from_pixels_runs_with_the_privileged_expert(tmp_path: Path) -> None:
+    pytest.importorskip("Box2D", reason="CarRacing needs the box2d extra")
+    config = CompoundingErrorsConfig(
+        env="carracing", horizons=(4, 8), episodes=2, dagger_rounds=2, evaluation_episodes=1,
+        pixel_bc=BCConfig(head="deterministic", steps=2, batch_size=4, hidden=(8,),
+                          features=8, keypoints=2, conv_strides=(2, 2, 1)),
+        steps_per_label=0.25, out_root=str(tmp_path), progress=False)
+    path = run(config)
+    summary = json.loads((path / "summary.json").read_text())
+    assert summary["env"] == "CarRacing-v3"
+    assert [r["labels_dagger"] for r in summary["rows"]] == [8, 16]
+    assert "CarRacing-v3" in (path / "summary.md").read_text()
+    with pytest.raises(ValueError, match="env"):
+        CompoundingErrorsConfig(env="pong")  # type: ignore[arg-type]

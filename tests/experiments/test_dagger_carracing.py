@@ -30,3 +30,33 @@ def test_run_compares_bc_and_dagger_at_equal_labels(tmp_path: Path) -> None:
         assert (path / relative).stat().st_size > 0
     assert len(summary["videos"]) == 3
     assert any((path / "tensorboard").iterdir())
+
+
+def test_a_person_at_the_keyboard_can_be_the_expert(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("pygame")
+    from gymnasium.envs.box2d.car_racing import CarRacing
+
+    import mimetic.experiments.dagger_carracing as experiment
+    from mimetic.envs.keyboard import carracing_keyboard_expert
+
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    monkeypatch.setitem(CarRacing.metadata, "render_fps", 10_000)  # no real-time wait
+
+    def person_holding_gas() -> object:
+        expert = carracing_keyboard_expert()
+        expert.hold("up")
+        return expert
+
+    monkeypatch.setattr(experiment, "carracing_keyboard_expert", person_holding_gas)
+    config = DaggerCarRacingConfig(
+        iterations=2, episodes_per_iteration=1, horizon=10, evaluation_episodes=1,
+        expert="keyboard",
+        bc=BCConfig(head="deterministic", steps=2, batch_size=4, hidden=(8,), features=8,
+                    keypoints=2, conv_strides=(2, 2, 1)),
+        out_root=str(tmp_path), progress=False)
+    summary = json.loads((run(config) / "summary.json").read_text())
+    assert [Path(v).stem for v in summary["videos"]] == ["bc", "dagger"]
+    assert [r["labels_dagger"] for r in summary["rows"]] == [10, 20]
+    with pytest.raises(ValueError, match="expert"):
+        DaggerCarRacingConfig(expert="joystick")  # type: ignore[arg-type]

@@ -14,7 +14,8 @@ loop of the lecture notes::
 The mixture acts per step: with probability ``beta_i`` the expert's action is executed, else
 the learner's. ``pi_hat_1`` is behaviour cloning on the initial demonstrations (or, with
 none, the expert: ``beta_1 = 1`` is then required). Learners are trained by
-:func:`mimetic.algorithms.bc.train_bc` from scratch on the aggregate at each iteration.
+:func:`mimetic.algorithms.bc.train_bc` from scratch on the aggregate at each iteration, for a
+fixed number of steps or (``steps_per_label``) a fixed number of passes over the aggregate.
 Theorem 2.2 of the notes: with per-step error ``epsilon`` the cost grows as ``u T epsilon``
 (linearly in the horizon), against ``T^2 epsilon`` for behaviour cloning.
 """
@@ -74,6 +75,9 @@ class DAggerConfig:
     """Rollouts of each learner to pick the best one."""
     bc: BCConfig = field(default_factory=BCConfig)
     """How each learner is trained on the aggregate."""
+    steps_per_label: float = 0.0
+    """If > 0, each learner trains for ``max(bc.steps, steps_per_label * |D|)`` steps, so the
+    passes over the aggregate stay constant as it grows (0: always ``bc.steps``)."""
     seed: int = 0
     """Seed of rollouts and training."""
 
@@ -84,6 +88,16 @@ class DAggerConfig:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
         if not 0.0 <= self.beta <= 1.0:
             raise ValueError(f"beta: expected a probability in [0, 1], got {self.beta}")
+        if not self.steps_per_label >= 0.0:
+            raise ValueError(f"steps_per_label: expected >= 0, got {self.steps_per_label}")
+
+
+def training_steps(bc: BCConfig, transitions: int, steps_per_label: float) -> BCConfig:
+    """``bc`` with ``max(bc.steps, round(steps_per_label * transitions))`` steps (unchanged
+    for ``steps_per_label = 0``): a fixed number of passes over a growing dataset."""
+    if steps_per_label <= 0:
+        return bc
+    return replace(bc, steps=max(bc.steps, round(steps_per_label * transitions)))
 
 
 @dataclass
@@ -119,8 +133,11 @@ def dagger(env: Any, expert: Expert, config: DAggerConfig | None = None, *,
         raise ValueError("demonstrations: without initial demonstrations the first round "
                          "must follow the expert (beta_1 = 1)")
     rng = np.random.default_rng(config.seed)
-    policy = (train_bc(dataset, replace(config.bc, seed=config.seed), progress=False)
-              if dataset else None)
+    def learner_config(seed: int) -> BCConfig:
+        size = sum(len(t) for t in dataset)
+        return replace(training_steps(config.bc, size, config.steps_per_label), seed=seed)
+
+    policy = train_bc(dataset, learner_config(config.seed), progress=False) if dataset else None
     result = DAggerResult(policies=[], validation=[], dataset=dataset, labels_per_iteration=[],
                           betas=[])
     bar = tqdm(range(1, config.iterations + 1), desc="DAgger", disable=not progress,
@@ -140,8 +157,7 @@ def dagger(env: Any, expert: Expert, config: DAggerConfig | None = None, *,
             dataset.append(Trajectory(observations=visited.observations,
                                       actions=result_episode.expert_actions))
             labels += len(visited)
-        policy = train_bc(dataset, replace(config.bc, seed=config.seed + iteration),
-                          progress=False)
+        policy = train_bc(dataset, learner_config(config.seed + iteration), progress=False)
         learner = policy
         validation = evaluate(env, _act(learner), config.validation_episodes, config.horizon,
                               seed=config.seed + 10**6, reset=learner.reset)
@@ -151,6 +167,7 @@ def dagger(env: Any, expert: Expert, config: DAggerConfig | None = None, *,
         result.betas.append(beta)
         if run_dir is not None:
             run_dir.log("dagger", iteration, beta=beta, labels=labels,
+                        training_steps=learner_config(0).steps,
                         dataset_transitions=sum(len(t) for t in dataset),
                         validation_return=validation["return_mean"])
         bar.set_postfix(beta=f"{beta:.2f}", validation=f"{validation['return_mean']:.2f}",

@@ -14,21 +14,24 @@ Cost = the learner's deviation from the expert *on its own rollouts*,
 ``sum_t ||pi_hat(s_t) - pi*(s_t)||^2`` per episode (the quantity the bounds are about),
 plus the lost return ``J(pi*) - J(pi_hat)``. The growth exponent is the slope of
 ``log cost`` against ``log T``. Runs on Gymnasium's Reacher-v5 with the IK+PD expert (needs
-the ``mujoco`` extra).
+the ``mujoco`` extra), or with ``env="carracing"`` from CarRacing-v3's pixels with the
+privileged pure-pursuit expert (needs the ``box2d`` extra; learners use ``pixel_bc``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from mimetic.algorithms.bc import BCConfig, BCPolicy, train_bc
-from mimetic.algorithms.dagger import DAggerConfig, dagger
-from mimetic.envs.experts import ReacherExpert
+from mimetic.algorithms.dagger import DAggerConfig, dagger, training_steps
+from mimetic.configs import check_choices
+from mimetic.envs.carracing import CarRacingExpert, make_carracing
+from mimetic.envs.experts import Expert, ReacherExpert
 from mimetic.evaluation.rollouts import confidence_interval, rollout
 from mimetic.plots import line_plot
 from mimetic.runs import RunDirectory
@@ -38,6 +41,9 @@ from mimetic.runs import RunDirectory
 class CompoundingErrorsConfig:
     """BC vs DAgger cost as a function of the horizon."""
 
+    env: Literal["reacher", "carracing"] = "reacher"
+    """Reacher-v5 from its 10-D state, or CarRacing-v3 from 96 x 96 pixels (slow: pass
+    longer horizons, e.g. 100 200 400)."""
     horizons: tuple[int, ...] = (10, 20, 40, 80)
     """Horizons T to test."""
     episodes: int = 6
@@ -48,7 +54,14 @@ class CompoundingErrorsConfig:
     """Learner rollouts per horizon for the cost."""
     bc: BCConfig = field(default_factory=lambda: BCConfig(
         head="deterministic", steps=600, hidden=(64, 64), features=64, batch_size=128))
-    """How every learner is trained."""
+    """How every learner is trained (Reacher)."""
+    pixel_bc: BCConfig = field(default_factory=lambda: BCConfig(
+        head="deterministic", steps=600, batch_size=64, hidden=(128,), features=128,
+        keypoints=16, conv_strides=(2, 2, 1)))
+    """How every learner is trained on CarRacing (a small keypoint CNN)."""
+    steps_per_label: float = 0.0
+    """If > 0, every learner trains for ``max(steps, steps_per_label * its data size)``
+    steps (a fixed number of passes; see :class:`mimetic.algorithms.dagger.DAggerConfig`)."""
     seed: int = 0
     """Seed of demonstrations, rollouts and training."""
     out_root: str | None = None
@@ -57,6 +70,7 @@ class CompoundingErrorsConfig:
     """Show progress bars."""
 
     def __post_init__(self) -> None:
+        check_choices(self)
         if not self.horizons or min(self.horizons) < 2:
             raise ValueError(f"horizons: expected horizons >= 2, got {self.horizons}")
         if self.dagger_rounds < 2 or self.episodes % self.dagger_rounds:
@@ -64,7 +78,9 @@ class CompoundingErrorsConfig:
                              f"{self.episodes} (equal label budgets), got {self.dagger_rounds}")
 
 
-def _make_env(horizon: int) -> Any:
+def _make_env(kind: str, horizon: int) -> Any:
+    if kind == "carracing":
+        return make_carracing(max_episode_steps=horizon)
     try:
         import gymnasium as gym
 
@@ -75,15 +91,14 @@ def _make_env(horizon: int) -> Any:
                                   f"{error}") from error
 
 
-def on_policy_cost(env: Any, policy: BCPolicy, expert: ReacherExpert, horizon: int,
+def on_policy_cost(env: Any, policy: BCPolicy, expert: Expert, horizon: int,
                    episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Per episode: ``sum_t ||pi_hat(s_t) - pi*(s_t)||^2`` on the learner's rollout, and its
     return."""
     costs, returns = [], []
     for episode in range(episodes):
         policy.reset()
-        result = rollout(env, lambda o: policy.act(o), horizon, seed + episode, expert=expert,
-                         beta=0.0)
+        result = rollout(env, policy.act, horizon, seed + episode, expert=expert, beta=0.0)
         assert result.expert_actions is not None
         deviation = result.trajectory.actions - result.expert_actions
         costs.append(float(np.sum(deviation**2)))
@@ -100,22 +115,31 @@ def run(config: CompoundingErrorsConfig) -> Path:
     """Run the study; returns the run directory."""
     run_dir = RunDirectory.create("compounding-errors", config.out_root)
     run_dir.write_config(config)
-    expert = ReacherExpert()
+    expert: Expert = CarRacingExpert() if config.env == "carracing" else ReacherExpert()
+    bc_config = config.pixel_bc if config.env == "carracing" else config.bc
+    env_name = {"carracing": "CarRacing-v3", "reacher": "Reacher-v5"}[config.env]
     rows: list[dict[str, Any]] = []
     for horizon in tqdm(config.horizons, desc="horizons", disable=not config.progress):
-        env = _make_env(horizon)
+        env = _make_env(config.env, horizon)
+
+        def expert_act(observation: Any) -> Any:
+            return expert.label(observation, env)  # noqa: B023  (used within this horizon)
+
         seed = config.seed + 7919 * horizon
-        demos = [rollout(env, lambda o: expert.label(o), horizon, seed + k).trajectory
+        demos = [rollout(env, expert_act, horizon, seed + k).trajectory
                  for k in range(config.episodes)]
-        bc_policy = train_bc(demos, replace(config.bc, seed=seed), progress=False)
+        bc_policy = train_bc(demos, replace(training_steps(
+            bc_config, config.episodes * horizon, config.steps_per_label), seed=seed),
+            progress=False)
         per_round = config.episodes // config.dagger_rounds
         dagger_result = dagger(env, expert, DAggerConfig(
             iterations=config.dagger_rounds, episodes_per_iteration=per_round,
             horizon=horizon, schedule="one-then-zero", validation_episodes=3,
-            bc=replace(config.bc, seed=seed), seed=seed), progress=False)
+            bc=replace(bc_config, seed=seed), steps_per_label=config.steps_per_label,
+            seed=seed), progress=False)
         dagger_policy = dagger_result.policies[-1]
         evaluation_seed = seed + 10**6
-        expert_returns = np.array([rollout(env, lambda o: expert.label(o), horizon,
+        expert_returns = np.array([rollout(env, expert_act, horizon,
                                            evaluation_seed + k).episode_return
                                    for k in range(config.evaluation_episodes)])
         row: dict[str, Any] = {"horizon": horizon, "expert_return": float(expert_returns.mean()),
@@ -128,12 +152,13 @@ def run(config: CompoundingErrorsConfig) -> Path:
             row[f"{name}_cost"] = mean
             row[f"{name}_cost_ci95"] = half
             row[f"{name}_lost_return"] = float(expert_returns.mean() - returns.mean())
+        env.close()
         rows.append(row)
         run_dir.log("horizons", horizon, **{k: v for k, v in row.items() if k != "horizon"})
     run_dir.flush_metrics()
 
     horizons = np.array([r["horizon"] for r in rows], dtype=np.float64)
-    summary: dict[str, Any] = {"experiment": "compounding-errors", "env": "Reacher-v5",
+    summary: dict[str, Any] = {"experiment": "compounding-errors", "env": env_name,
                                "rows": rows}
     for name in ("bc", "dagger"):
         summary[f"{name}_exponent"] = growth_exponent(horizons,
@@ -152,11 +177,11 @@ def run(config: CompoundingErrorsConfig) -> Path:
                 "DAgger": [r["dagger_cost_ci95"] for r in rows]},
         xlabel="horizon T", ylabel="sum_t ||pi_hat(s_t) - pi*(s_t)||^2 on own rollouts",
         logx=True, logy=True,
-        title=f"Reacher-v5: growth exponent BC {summary['bc_exponent']:.2f}, "
+        title=f"{env_name}: growth exponent BC {summary['bc_exponent']:.2f}, "
               f"DAgger {summary['dagger_exponent']:.2f}")
     summary["plots"] = [str(plot.relative_to(run_dir.path))]
     run_dir.write_summary(summary)
-    lines = ["# compounding-errors", "",
+    lines = ["# compounding-errors", "", f"Environment: {env_name}.", "",
              f"Growth exponent of the on-policy cost in T: BC {summary['bc_exponent']:.2f}, "
              f"DAgger {summary['dagger_exponent']:.2f} (the notes' bounds: 2 and 1).", "",
              "| T | labels | BC cost | DAgger cost | BC lost return | DAgger lost return |",

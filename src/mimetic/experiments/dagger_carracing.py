@@ -16,20 +16,26 @@ At equal numbers of expert labels (``k * episodes_per_iteration * horizon`` for
 Each learner's return is measured on the same held-out seeds, beside the expert's and a
 random policy's. Writes ``summary.json``, ``plots/return_vs_labels.png`` and mp4 videos of the
 expert, the last BC learner and DAgger's best learner. Needs the ``box2d`` extra.
+
+With ``--expert keyboard`` a person is the expert (:mod:`mimetic.envs.keyboard`): a window
+shows every rollout, the person drives the demonstrations and, in DAgger's later rounds,
+holds the keys they would press while the learner drives.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from mimetic.algorithms.bc import BCConfig, BCPolicy, train_bc
-from mimetic.algorithms.dagger import DAggerConfig, dagger
+from mimetic.algorithms.dagger import DAggerConfig, dagger, training_steps
+from mimetic.configs import check_choices
 from mimetic.envs.carracing import CarRacingExpert, make_carracing
+from mimetic.envs.keyboard import carracing_keyboard_expert
 from mimetic.evaluation.rollouts import evaluate, rollout
 from mimetic.evaluation.video import record_episode
 from mimetic.plots import line_plot
@@ -48,12 +54,19 @@ class DaggerCarRacingConfig:
     """Episodes labelled by the expert per round."""
     horizon: int = 400
     """T, steps per episode (a full lap takes about 900)."""
-    evaluation_episodes: int = 3
+    evaluation_episodes: int = 5
     """Held-out episodes per learner (also DAgger's validation)."""
+    expert: Literal["pursuit", "keyboard"] = "pursuit"
+    """Who demonstrates and labels: the privileged pure-pursuit controller, or a person at
+    the arrow keys of the window that opens (left/right steer, up gas, down brake; Escape
+    stops). With ``keyboard`` no expert video is recorded."""
     bc: BCConfig = field(default_factory=lambda: BCConfig(
         head="deterministic", steps=600, batch_size=64, hidden=(128,), features=128,
         keypoints=16, conv_strides=(2, 2, 1), learning_rate=1e-3))
     """How every learner is trained (a small keypoint CNN on the frames)."""
+    steps_per_label: float = 0.75
+    """Training steps per frame in a learner's data (at least ``bc.steps``): BC and DAgger
+    learners make the same number of passes over their data as it grows."""
     videos: bool = True
     """Write mp4 videos of the expert and the learners."""
     seed: int = 0
@@ -64,17 +77,21 @@ class DaggerCarRacingConfig:
     """Show progress bars."""
 
     def __post_init__(self) -> None:
+        check_choices(self)
         for name in ("iterations", "episodes_per_iteration", "horizon", "evaluation_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
+        if not self.steps_per_label >= 0.0:
+            raise ValueError(f"steps_per_label: expected >= 0, got {self.steps_per_label}")
 
 
 def run(config: DaggerCarRacingConfig) -> Path:
     """Run the comparison; returns the run directory."""
-    env = make_carracing()
+    person = config.expert == "keyboard"
+    env = make_carracing(render_mode="human") if person else make_carracing()
     run_dir = RunDirectory.create("dagger-carracing", config.out_root)
     run_dir.write_config(config)
-    expert = CarRacingExpert()
+    expert = carracing_keyboard_expert() if person else CarRacingExpert()
     evaluation_seed = config.seed + VALIDATION_OFFSET
 
     def expert_act(observation: Any) -> Any:
@@ -92,7 +109,8 @@ def run(config: DaggerCarRacingConfig) -> Path:
     result = dagger(env, expert, DAggerConfig(
         iterations=config.iterations, episodes_per_iteration=config.episodes_per_iteration,
         horizon=config.horizon, schedule="one-then-zero",
-        validation_episodes=config.evaluation_episodes, bc=config.bc, seed=config.seed),
+        validation_episodes=config.evaluation_episodes, bc=config.bc,
+        steps_per_label=config.steps_per_label, seed=config.seed),
         run_dir=run_dir, progress=config.progress)
 
     # BC at the same label counts; demonstrations on the seeds of DAgger's first round onwards
@@ -105,8 +123,10 @@ def run(config: DaggerCarRacingConfig) -> Path:
         for episode in range(config.episodes_per_iteration):
             seed = config.seed + 1000 * iteration + episode
             demos.append(rollout(env, expert_act, config.horizon, seed).trajectory)
-        bc_policy = train_bc(demos, replace(config.bc, seed=config.seed + iteration),
-                             progress=False)
+        size = sum(len(d) for d in demos)
+        bc_policy = train_bc(demos, replace(training_steps(config.bc, size,
+                                                           config.steps_per_label),
+                                            seed=config.seed + iteration), progress=False)
         score = evaluate(env, bc_policy.act, config.evaluation_episodes,
                          config.horizon, seed=evaluation_seed, reset=bc_policy.reset)
         dagger_score = result.validation[iteration - 1]
@@ -146,8 +166,9 @@ def run(config: DaggerCarRacingConfig) -> Path:
         video_env = make_carracing(render_mode="rgb_array")
         best = result.best_policy
         assert bc_policy is not None
-        learners: dict[str, Any] = {"expert": lambda o: expert.label(o, video_env),
-                                    "bc": bc_policy, "dagger": best}
+        learners: dict[str, Any] = {"bc": bc_policy, "dagger": best}
+        if not person:  # a person would have to drive again, unseen, for this video
+            learners = {"expert": lambda o: expert.label(o, video_env), **learners}
         for name, actor in tqdm(learners.items(), desc="videos", disable=not config.progress,
                                 leave=False):
             if isinstance(actor, BCPolicy):
