@@ -16,6 +16,7 @@ pytest.importorskip("Box2D")
 def test_run_compares_bc_and_dagger_at_equal_labels(tmp_path: Path) -> None:
     config = DaggerCarRacingConfig(
         iterations=2, episodes_per_iteration=1, horizon=25, evaluation_episodes=1,
+        schedule="exponential", beta=0.5,
         bc=BCConfig(head="deterministic", steps=4, batch_size=8, hidden=(8,), features=8,
                     keypoints=4, conv_strides=(2, 2, 1)),
         out_root=str(tmp_path), progress=False)
@@ -30,6 +31,9 @@ def test_run_compares_bc_and_dagger_at_equal_labels(tmp_path: Path) -> None:
         assert (path / relative).stat().st_size > 0
     assert len(summary["videos"]) == 3
     assert any((path / "tensorboard").iterdir())
+    betas = [line.split(",") for line in (path / "metrics.csv").read_text().splitlines()]
+    column = betas[0].index("beta")
+    assert [float(r[column]) for r in betas[1:] if r[0] == "dagger"] == [1.0, 0.5]
 
 
 def test_a_person_at_the_keyboard_can_be_the_expert(tmp_path: Path,
@@ -60,3 +64,7 @@ def test_a_person_at_the_keyboard_can_be_the_expert(tmp_path: Path,
     assert [r["labels_dagger"] for r in summary["rows"]] == [10, 20]
     with pytest.raises(ValueError, match="expert"):
         DaggerCarRacingConfig(expert="joystick")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="beta_1 must be 1"):
+        DaggerCarRacingConfig(schedule="constant", beta=0.5)
+    with pytest.raises(ValueError, match="beta: expected a probability"):
+        DaggerCarRacingConfig(schedule="exponential", beta=1.5)

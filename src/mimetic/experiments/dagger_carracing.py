@@ -9,9 +9,9 @@ At equal numbers of expert labels (``k * episodes_per_iteration * horizon`` for
 
 * BC trains on ``k * episodes_per_iteration`` expert demonstrations;
 * DAgger (Ross, Gordon & Bagnell 2011) starts from the same first round of expert
-  demonstrations, then each round rolls out its latest learner (``beta = 0`` after the
-  first round: the notes' one-then-zero schedule), has the expert label every visited frame,
-  aggregates and retrains.
+  demonstrations, then each round rolls out ``pi_i = beta_i pi* + (1 - beta_i) pi_hat_i``
+  (by default ``beta = 0`` after the first round: the notes' one-then-zero schedule), has the
+  expert label every visited frame, aggregates and retrains.
 
 Each learner's return is measured on the same held-out seeds, beside the expert's and a
 random policy's. Writes ``summary.json``, ``plots/return_vs_labels.png`` and mp4 videos of the
@@ -32,7 +32,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from mimetic.algorithms.bc import BCConfig, BCPolicy, train_bc
-from mimetic.algorithms.dagger import DAggerConfig, dagger, training_steps
+from mimetic.algorithms.dagger import DAggerConfig, Schedule, dagger, training_steps
 from mimetic.configs import check_choices
 from mimetic.envs.carracing import CarRacingExpert, make_carracing
 from mimetic.envs.keyboard import carracing_keyboard_expert
@@ -52,6 +52,11 @@ class DaggerCarRacingConfig:
     """DAgger rounds; BC is trained at the same label counts."""
     episodes_per_iteration: int = 2
     """Episodes labelled by the expert per round."""
+    schedule: Schedule = "one-then-zero"
+    """DAgger's beta schedule: one-then-zero (the expert drives round 1 only), exponential
+    (``beta_i = beta^(i-1)``: the expert keeps driving a share of the steps) or constant."""
+    beta: float = 0.5
+    """The base of the exponential schedule, or the constant."""
     horizon: int = 400
     """T, steps per episode (a full lap takes about 900)."""
     evaluation_episodes: int = 5
@@ -83,6 +88,11 @@ class DaggerCarRacingConfig:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
         if not self.steps_per_label >= 0.0:
             raise ValueError(f"steps_per_label: expected >= 0, got {self.steps_per_label}")
+        if not 0.0 <= self.beta <= 1.0:
+            raise ValueError(f"beta: expected a probability in [0, 1], got {self.beta}")
+        if self.schedule == "constant" and self.beta < 1.0:
+            raise ValueError("schedule: round 1 is the expert demonstrations BC also gets, so "
+                             f"beta_1 must be 1; 'constant' with beta={self.beta} is not")
 
 
 def run(config: DaggerCarRacingConfig) -> Path:
@@ -108,7 +118,7 @@ def run(config: DaggerCarRacingConfig) -> Path:
     # DAgger: round 1 follows the expert, later rounds the learner (labels from the expert)
     result = dagger(env, expert, DAggerConfig(
         iterations=config.iterations, episodes_per_iteration=config.episodes_per_iteration,
-        horizon=config.horizon, schedule="one-then-zero",
+        horizon=config.horizon, schedule=config.schedule, beta=config.beta,
         validation_episodes=config.evaluation_episodes, bc=config.bc,
         steps_per_label=config.steps_per_label, seed=config.seed),
         run_dir=run_dir, progress=config.progress)
