@@ -1,0 +1,1 @@
+"""Driver route modelling on road networks (Ziebart et al. 2008): the network source."""
