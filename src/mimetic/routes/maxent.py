@@ -1,0 +1,220 @@
+"""Maximum Entropy IRL on a road network: exact per-destination passes on the sparse graph.
+
+Ziebart, Maas, Bagnell & Dey 2008 ("Maximum entropy inverse reinforcement learning", AAAI),
+as the lecture notes present it: a route ``zeta`` from origin segment ``o`` to destination
+segment ``d`` has probability ``P(zeta | o, d) = exp(theta^T f_zeta) / Z_o^d``, where
+``f_zeta`` sums the 22 features of :mod:`mimetic.routes.network` over the route's segments
+after the origin and over its turns. The gradient of the mean log-likelihood is
+``f_bar - sum_s D_s f_s`` (the notes' ``f_bar - sum D f``).
+
+Notation (``S`` segments, ``A`` turns, one destination ``d``)::
+
+    r_seg(s) = theta[:17] . phi(s)        r_turn(a) = theta[17:] . psi(a)     (rewards < 0)
+    M[s, s'] = exp(r_turn(s -> s') + r_seg(s'))        (S, S) sparse, one entry per turn
+    Z_s      = x_d[s]: the sum over routes s -> d of exp(reward after s)  (the notes' Z_{s_i})
+
+The backward pass of the notes, run to convergence with ``d`` absorbing (``Z_d = 1``, the
+route stops), is the linear system ``(I - M_d) Z = e_d`` where ``M_d`` is ``M`` with row ``d``
+removed. Removing a row is a rank-one change, so with one sparse LU of ``A = I - M`` (shared
+by all destinations) Sherman-Morrison gives every destination's partition functions::
+
+    x = A^{-1} e_d          Z = x / (1 + M[d] . x)
+
+The local action probabilities are ``P(s -> s') = M[s, s'] Z_{s'} / Z_s`` (steps 3 of the
+notes) and the forward pass (steps 4-6, with the notes' typos corrected: it starts at the
+origins and sums over predecessors) is ``D = e_o + P_d^T D``, whose solution, again through
+the one factorisation and a rank-one correction, is ``D = Z * y / Z_o`` with
+``(I - M_d)^T y = e_o``. Trips that share a destination share all solves; their origins
+enter as one right-hand side.
+
+Convergence needs the spectral radius of ``M`` below one (routes cannot gain by looping);
+otherwise ``Z`` is infinite. ``I - M`` is a Z-matrix, and its spectral condition holds
+exactly when ``(I - M)^{-1} 1`` is positive, which :meth:`RouteModel.build` checks with one
+solve; it raises :class:`DivergentPartitionError` otherwise, which an optimiser treats as a
+step too far.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from mimetic.routes.network import SEGMENT_FEATURES, RoadNetwork
+
+
+class DivergentPartitionError(ValueError):
+    """``theta`` lets routes gain by looping: the partition function is infinite."""
+
+
+@dataclass(frozen=True)
+class RouteModel:
+    """The network's features and one ``theta``: rewards, ``M`` and the LU of ``I - M``."""
+
+    network: RoadNetwork
+    theta: np.ndarray
+    segment_reward: np.ndarray
+    turn_reward: np.ndarray
+    turn_weight: np.ndarray
+    weights: sp.csr_array
+    factor: object
+
+    @classmethod
+    def build(cls, network: RoadNetwork, theta: np.ndarray,
+              segment_features: np.ndarray | None = None,
+              turn_features: np.ndarray | None = None) -> RouteModel:
+        theta = np.asarray(theta, dtype=np.float64)
+        if theta.shape != (22,) or not np.all(np.isfinite(theta)):
+            raise ValueError(f"theta: expected 22 finite weights, got shape {theta.shape}")
+        phi = network.segment_features() if segment_features is None else segment_features
+        psi = network.turn_features() if turn_features is None else turn_features
+        segment_reward = phi @ theta[:SEGMENT_FEATURES]
+        turn_reward = psi @ theta[SEGMENT_FEATURES:]
+        count = network.num_segments
+        turn_weight = np.exp(turn_reward + segment_reward[network.turn_to])
+        weights = sp.csr_array((turn_weight, (network.turn_from, network.turn_to)),
+                               shape=(count, count))
+        system = (sp.identity(count, format="csc") - weights.tocsc()).tocsc()
+        try:
+            factor = splu(system)
+        except RuntimeError as error:  # exactly singular
+            raise DivergentPartitionError(f"theta: I - M is singular ({error})") from error
+        # I - M is a Z-matrix: it is a nonsingular M-matrix (spectral radius of M < 1, every
+        # partition function finite) iff some x > 0 has (I - M) x > 0; x = (I - M)^{-1} 1
+        # is positive exactly then
+        probe = factor.solve(np.ones(count))
+        if not (np.all(np.isfinite(probe)) and probe.min() > 0):
+            raise DivergentPartitionError(
+                "theta: routes gain by looping (spectral radius of M >= 1), so the partition "
+                "functions are infinite; make the costs larger")
+        return cls(network, theta, segment_reward, turn_reward, turn_weight, weights, factor)
+
+    def solve(self, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:
+        return self.factor.solve(rhs, trans="T" if transpose else "N")  # type: ignore[attr-defined]
+
+
+def _checked(values: np.ndarray, what: str) -> np.ndarray:
+    if not np.all(np.isfinite(values)) or values.min() < -1e-12 * max(1.0, np.abs(values).max()):
+        raise DivergentPartitionError(f"{what}: negative or non-finite partition values; "
+                                      "theta lets routes gain by looping (spectral radius of "
+                                      "M >= 1)")
+    return np.maximum(values, 0.0)
+
+
+def partition_functions(model: RouteModel, destinations: np.ndarray) -> np.ndarray:
+    """``(S, k)``: ``Z[:, j]`` sums ``exp(reward after s)`` over routes from ``s`` that stop
+    at ``destinations[j]`` (so ``Z[d, j] = 1``)."""
+    destinations = np.asarray(destinations, dtype=np.int64)
+    count = model.network.num_segments
+    rhs = np.zeros((count, len(destinations)))
+    rhs[destinations, np.arange(len(destinations))] = 1.0
+    x = model.solve(rhs)
+    leaving = np.asarray(model.weights[destinations].multiply(x.T).sum(axis=1)).ravel()
+    return _checked(x / (1.0 + leaving)[None, :], "partition functions")
+
+
+def expected_counts(model: RouteModel, destinations: np.ndarray, origins: np.ndarray,
+                    partitions: np.ndarray, weights: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Expected visits of every segment ``(S,)`` and uses of every turn ``(A,)``, summed
+    over trips ``(origins[i], destinations[i])`` (times ``weights[i]``), under the MaxEnt
+    route distribution. ``partitions``: :func:`partition_functions` for ``destinations``,
+    one column per trip."""
+    network = model.network
+    origins = np.asarray(origins, dtype=np.int64)
+    destinations = np.asarray(destinations, dtype=np.int64)
+    trips = np.arange(len(origins))
+    weights = np.ones(len(origins)) if weights is None else np.asarray(weights, np.float64)
+    z_origin = partitions[origins, trips]
+    if np.any(z_origin <= 0):
+        bad = int(np.flatnonzero(z_origin <= 0)[0])
+        raise ValueError(f"trip {bad}: no route from segment {origins[bad]} to segment "
+                         f"{destinations[bad]}")
+    count = network.num_segments
+    rhs = np.zeros((count, len(origins)))
+    rhs[origins, trips] = 1.0
+    q = model.solve(rhs, transpose=True)  # A^{-T} e_o
+    row_d = model.weights[destinations].toarray().T  # (S, k): M[d]^T
+    g = model.solve(row_d, transpose=True)  # A^{-T} M[d]^T
+    y = q - g * (q[destinations, trips] / (1.0 + g[destinations, trips]))[None, :]
+    visits = _checked(partitions * y, "visitation") * (weights / z_origin)[None, :]
+    # expected turn uses: D_s P(s -> s') for s != d
+    through = visits.copy()
+    through[destinations, trips] = 0.0
+    ratio = np.divide(through, partitions, out=np.zeros_like(through),
+                      where=partitions > 0)
+    turns = model.turn_weight * np.einsum("ak,ak->a", ratio[network.turn_from],
+                                          partitions[network.turn_to])
+    return visits.sum(axis=1), turns
+
+
+def route_features(network: RoadNetwork, route: Sequence[int] | np.ndarray,
+                   segment_features: np.ndarray | None = None,
+                   turn_features: np.ndarray | None = None) -> np.ndarray:
+    """``(22,)`` feature count of a route (segment indices): the segments after the origin
+    and every turn. Raises if two consecutive segments are not joined by a turn."""
+    segments = np.asarray(route, dtype=np.int64)
+    phi = network.segment_features() if segment_features is None else segment_features
+    psi = network.turn_features() if turn_features is None else turn_features
+    turns = turn_indices(network, segments)
+    return np.concatenate([phi[segments[1:]].sum(axis=0), psi[turns].sum(axis=0)])
+
+
+def turn_indices(network: RoadNetwork, route: np.ndarray) -> np.ndarray:
+    """The turn index of each step of ``route``; raises naming the first missing turn."""
+    found = []
+    for step, (here, there) in enumerate(itertools.pairwise(route.tolist())):
+        lo, hi = network.offsets[here], network.offsets[here + 1]
+        hits = np.flatnonzero(network.turn_to[lo:hi] == there)
+        if not hits.size:
+            raise ValueError(f"route step {step}: no turn from segment {here} to {there}")
+        found.append(lo + int(hits[0]))
+    return np.array(found, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class RouteGradient:
+    """Mean log-likelihood of the trips and its gradient ``f_bar - E[f]`` (both per trip)."""
+
+    log_likelihood: float
+    gradient: np.ndarray
+    expected_features: np.ndarray
+    empirical_features: np.ndarray
+
+
+def maxent_gradient(model: RouteModel, routes: Sequence[np.ndarray],
+                    empirical: np.ndarray | None = None, chunk: int = 256) -> RouteGradient:
+    """The MaxEnt log-likelihood and gradient over ``routes`` (segment index arrays),
+    batched over destinations in chunks of ``chunk`` right-hand sides."""
+    network = model.network
+    phi, psi = network.segment_features(), network.turn_features()
+    if empirical is None:
+        empirical = np.mean([route_features(network, r, phi, psi) for r in routes], axis=0)
+    origins = np.array([r[0] for r in routes], dtype=np.int64)
+    destinations = np.array([r[-1] for r in routes], dtype=np.int64)
+    unique, inverse = np.unique(destinations, return_inverse=True)
+    expected = np.zeros(22)
+    log_z = 0.0
+    for start in range(0, len(unique), chunk):
+        block = unique[start:start + chunk]
+        partitions = partition_functions(model, block)
+        members = np.flatnonzero((inverse >= start) & (inverse < start + len(block)))
+        columns = inverse[members] - start
+        # one right-hand side per trip, using its destination's partition column
+        trip_partitions = partitions[:, columns]
+        visits, turns = expected_counts(model, destinations[members], origins[members],
+                                        trip_partitions)
+        # the origin's own segment is not part of f_zeta
+        origin_visits = np.bincount(origins[members], minlength=network.num_segments)
+        expected[:SEGMENT_FEATURES] += (visits - origin_visits) @ phi
+        expected[SEGMENT_FEATURES:] += turns @ psi
+        log_z += float(np.log(trip_partitions[origins[members], np.arange(len(members))]).sum())
+    expected /= len(routes)
+    theta = model.theta
+    log_likelihood = float(empirical @ theta - log_z / len(routes))
+    return RouteGradient(log_likelihood=log_likelihood, gradient=empirical - expected,
+                         expected_features=expected, empirical_features=empirical)
