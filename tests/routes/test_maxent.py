@@ -49,7 +49,7 @@ def all_routes(network: RoadNetwork, origin: int, destination: int, weight: np.n
         for k in range(network.offsets[here], network.offsets[here + 1]):
             nxt = mass * weight[k]
             if nxt > floor:
-                stack.append((route + [int(network.turn_to[k])], nxt))
+                stack.append(([*route, int(network.turn_to[k])], nxt))
     return found
 
 
