@@ -93,8 +93,20 @@ class RouteModel:
                 "functions are infinite; make the costs larger")
         return cls(network, theta, segment_reward, turn_reward, turn_weight, weights, factor)
 
-    def solve(self, rhs: np.ndarray, transpose: bool = False) -> np.ndarray:
-        return self.factor.solve(rhs, trans="T" if transpose else "N")  # type: ignore[attr-defined]
+    def solve(self, rhs: np.ndarray, transpose: bool = False, block: int = 16) -> np.ndarray:
+        """``(I - M)^{-1} rhs`` (or the transposed system) for ``(S,)`` or ``(S, k)`` rhs.
+
+        SuperLU's multi-column solves slow down past a few dozen columns (measured here:
+        about 1 ms per column in blocks of 8-32, 17 ms per column in one block of 256), so
+        the columns go in blocks of ``block``."""
+        trans = "T" if transpose else "N"
+        if rhs.ndim == 1 or rhs.shape[1] <= block:
+            return self.factor.solve(np.asfortranarray(rhs), trans=trans)  # type: ignore[attr-defined]
+        out = np.empty(rhs.shape)
+        for start in range(0, rhs.shape[1], block):
+            out[:, start:start + block] = self.factor.solve(  # type: ignore[attr-defined]
+                np.asfortranarray(rhs[:, start:start + block]), trans=trans)
+        return out
 
 
 def _checked(values: np.ndarray, what: str) -> np.ndarray:
