@@ -142,3 +142,29 @@ def test_route_features_name_a_step_that_is_not_a_turn() -> None:
     network = one_way_grid(3)
     with pytest.raises(ValueError, match="route step 0: no turn from segment 0 to 0"):
         route_features(network, [0, 0])
+
+
+def test_fit_maxent_learns_the_hidden_drivers_costs_on_a_synthetic_city() -> None:
+    from mimetic.routes.maxent import MaxEntRouteConfig, fit_maxent, time_based_theta
+    from mimetic.routes.trips import HURRIED, TripConfig, generate_trips
+
+    network = synthetic_city(rows=7, cols=7, seed=1).largest_strong_component()
+    trips = generate_trips(network, TripConfig(
+        trips=300, min_segments=5, styles=(HURRIED,), style_shares=(1.0,), noise=0.3,
+        train_share=0.5, seed=2))
+    train, test = trips.split(True), trips.split(False)
+    result = fit_maxent(network, train, MaxEntRouteConfig(iterations=80, batch_trips=64))
+    assert len(result.log_likelihood) == 80
+
+    def log_likelihood(theta: np.ndarray) -> float:
+        return maxent_gradient(RouteModel.build(network, theta), test).log_likelihood
+
+    # held-out trips: much likelier than under the travel-time start
+    assert log_likelihood(result.theta) > log_likelihood(time_based_theta(5.0)) + 0.5
+    used = np.r_[network.segment_features().sum(axis=0) > 0, np.ones(5, bool)]
+    true = np.asarray(HURRIED.costs)[used]
+    assert np.corrcoef(true, -result.theta[used])[0, 1] > 0.5
+    with pytest.raises(ValueError, match="batch_trips"):
+        MaxEntRouteConfig(batch_trips=0)
+    with pytest.raises(ValueError, match="routes: expected at least one"):
+        fit_maxent(network, [])

@@ -230,3 +230,104 @@ def maxent_gradient(model: RouteModel, routes: Sequence[np.ndarray],
     log_likelihood = float(empirical @ theta - log_z / len(routes))
     return RouteGradient(log_likelihood=log_likelihood, gradient=empirical - expected,
                          expected_features=expected, empirical_features=empirical)
+
+
+# ------------------------------------------------------------------------------- training
+@dataclass(frozen=True)
+class MaxEntRouteConfig:
+    """How :func:`fit_maxent` trains ``theta``."""
+
+    iterations: int = 60
+    """Adam steps on the mean log-likelihood."""
+    batch_trips: int = 256
+    """Training trips per step (sampled without replacement each step; all if fewer)."""
+    learning_rate: float = 0.1
+    """Adam's step size, on weights of order 1-10."""
+    initial_scale: float = 5.0
+    """theta_0 = -scale * (minutes per km at each speed bin, 0.5 per turn): travel time;
+    doubled until the partition functions are finite."""
+    seed: int = 0
+    """Seed of the mini-batches."""
+
+    def __post_init__(self) -> None:
+        if self.iterations < 0 or self.batch_trips < 1:
+            raise ValueError(f"iterations, batch_trips: expected >= 0 and >= 1, got "
+                             f"{self.iterations}, {self.batch_trips}")
+        if not (self.learning_rate > 0 and self.initial_scale > 0):
+            raise ValueError("learning_rate, initial_scale: expected > 0")
+
+
+def time_based_theta(scale: float = 1.0) -> np.ndarray:
+    """``-scale`` times travel-time costs: minutes per km at each speed bin's typical speed,
+    nothing for road type or lanes, half a minute per turn."""
+    from mimetic.routes.network import ROAD_TYPES, SPEED_EDGES_KMH
+
+    speeds = np.array([20.0, 30.0, 40.0, 50.0, 62.5, 80.0, 100.0])
+    assert len(speeds) == len(SPEED_EDGES_KMH) + 1
+    costs = np.zeros(22)
+    start = len(ROAD_TYPES)
+    costs[start:start + len(speeds)] = 60.0 / speeds
+    costs[SEGMENT_FEATURES:] = 0.5
+    return -scale * costs
+
+
+@dataclass
+class MaxEntRouteResult:
+    """Learned ``theta`` and the mini-batch log-likelihood per step."""
+
+    theta: np.ndarray
+    log_likelihood: list[float]
+    rejected_steps: int
+
+
+def fit_maxent(network: RoadNetwork, routes: Sequence[np.ndarray],
+               config: MaxEntRouteConfig | None = None, *, progress: bool = False
+               ) -> MaxEntRouteResult:
+    """Maximise the MaxEnt log-likelihood of ``routes`` by Adam on mini-batches of trips.
+
+    A step into the region where routes gain by looping (infinite partition functions) is
+    halved until it is feasible (rejected after 20 halvings)."""
+    from tqdm.auto import tqdm
+
+    from mimetic.optim import Adam
+
+    config = config or MaxEntRouteConfig()
+    if not routes:
+        raise ValueError("routes: expected at least one training trip")
+    phi, psi = network.segment_features(), network.turn_features()
+    features = np.array([route_features(network, r, phi, psi) for r in routes])
+    scale = config.initial_scale
+    for _ in range(30):
+        theta = time_based_theta(scale)
+        try:
+            RouteModel.build(network, theta, phi, psi)
+            break
+        except DivergentPartitionError:
+            scale *= 2.0
+    else:
+        raise DivergentPartitionError("theta: no feasible travel-time start found")
+    rng = np.random.default_rng(config.seed)
+    optimiser = Adam(learning_rate=config.learning_rate)
+    history: list[float] = []
+    rejected = 0
+    bar = tqdm(range(config.iterations), desc="MaxEnt", disable=not progress, leave=False)
+    for _ in bar:
+        batch = (np.arange(len(routes)) if len(routes) <= config.batch_trips else
+                 rng.choice(len(routes), size=config.batch_trips, replace=False))
+        model = RouteModel.build(network, theta, phi, psi)
+        step = maxent_gradient(model, [routes[k] for k in batch],
+                               empirical=features[batch].mean(axis=0))
+        history.append(step.log_likelihood)
+        proposal = optimiser.step(theta, step.gradient)
+        for _ in range(20):
+            try:
+                RouteModel.build(network, proposal, phi, psi)
+                break
+            except DivergentPartitionError:
+                proposal = theta + 0.5 * (proposal - theta)
+        else:
+            rejected += 1
+            continue
+        theta = proposal
+        bar.set_postfix(log_likelihood=f"{step.log_likelihood:.3f}", refresh=False)
+    return MaxEntRouteResult(theta=theta, log_likelihood=history, rejected_steps=rejected)
