@@ -28,12 +28,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from mimetic.routes.maxent import turn_indices
+from mimetic.routes.maxent import MIN_COST, turn_indices
 from mimetic.routes.network import RoadNetwork
 from mimetic.routes.trips import cheapest_routes
 
-MIN_COST = 1e-3
-"""Lower bound on each weight: every turn and segment keeps a positive cost."""
 
 
 def edge_features(network: RoadNetwork) -> np.ndarray:

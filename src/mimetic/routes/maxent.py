@@ -47,6 +47,11 @@ from scipy.sparse.linalg import splu
 from mimetic.routes.network import SEGMENT_FEATURES, RoadNetwork
 
 
+MIN_COST = 1e-3
+"""Smallest cost per feature unit in every route model (``w >= MIN_COST``, and
+``theta <= -MIN_COST`` for MaxEnt): every segment and turn keeps a positive cost."""
+
+
 class DivergentPartitionError(ValueError):
     """``theta`` lets routes gain by looping: the partition function is infinite."""
 
@@ -285,8 +290,10 @@ def fit_maxent(network: RoadNetwork, routes: Sequence[np.ndarray],
                ) -> MaxEntRouteResult:
     """Maximise the MaxEnt log-likelihood of ``routes`` by Adam on mini-batches of trips.
 
-    A step into the region where routes gain by looping (infinite partition functions) is
-    halved until it is feasible (rejected after 20 halvings)."""
+    The weights are kept costs, ``theta <= -MIN_COST`` (projected after each step), as in
+    the other route models; the most likely route is then a cheapest route under
+    ``-theta``. A step into the region where routes gain by looping (infinite partition
+    functions) is halved until it is feasible (rejected after 20 halvings)."""
     from tqdm.auto import tqdm
 
     from mimetic.optim import Adam
@@ -298,7 +305,7 @@ def fit_maxent(network: RoadNetwork, routes: Sequence[np.ndarray],
     features = np.array([route_features(network, r, phi, psi) for r in routes])
     scale = config.initial_scale
     for _ in range(30):
-        theta = time_based_theta(scale)
+        theta = np.minimum(time_based_theta(scale), -MIN_COST)
         try:
             RouteModel.build(network, theta, phi, psi)
             break
@@ -318,7 +325,7 @@ def fit_maxent(network: RoadNetwork, routes: Sequence[np.ndarray],
         step = maxent_gradient(model, [routes[k] for k in batch],
                                empirical=features[batch].mean(axis=0))
         history.append(step.log_likelihood)
-        proposal = optimiser.step(theta, step.gradient)
+        proposal = np.minimum(optimiser.step(theta, step.gradient), -MIN_COST)
         for _ in range(20):
             try:
                 RouteModel.build(network, proposal, phi, psi)

@@ -45,24 +45,28 @@ def segment_graph(network: RoadNetwork, segment_cost: np.ndarray, turn_cost: np.
                         shape=(network.num_segments, network.num_segments))
 
 
-def cheapest_routes(graph: sp.csr_array, origins: np.ndarray, destinations: np.ndarray
-                    ) -> list[np.ndarray | None]:
+def cheapest_routes(graph: sp.csr_array, origins: np.ndarray, destinations: np.ndarray,
+                    block: int = 128) -> list[np.ndarray | None]:
     """The cheapest route (segment indices, origin first) for each origin/destination pair,
-    or None where the destination cannot be reached. One Dijkstra per distinct origin."""
+    or None where the destination cannot be reached. One Dijkstra per distinct origin, run
+    ``block`` origins at a time (each returns an ``(S,)`` predecessor row)."""
     origins = np.asarray(origins, dtype=np.int64)
     destinations = np.asarray(destinations, dtype=np.int64)
     sources, where = np.unique(origins, return_inverse=True)
-    _, predecessors = dijkstra(graph, directed=True, indices=sources, return_predecessors=True)
-    routes: list[np.ndarray | None] = []
-    for row, destination in zip(where, destinations, strict=True):
-        back = predecessors[row]
-        if destination != sources[row] and back[destination] < 0:
-            routes.append(None)
-            continue
-        route = [int(destination)]
-        while route[-1] != sources[row]:
-            route.append(int(back[route[-1]]))
-        routes.append(np.array(route[::-1], dtype=np.int64))
+    routes: list[np.ndarray | None] = [None] * len(origins)
+    for start in range(0, len(sources), block):
+        _, predecessors = dijkstra(graph, directed=True, indices=sources[start:start + block],
+                                   return_predecessors=True)
+        predecessors = np.atleast_2d(predecessors)
+        for k in np.flatnonzero((where >= start) & (where < start + block)):
+            source, destination = int(sources[where[k]]), int(destinations[k])
+            back = predecessors[where[k] - start]
+            if destination != source and back[destination] < 0:
+                continue
+            route = [destination]
+            while route[-1] != source:
+                route.append(int(back[route[-1]]))
+            routes[k] = np.array(route[::-1], dtype=np.int64)
     return routes
 
 
