@@ -33,7 +33,6 @@ from mimetic.routes.network import RoadNetwork
 from mimetic.routes.trips import cheapest_routes
 
 
-
 def edge_features(network: RoadNetwork) -> np.ndarray:
     """``(A, 22)``: features of turn ``s -> s'``: ``s'``'s segment features and the turn's."""
     return np.concatenate([network.segment_features()[network.turn_to],

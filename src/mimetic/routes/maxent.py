@@ -46,7 +46,6 @@ from scipy.sparse.linalg import splu
 
 from mimetic.routes.network import SEGMENT_FEATURES, RoadNetwork
 
-
 MIN_COST = 1e-3
 """Smallest cost per feature unit in every route model (``w >= MIN_COST``, and
 ``theta <= -MIN_COST`` for MaxEnt): every segment and turn keeps a positive cost."""
