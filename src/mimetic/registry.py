@@ -62,6 +62,10 @@ EXPERIMENTS: dict[str, Entry] = {
         "mimetic.experiments.bc_metaworld:run",
         "BC from Meta-World's scripted experts, from state and from two cameras + "
         "proprioception: success rates, videos (needs the 'metaworld' extra)."),
+    "routes": Entry(
+        "mimetic.experiments.routes:RoutesConfig", "mimetic.experiments.routes:run",
+        "Ziebart et al. 2008's driver route table on the Coquimbo road network: Time-based, "
+        "Max Margin, Action, Action (Cost) and MaxEnt; weights and maps."),
 }
 
 TRAINERS: dict[str, Entry] = {

@@ -168,3 +168,15 @@ def test_fit_maxent_learns_the_hidden_drivers_costs_on_a_synthetic_city() -> Non
         MaxEntRouteConfig(batch_trips=0)
     with pytest.raises(ValueError, match="routes: expected at least one"):
         fit_maxent(network, [])
+
+
+def test_route_log_probabilities_match_enumeration() -> None:
+    from mimetic.routes.maxent import route_log_probabilities
+
+    network = one_way_grid(4)
+    theta = theta_for(3)
+    destination = int(np.flatnonzero(network.node_ids[network.head] == 15)[0])
+    _, probabilities, routes, _ = brute_force(network, theta, 0, destination)
+    log_p = route_log_probabilities(RouteModel.build(network, theta),
+                                    [np.array(r) for r in routes], chunk=1)
+    np.testing.assert_allclose(np.exp(log_p), probabilities, rtol=1e-10)

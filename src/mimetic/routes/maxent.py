@@ -337,3 +337,20 @@ def fit_maxent(network: RoadNetwork, routes: Sequence[np.ndarray],
         theta = proposal
         bar.set_postfix(log_likelihood=f"{step.log_likelihood:.3f}", refresh=False)
     return MaxEntRouteResult(theta=theta, log_likelihood=history, rejected_steps=rejected)
+
+
+def route_log_probabilities(model: RouteModel, routes: Sequence[np.ndarray],
+                            chunk: int = 256) -> np.ndarray:
+    """``(N,)``: ``log P(route | origin, destination) = theta . f(route) - log Z_o^d``."""
+    network = model.network
+    phi, psi = network.segment_features(), network.turn_features()
+    scores = np.array([route_features(network, r, phi, psi) @ model.theta for r in routes])
+    destinations = np.array([r[-1] for r in routes], dtype=np.int64)
+    origins = np.array([r[0] for r in routes], dtype=np.int64)
+    unique, inverse = np.unique(destinations, return_inverse=True)
+    log_z = np.empty(len(routes))
+    for start in range(0, len(unique), chunk):
+        partitions = partition_functions(model, unique[start:start + chunk])
+        members = np.flatnonzero((inverse >= start) & (inverse < start + chunk))
+        log_z[members] = np.log(partitions[origins[members], inverse[members] - start])
+    return scores - log_z

@@ -1,0 +1,303 @@
+"""Experiment ``routes``: the driver route modelling table of Ziebart et al. 2008 (MaxEnt IRL),
+on the Coquimbo / La Serena road network (OpenStreetMap data, (c) OpenStreetMap contributors,
+ODbL; shipped in aequilibrae 1.7.2, see :mod:`mimetic.routes.source`).
+
+Pipeline: network (largest strongly connected part) -> synthetic trips of hidden driver
+styles (:mod:`mimetic.routes.trips`; 20% train) -> the five models of the table:
+
+* **Time-based**: the fastest route at the segments' (imputed) speeds, no turn costs;
+* **Max Margin**: maximum margin planning (Ratliff, Bagnell & Zinkevich 2006);
+* **Action** and **Action (Cost)**: Ramachandran & Amir 2007 as the paper adapted it;
+* **MaxEnt**: Ziebart et al. 2008, exact per-destination partition functions.
+
+Each model predicts one route per test trip (its cheapest or most probable route), scored by
+% matching and % of trips above 90% matched; the probabilistic models also give the test
+routes' mean log-probability. Writes the table (``summary.json``), the recovered cost weights
+beside the true ones, and maps of example trips with every model's prediction.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from mimetic.configs import check_choices
+from mimetic.routes.action import ActionRouteConfig
+from mimetic.routes.max_margin import MaxMarginConfig
+from mimetic.routes.maxent import MaxEntRouteConfig
+from mimetic.runs import RunDirectory
+
+MODELS = ("Time-based", "Max Margin", "Action", "Action (Cost)", "MaxEnt")
+
+
+@dataclass(frozen=True)
+class RoutesConfig:
+    """The route table: network, trips and the five models."""
+
+    network: Literal["coquimbo", "synthetic"] = "coquimbo"
+    """The real Coquimbo network (fetched and cached on first use) or a synthetic grid."""
+    synthetic_size: int = 24
+    """Rows and columns of the synthetic grid city."""
+    trips: int = 13_000
+    """Trips generated (after dropping those shorter than ``min_segments``)."""
+    min_segments: int = 10
+    """Shortest trip kept, in segments (the paper: 10)."""
+    train_share: float = 0.2
+    """Share of trips for training (the paper: 20%)."""
+    style_shares: tuple[float, ...] = (0.6, 0.4)
+    """Shares of the hidden driver styles (hurried, local)."""
+    noise: float = 0.35
+    """Log-normal noise of the route choice model."""
+    test_trips: int = 0
+    """Evaluate on at most this many test trips (0: all of them)."""
+    maps: int = 3
+    """Example test trips drawn on maps."""
+    maxent: MaxEntRouteConfig = field(default_factory=MaxEntRouteConfig)
+    """MaxEnt training."""
+    action: ActionRouteConfig = field(default_factory=ActionRouteConfig)
+    """Action model training."""
+    max_margin: MaxMarginConfig = field(default_factory=MaxMarginConfig)
+    """Max Margin training."""
+    seed: int = 0
+    """Seed of the trips and the split."""
+    out_root: str | None = None
+    """Folder that receives the run directory."""
+    progress: bool = True
+    """Show progress bars."""
+
+    def __post_init__(self) -> None:
+        check_choices(self)
+        if self.synthetic_size < 3 or self.test_trips < 0 or self.maps < 0:
+            raise ValueError(f"synthetic_size, test_trips, maps: expected >= 3, >= 0, >= 0; got "
+                             f"{self.synthetic_size}, {self.test_trips}, {self.maps}")
+
+
+def load_network(config: RoutesConfig) -> Any:
+    """The network named by ``config``, restricted to its largest strongly connected part."""
+    from mimetic.routes.network import read_network, synthetic_city
+    from mimetic.routes.source import fetch_network
+
+    if config.network == "synthetic":
+        network = synthetic_city(config.synthetic_size, config.synthetic_size, seed=config.seed)
+    else:
+        network = read_network(fetch_network())
+    return network.largest_strong_component()
+
+
+def _cheapest(network: Any, segment_cost: np.ndarray, turn_cost: np.ndarray,
+              routes: list[np.ndarray]) -> list[np.ndarray]:
+    from mimetic.routes.trips import cheapest_routes, segment_graph
+
+    graph = segment_graph(network, segment_cost, turn_cost)
+    found = cheapest_routes(graph, np.array([r[0] for r in routes]),
+                            np.array([r[-1] for r in routes]))
+    assert all(f is not None for f in found), "the network is strongly connected"
+    return [f for f in found if f is not None]
+
+
+def _split_costs(network: Any, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    from mimetic.routes.network import SEGMENT_FEATURES
+
+    return (network.segment_features() @ w[:SEGMENT_FEATURES],
+            network.turn_features() @ w[SEGMENT_FEATURES:])
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / max(float(np.linalg.norm(v)), 1e-12)
+
+
+def run(config: RoutesConfig) -> Path:
+    """Build the table; returns the run directory."""
+    from mimetic.routes.action import (
+        fit_action_model,
+        most_probable_routes,
+        turn_log_likelihood,
+    )
+    from mimetic.routes.max_margin import fit_max_margin
+    from mimetic.routes.maxent import RouteModel, fit_maxent, route_log_probabilities
+    from mimetic.routes.metrics import score_routes
+    from mimetic.routes.network import FEATURE_NAMES
+    from mimetic.routes.trips import DEFAULT_STYLES, TripConfig, generate_trips
+
+    run_dir = RunDirectory.create("routes", config.out_root)
+    run_dir.write_config(config)
+    timings: dict[str, float] = {}
+    clock = time.perf_counter()
+    network = load_network(config)
+    timings["network_s"] = time.perf_counter() - clock
+    trip_config = TripConfig(trips=config.trips, min_segments=config.min_segments,
+                             train_share=config.train_share, style_shares=config.style_shares,
+                             noise=config.noise, seed=config.seed)
+    clock = time.perf_counter()
+    trips = generate_trips(network, trip_config)
+    timings["trips_s"] = time.perf_counter() - clock
+    train = trips.split(train=True)
+    test = trips.split(train=False)
+    if config.test_trips:
+        pick = np.random.default_rng(config.seed + 1).choice(
+            len(test), size=min(config.test_trips, len(test)), replace=False)
+        test = [test[k] for k in np.sort(pick)]
+    print(f"routes: {network.num_segments} segments, {network.num_turns} turns; "
+          f"{len(trips.routes)} trips ({len(train)} train, {len(test)} test)")
+
+    learned: dict[str, np.ndarray] = {}
+    clock = time.perf_counter()
+    margin = fit_max_margin(network, train, config.max_margin, progress=config.progress)
+    timings["max_margin_fit_s"] = time.perf_counter() - clock
+    learned["Max Margin"] = margin.w
+    clock = time.perf_counter()
+    action = fit_action_model(network, train, config.action, progress=config.progress)
+    timings["action_fit_s"] = time.perf_counter() - clock
+    learned["Action"] = action.w
+    clock = time.perf_counter()
+    maxent = fit_maxent(network, train, config.maxent, progress=config.progress)
+    timings["maxent_fit_s"] = time.perf_counter() - clock
+    learned["MaxEnt"] = -maxent.theta
+    for name, history in (("max_margin", margin.objective), ("action", action.log_likelihood),
+                          ("maxent", maxent.log_likelihood)):
+        for step, value in enumerate(history):
+            run_dir.log(f"fit_{name}", step, value=value)
+
+    # predictions for the test trips
+    clock = time.perf_counter()
+    origins = np.array([r[0] for r in test])
+    destinations = np.array([r[-1] for r in test])
+    travel_minutes = network.travel_time_s() / 60.0
+    predictions: dict[str, list[np.ndarray]] = {
+        "Time-based": _cheapest(network, travel_minutes, np.full(network.num_turns, 1e-6),
+                                test),
+        "Max Margin": _cheapest(network, *_split_costs(network, margin.w), test),
+        "Action": [r for r in most_probable_routes(network, action.w, origins, destinations)
+                   if r is not None],
+        "Action (Cost)": _cheapest(network, *_split_costs(network, action.w), test),
+        "MaxEnt": _cheapest(network, *_split_costs(network, -maxent.theta), test),
+    }
+    timings["predict_s"] = time.perf_counter() - clock
+    clock = time.perf_counter()
+    log_probs = {
+        "Action": turn_log_likelihood(network, action.w, test).per_trip,
+        "MaxEnt": route_log_probabilities(RouteModel.build(network, maxent.theta), test),
+    }
+    timings["log_prob_s"] = time.perf_counter() - clock
+    rows = []
+    for name in MODELS:
+        scores = score_routes(network.length_m, test, predictions[name], log_probs.get(name))
+        rows.append({"model": name, **asdict(scores)})
+
+    # recovered vs true cost weights (unit vectors; costs are identified up to scale)
+    true = {style.name: np.asarray(style.costs) for style in DEFAULT_STYLES}
+    weights = {"features": list(FEATURE_NAMES),
+               "true": {k: _unit(v).tolist() for k, v in true.items()},
+               "learned": {k: _unit(v).tolist() for k, v in learned.items()},
+               "cosine": {k: {s: float(_unit(v) @ _unit(t)) for s, t in true.items()}
+                          for k, v in learned.items()}}
+    plots = [_weights_plot(run_dir, weights)]
+    rng = np.random.default_rng(config.seed + 2)
+    for k, index in enumerate(rng.choice(len(test), size=min(config.maps, len(test)),
+                                         replace=False)):
+        plots.append(_map(run_dir, network, test[index],
+                          {name: predictions[name][index] for name in MODELS}, k,
+                          credit=config.network == "coquimbo"))
+    summary: dict[str, Any] = {
+        "experiment": "routes", "network": config.network,
+        "segments": network.num_segments, "turns": network.num_turns,
+        "trips": len(trips.routes), "train_trips": len(train), "test_trips": len(test),
+        "table": rows, "weights": weights, "timings": timings,
+        "plots": [str(p.relative_to(run_dir.path)) for p in plots]}
+    run_dir.write_summary(summary)
+    run_dir.close()
+    lines = ["# routes", "",
+             f"{network.num_segments} segments, {len(train)} training and {len(test)} test "
+             "trips.", "",
+             "| model | % matching | % > 90% match | log prob |", "|---|---|---|---|"]
+    for row in rows:
+        low, high = row["above_90_interval"]
+        log_prob = ("N/A" if row["log_prob"] is None
+                    else f"{row['log_prob']:.2f} +/- {row['log_prob_ci95']:.2f}")
+        lines.append(f"| {row['model']} | {row['matching']:.2f} +/- {row['matching_ci95']:.2f}"
+                     f" | {row['above_90']:.2f} ({low:.1f}-{high:.1f}) | {log_prob} |")
+    lines += [""] + [f"![{Path(p).stem}]({p})" for p in summary["plots"]]
+    run_dir.write_markdown("\n".join(lines) + "\n")
+    print("\n".join(lines[4:4 + 2 + len(rows)]))
+    print(f"  run directory: {run_dir.path}")
+    return run_dir.path
+
+
+def _weights_plot(run_dir: RunDirectory, weights: dict[str, Any]) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    series = {**{f"true: {k}": v for k, v in weights["true"].items()}, **weights["learned"]}
+    names = weights["features"]
+    figure, axis = plt.subplots(figsize=(12, 4.5))
+    width = 0.8 / len(series)
+    for k, (label, values) in enumerate(series.items()):
+        axis.bar(np.arange(len(names)) + k * width, values, width, label=label)
+    axis.set_xticks(np.arange(len(names)) + 0.4 - width / 2, names, rotation=70, ha="right",
+                    fontsize=8)
+    axis.set_ylabel("cost weight (unit norm)")
+    axis.set_title("Recovered vs true cost weights")
+    axis.legend(fontsize=8)
+    figure.tight_layout()
+    path = run_dir.plot_path("weights")
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path
+
+
+def _map(run_dir: RunDirectory, network: Any, demonstrated: np.ndarray,
+         predicted: dict[str, np.ndarray], index: int, credit: bool) -> Path:
+    """One panel per model: the network, the demonstrated route and the model's route."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    from mimetic.routes.metrics import matched_share
+
+    xy = network.node_xy
+
+    def lines(segments: np.ndarray) -> list[np.ndarray]:
+        return list(np.stack([xy[network.tail[segments]], xy[network.head[segments]]], axis=1))
+
+    points = np.concatenate(lines(np.concatenate([demonstrated, *predicted.values()])))
+    low, high = points.min(axis=0), points.max(axis=0)
+    pad = 0.15 * float(max(high - low)) + 100.0
+    background = lines(np.arange(network.num_segments))
+    colours = plt.get_cmap("tab10")
+    figure, axes = plt.subplots(2, 3, figsize=(13, 9))
+    for k, axis in enumerate(axes.ravel()):
+        axis.add_collection(LineCollection(background, colors="0.82", linewidths=0.4))
+        axis.add_collection(LineCollection(lines(demonstrated), colors="black", linewidths=4.5,
+                                           label="demonstrated"))
+        if k == 0:
+            axis.set_title("demonstrated route")
+        else:
+            name = list(predicted)[k - 1]
+            route = predicted[name]
+            axis.add_collection(LineCollection(lines(route), colors=[colours(k - 1)],
+                                               linewidths=2.0, label=name))
+            share = 100 * matched_share(network.length_m, demonstrated, route)
+            axis.set_title(f"{name}: {share:.0f}% matched")
+        axis.plot(*xy[network.tail[demonstrated[0]]], "o", color="green", ms=8)
+        axis.plot(*xy[network.head[demonstrated[-1]]], "s", color="red", ms=8)
+        axis.set_xlim(low[0] - pad, high[0] + pad)
+        axis.set_ylim(low[1] - pad, high[1] + pad)
+        axis.set_aspect("equal")
+        axis.set_xticks([])
+        axis.set_yticks([])
+    figure.suptitle(f"Test trip {index + 1} (origin: circle, destination: square)")
+    if credit:
+        figure.text(0.01, 0.005, "Map data (c) OpenStreetMap contributors, ODbL", fontsize=8)
+    figure.tight_layout()
+    path = run_dir.plot_path(f"map_{index + 1}")
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path

@@ -1,0 +1,36 @@
+"""The routes experiment end to end on a small synthetic city."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mimetic.experiments.routes import MODELS, RoutesConfig, run
+from mimetic.routes.action import ActionRouteConfig
+from mimetic.routes.max_margin import MaxMarginConfig
+from mimetic.routes.maxent import MaxEntRouteConfig
+
+
+def test_the_table_has_every_model_weights_and_maps(tmp_path: Path) -> None:
+    config = RoutesConfig(network="synthetic", synthetic_size=8, trips=150, min_segments=5,
+                          maxent=MaxEntRouteConfig(iterations=10, batch_trips=30),
+                          action=ActionRouteConfig(iterations=5, batch_trips=30),
+                          max_margin=MaxMarginConfig(iterations=10, batch_trips=30),
+                          maps=2, out_root=str(tmp_path), progress=False)
+    path = run(config)
+    summary = json.loads((path / "summary.json").read_text())
+    assert [row["model"] for row in summary["table"]] == list(MODELS)
+    assert summary["train_trips"] == 30 and summary["test_trips"] == 120
+    for row in summary["table"]:
+        assert 0 <= row["matching"] <= 100 and 0 <= row["above_90"] <= 100
+        assert (row["log_prob"] is not None) == (row["model"] in ("Action", "MaxEnt"))
+    assert set(summary["weights"]["learned"]) == {"Max Margin", "Action", "MaxEnt"}
+    assert len(summary["weights"]["features"]) == 22
+    assert len(summary["plots"]) == 3
+    for relative in summary["plots"]:
+        assert (path / relative).stat().st_size > 0
+    assert "| MaxEnt |" in (path / "summary.md").read_text()
+    with pytest.raises(ValueError, match="network"):
+        RoutesConfig(network="pittsburgh")  # type: ignore[arg-type]
