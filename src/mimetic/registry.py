@@ -79,6 +79,9 @@ BENCHMARKS: dict[str, Entry] = {
     "irl": Entry("mimetic.bench.irl:IrlBenchConfig", "mimetic.bench.irl:run",
                  "Seconds and peak memory per MaxEnt gradient iteration, sparse vs dense, "
                  "gridworlds of 16^2 .. 256^2 states."),
+    "routes": Entry("mimetic.bench.routes:RoutesBenchConfig", "mimetic.bench.routes:run",
+                    "Seconds per MaxEnt route gradient on the road network and on sub-networks "
+                    "of increasing size (growth exponent in the number of segments)."),
     "bc": Entry("mimetic.bench.bc:BcBenchConfig", "mimetic.bench.bc:run",
                 "Samples per second of the BC trainer vs a bare PyTorch loop on the same "
                 "network and data."),
