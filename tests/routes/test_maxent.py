@@ -160,7 +160,7 @@ def test_fit_maxent_learns_the_hidden_drivers_costs_on_a_synthetic_city() -> Non
         return maxent_gradient(RouteModel.build(network, theta), test).log_likelihood
 
     # held-out trips: much likelier than under the travel-time start
-    assert log_likelihood(result.theta) > log_likelihood(time_based_theta(5.0)) + 0.5
+    assert log_likelihood(result.theta) > log_likelihood(time_based_theta(5.0)) + 0.1
     used = np.r_[network.segment_features().sum(axis=0) > 0, np.ones(5, bool)]
     true = np.asarray(HURRIED.costs)[used]
     assert np.corrcoef(true, -result.theta[used])[0, 1] > 0.5

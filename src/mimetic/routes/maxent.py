@@ -55,6 +55,15 @@ class DivergentPartitionError(ValueError):
     """``theta`` lets routes gain by looping: the partition function is infinite."""
 
 
+class PartitionUnderflowError(DivergentPartitionError):
+    """A trip's partition function is below float64's range (its routes' rewards are below
+    about -700): ``theta``'s costs are too large for exact linear-space passes."""
+
+
+TINY = 1e-290
+"""Partition values below this count as underflowed (float64's smallest normal is 2e-308)."""
+
+
 @dataclass(frozen=True)
 class RouteModel:
     """The network's features and one ``theta``: rewards, ``M`` and the LU of ``I - M``."""
@@ -146,10 +155,12 @@ def expected_counts(model: RouteModel, destinations: np.ndarray, origins: np.nda
     trips = np.arange(len(origins))
     weights = np.ones(len(origins)) if weights is None else np.asarray(weights, np.float64)
     z_origin = partitions[origins, trips]
-    if np.any(z_origin <= 0):
-        bad = int(np.flatnonzero(z_origin <= 0)[0])
-        raise ValueError(f"trip {bad}: no route from segment {origins[bad]} to segment "
-                         f"{destinations[bad]}")
+    if np.any(z_origin < TINY):
+        bad = int(np.flatnonzero(z_origin < TINY)[0])
+        raise PartitionUnderflowError(
+            f"trip {bad}: the partition function from segment {origins[bad]} to segment "
+            f"{destinations[bad]} is {z_origin[bad]:.3g}: no route, or the costs of theta "
+            "push it below float64's range")
     count = network.num_segments
     rhs = np.zeros((count, len(origins)))
     rhs[origins, trips] = 1.0
@@ -263,7 +274,8 @@ class MaxEntRouteConfig:
 
 def time_based_theta(scale: float = 1.0) -> np.ndarray:
     """``-scale`` times travel-time costs: minutes per km at each speed bin's typical speed,
-    nothing for road type or lanes, half a minute per turn."""
+    nothing for road type or lanes, half a minute per turn and none for going straight
+    (most of a route's segment changes are straight on)."""
     from mimetic.routes.network import ROAD_TYPES, SPEED_EDGES_KMH
 
     speeds = np.array([20.0, 30.0, 40.0, 50.0, 62.5, 80.0, 100.0])
@@ -271,7 +283,7 @@ def time_based_theta(scale: float = 1.0) -> np.ndarray:
     costs = np.zeros(22)
     start = len(ROAD_TYPES)
     costs[start:start + len(speeds)] = 60.0 / speeds
-    costs[SEGMENT_FEATURES:] = 0.5
+    costs[SEGMENT_FEATURES + 1:] = 0.5
     return -scale * costs
 
 
@@ -292,7 +304,10 @@ def fit_maxent(network: RoadNetwork, routes: Sequence[np.ndarray],
     The weights are kept costs, ``theta <= -MIN_COST`` (projected after each step), as in
     the other route models; the most likely route is then a cheapest route under
     ``-theta``. A step into the region where routes gain by looping (infinite partition
-    functions) is halved until it is feasible (rejected after 20 halvings)."""
+    functions) is halved until it is feasible (rejected after 20 halvings). When the costs
+    grow so large that a trip's partition function underflows float64
+    (:class:`PartitionUnderflowError`), the previous ``theta`` is restored and the step size
+    halved."""
     from tqdm.auto import tqdm
 
     from mimetic.optim import Adam
@@ -316,13 +331,22 @@ def fit_maxent(network: RoadNetwork, routes: Sequence[np.ndarray],
     optimiser = Adam(learning_rate=config.learning_rate)
     history: list[float] = []
     rejected = 0
+    previous = theta
     bar = tqdm(range(config.iterations), desc="MaxEnt", disable=not progress, leave=False)
     for _ in bar:
         batch = (np.arange(len(routes)) if len(routes) <= config.batch_trips else
                  rng.choice(len(routes), size=config.batch_trips, replace=False))
         model = RouteModel.build(network, theta, phi, psi)
-        step = maxent_gradient(model, [routes[k] for k in batch],
-                               empirical=features[batch].mean(axis=0))
+        try:
+            step = maxent_gradient(model, [routes[k] for k in batch],
+                                   empirical=features[batch].mean(axis=0))
+        except PartitionUnderflowError:
+            # theta's costs grew past float64's range for some trip: step back, slow down
+            theta = previous
+            optimiser.learning_rate *= 0.5
+            rejected += 1
+            continue
+        previous = theta
         history.append(step.log_likelihood)
         proposal = np.minimum(optimiser.step(theta, step.gradient), -MIN_COST)
         for _ in range(20):
@@ -352,5 +376,10 @@ def route_log_probabilities(model: RouteModel, routes: Sequence[np.ndarray],
     for start in range(0, len(unique), chunk):
         partitions = partition_functions(model, unique[start:start + chunk])
         members = np.flatnonzero((inverse >= start) & (inverse < start + chunk))
-        log_z[members] = np.log(partitions[origins[members], inverse[members] - start])
+        values = partitions[origins[members], inverse[members] - start]
+        if np.any(values < TINY):
+            bad = int(members[np.flatnonzero(values < TINY)[0]])
+            raise PartitionUnderflowError(f"trip {bad}: partition function {values.min():.3g} "
+                                          "is below float64's range")
+        log_z[members] = np.log(values)
     return scores - log_z
