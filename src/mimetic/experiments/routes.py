@@ -296,7 +296,7 @@ def _map(run_dir: RunDirectory, network: Any, demonstrated: np.ndarray,
     figure.suptitle(f"Test trip {index + 1} (origin: circle, destination: square)")
     if credit:
         figure.text(0.01, 0.005, "Map data (c) OpenStreetMap contributors, ODbL", fontsize=8)
-    figure.tight_layout()
+    figure.tight_layout(rect=(0.0, 0.02, 1.0, 0.96))  # room for the title and credit
     path = run_dir.plot_path(f"map_{index + 1}")
     figure.savefig(path, dpi=110)
     plt.close(figure)
