@@ -28,6 +28,10 @@ def test_the_table_has_every_model_weights_and_maps(tmp_path: Path) -> None:
         assert (row["log_prob"] is not None) == (row["model"] in ("Action", "MaxEnt"))
     assert set(summary["weights"]["learned"]) == {"Max Margin", "Action", "MaxEnt"}
     assert len(summary["weights"]["features"]) == 22
+    trip_config = summary["trip_config"]
+    assert trip_config["trips"] == 150 and trip_config["seed"] == 0
+    assert [style["name"] for style in trip_config["styles"]] == ["hurried", "local"]
+    assert len(trip_config["styles"][0]["costs"]) == 22
     assert len(summary["plots"]) == 3
     for relative in summary["plots"]:
         assert (path / relative).stat().st_size > 0

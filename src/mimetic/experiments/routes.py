@@ -52,6 +52,8 @@ class RoutesConfig:
     """Shares of the hidden driver styles (hurried, local)."""
     noise: float = 0.35
     """Log-normal noise of the route choice model."""
+    trips_per_draw: int = 64
+    """Trips that share one noise draw."""
     test_trips: int = 0
     """Evaluate on at most this many test trips (0: all of them)."""
     maps: int = 3
@@ -131,7 +133,8 @@ def run(config: RoutesConfig) -> Path:
     timings["network_s"] = time.perf_counter() - clock
     trip_config = TripConfig(trips=config.trips, min_segments=config.min_segments,
                              train_share=config.train_share, style_shares=config.style_shares,
-                             noise=config.noise, seed=config.seed)
+                             noise=config.noise, trips_per_draw=config.trips_per_draw,
+                             seed=config.seed)
     clock = time.perf_counter()
     trips = generate_trips(network, trip_config)
     timings["trips_s"] = time.perf_counter() - clock
@@ -206,6 +209,7 @@ def run(config: RoutesConfig) -> Path:
         "experiment": "routes", "network": config.network,
         "segments": network.num_segments, "turns": network.num_turns,
         "trips": len(trips.routes), "train_trips": len(train), "test_trips": len(test),
+        "trip_config": asdict(trip_config),  # every generator setting, styles' costs included
         "table": rows, "weights": weights, "timings": timings,
         "plots": [str(p.relative_to(run_dir.path)) for p in plots]}
     run_dir.write_summary(summary)
