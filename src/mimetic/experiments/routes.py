@@ -95,10 +95,17 @@ def _cheapest(network: Any, segment_cost: np.ndarray, turn_cost: np.ndarray,
     from mimetic.routes.trips import cheapest_routes, segment_graph
 
     graph = segment_graph(network, segment_cost, turn_cost)
-    found = cheapest_routes(graph, np.array([r[0] for r in routes]),
-                            np.array([r[-1] for r in routes]))
-    assert all(f is not None for f in found), "the network is strongly connected"
-    return [f for f in found if f is not None]
+    return _every(cheapest_routes(graph, np.array([r[0] for r in routes]),
+                                  np.array([r[-1] for r in routes])))
+
+
+def _every(found: list[np.ndarray | None]) -> list[np.ndarray]:
+    """The routes, one per trip: none is missing on a strongly connected network."""
+    missing = [k for k, route in enumerate(found) if route is None]
+    if missing:
+        raise RuntimeError(f"trip {missing[0]}: no route found, but the network is strongly "
+                           "connected")
+    return [route for route in found if route is not None]
 
 
 def _split_costs(network: Any, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -174,8 +181,7 @@ def run(config: RoutesConfig) -> Path:
         "Time-based": _cheapest(network, travel_minutes, np.full(network.num_turns, 1e-6),
                                 test),
         "Max Margin": _cheapest(network, *_split_costs(network, margin.w), test),
-        "Action": [r for r in most_probable_routes(network, action.w, origins, destinations)
-                   if r is not None],
+        "Action": _every(most_probable_routes(network, action.w, origins, destinations)),
         "Action (Cost)": _cheapest(network, *_split_costs(network, action.w), test),
         "MaxEnt": _cheapest(network, *_split_costs(network, -maxent.theta), test),
     }

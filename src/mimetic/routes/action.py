@@ -39,13 +39,6 @@ def edge_features(network: RoadNetwork) -> np.ndarray:
                            network.turn_features()], axis=1)
 
 
-def edge_costs(network: RoadNetwork, w: np.ndarray, features: np.ndarray | None = None
-               ) -> np.ndarray:
-    """``(A,)`` cost of each turn into its next segment, ``w . f``."""
-    features = edge_features(network) if features is None else features
-    return features @ np.asarray(w, dtype=np.float64)
-
-
 def cost_to_go(network: RoadNetwork, edge_cost: np.ndarray, destination: int,
                features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``V*`` ``(S,)`` (cheapest cost from each segment to ``destination``) and ``F*``

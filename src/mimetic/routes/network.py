@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import sqlite3
 import struct
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -179,8 +179,21 @@ class RoadNetwork:
         """``(S,)`` seconds to drive each segment at its (imputed) speed."""
         return self.length_m / (self.speed_kmh / 3.6)
 
+    def _cached(self, name: str, compute: Callable[[], np.ndarray]) -> np.ndarray:
+        """Derived arrays are computed once per network and handed out read-only."""
+        value = self.__dict__.get(name)
+        if value is None:
+            value = compute()
+            value.setflags(write=False)
+            self.__dict__[name] = value  # a frozen dataclass still has a __dict__
+        return value
+
     def segment_features(self) -> np.ndarray:
-        """``(S, 17)``: road-type, speed and lane bins, one-hot, times the length in km."""
+        """``(S, 17)``: road-type, speed and lane bins, one-hot, times the length in km
+        (computed once, read-only)."""
+        return self._cached("_segment_features", self._segment_features)
+
+    def _segment_features(self) -> np.ndarray:
         rows = np.arange(self.num_segments)
         onehot = np.zeros((self.num_segments, SEGMENT_FEATURES))
         onehot[rows, self.road_type] = 1.0
@@ -218,7 +231,10 @@ class RoadNetwork:
         return self.subnetwork(labels == np.argmax(np.bincount(labels)))
 
     def turn_features(self) -> np.ndarray:
-        """``(A, 5)``: the one-hot turn type of each transition."""
+        """``(A, 5)``: the one-hot turn type of each transition (computed once, read-only)."""
+        return self._cached("_turn_features", self._turn_features)
+
+    def _turn_features(self) -> np.ndarray:
         onehot = np.zeros((self.num_turns, len(TURNS)))
         onehot[np.arange(self.num_turns), self.turn_type] = 1.0
         return onehot
