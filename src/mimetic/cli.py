@@ -6,6 +6,7 @@ Options of each experiment, trainer and benchmark are generated from its config 
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 
@@ -78,9 +79,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     entry = table[name]
     default = entry.load_config()
-    config = tyro.cli(type(default), default=default, args=rest[1:],
-                      prog=f"mimetic {command} {name}", description=entry.summary)
-    result = entry.load_run()(config)
+    try:
+        config = tyro.cli(type(default), default=default, args=rest[1:],
+                          prog=f"mimetic {command} {name}", description=entry.summary)
+        result = entry.load_run()(config)
+    except (ValueError, FileNotFoundError, KeyError) as error:
+        if os.environ.get("MIMETIC_DEBUG"):
+            raise
+        print(f"mimetic {command} {name}: {error}\n(MIMETIC_DEBUG=1 shows the traceback)",
+              file=sys.stderr)
+        return 2
     if result is not None:
         print(f"run directory: {result}")
     return 0

@@ -1,4 +1,5 @@
-"""The one flat registry, used only at the edges (the CLI): name -> entry points by string.
+"""The one flat registry, used only at the edges (the CLI and checkpoint loading): name ->
+entry points by string.
 
 Library users import classes and functions directly; nothing here is imported eagerly.
 An entry's ``config`` is ``"module:factory"`` returning the default config instance, and
@@ -24,13 +25,14 @@ class Entry:
     """One line for `--list`."""
 
     def load_config(self) -> Any:
-        return _load(self.config)()
+        return load_entry(self.config)()
 
     def load_run(self) -> Any:
-        return _load(self.run)
+        return load_entry(self.run)
 
 
-def _load(target: str) -> Any:
+def load_entry(target: str) -> Any:
+    """The object a ``'module:name'`` string names (imported on demand)."""
     module, _, name = target.partition(":")
     return getattr(importlib.import_module(module), name)
 
@@ -47,7 +49,8 @@ EXPERIMENTS: dict[str, Entry] = {
         "mimetic.experiments.compounding_errors:CompoundingErrorsConfig",
         "mimetic.experiments.compounding_errors:run",
         "BC vs DAgger on Reacher-v5: on-policy cost against the horizon, growth exponents "
-        "beside the notes' T^2 and T bounds (needs the 'mujoco' extra)."),
+        "beside the T^2 and T bounds of Ross & Bagnell 2010 and Ross et al. 2011 (needs the "
+        "'mujoco' extra)."),
     "dmp-lasa": Entry("mimetic.experiments.dmp_lasa:DmpLasaConfig",
                       "mimetic.experiments.dmp_lasa:run",
                       "DMPs on the 30 LASA handwriting shapes: reproduction error and a "
@@ -69,6 +72,9 @@ EXPERIMENTS: dict[str, Entry] = {
 }
 
 TRAINERS: dict[str, Entry] = {
+    "bc": Entry("mimetic.algorithms.bc:TrainBCConfig", "mimetic.algorithms.bc:run",
+                "Behaviour cloning from a demonstration store (--data FILE.hdf5), on one "
+                "process or under torchrun."),
     "maxent-irl": Entry(f"{_GRID}:TrainMaxEntConfig", f"{_GRID}:train",
                         "Maximum Entropy IRL (Ziebart et al. 2008) on a tabular world."),
     "apprenticeship": Entry(f"{_GRID}:TrainApprenticeshipConfig", f"{_GRID}:train",
@@ -82,10 +88,15 @@ BENCHMARKS: dict[str, Entry] = {
     "routes": Entry("mimetic.bench.routes:RoutesBenchConfig", "mimetic.bench.routes:run",
                     "Seconds per MaxEnt route gradient on the road network and on sub-networks "
                     "of increasing size (growth exponent in the number of segments)."),
-    "bc": Entry("mimetic.bench.bc:BcBenchConfig", "mimetic.bench.bc:run",
-                "Samples per second of the BC trainer vs a bare PyTorch loop on the same "
-                "network and data."),
+    "train": Entry("mimetic.bench.train:TrainBenchConfig", "mimetic.bench.train:run",
+                   "Samples per second of the training core vs a bare PyTorch loop (vector and "
+                   "camera inputs), and torchrun with 2 processes vs 1."),
     "dmp": Entry("mimetic.bench.dmp:DmpBenchConfig", "mimetic.bench.dmp:run",
                  "Fit and roll out all 210 LASA demonstrations, and one DMP to many goals, "
                  "beside movement_primitives and pydmps."),
 }
+
+POLICIES: dict[str, str] = {
+    "bc": "mimetic.policies.bc:BCPolicy",
+}
+"""Registered neural policies: the ``policy`` name a checkpoint records -> its class."""

@@ -6,10 +6,20 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from mimetic.algorithms.bc import BCConfig, train_bc
-from mimetic.algorithms.dagger import DAggerConfig, beta_schedule, dagger, training_steps
+from mimetic.algorithms.bc import LearnerConfig, train_bc
+from mimetic.algorithms.dagger import (
+    DAggerConfig,
+    DAggerSeeds,
+    beta_schedule,
+    dagger,
+    training_steps,
+)
+from mimetic.collection.rollouts import evaluate, rollout
+from mimetic.core.seeding import env_seeds, stream
+from mimetic.core.statistics import confidence_interval
 from mimetic.envs.experts import CallableExpert, ReacherExpert
-from mimetic.evaluation.rollouts import confidence_interval, evaluate, rollout
+from mimetic.policies.bc import BCConfig
+from mimetic.training.config import TrainerConfig
 
 
 def test_beta_schedules() -> None:
@@ -24,24 +34,32 @@ def test_beta_schedules() -> None:
 
 def test_training_steps_keep_the_passes_over_a_growing_aggregate_constant(
         tmp_path: object) -> None:
-    bc = BCConfig(steps=100)
+    bc = LearnerConfig(trainer=TrainerConfig(steps=100))
     assert training_steps(bc, 1000, 0.0) is bc
-    assert training_steps(bc, 1000, 0.5).steps == 500
-    assert training_steps(bc, 50, 0.5).steps == 100  # never below bc.steps
+    assert training_steps(bc, 1000, 0.5).trainer.steps == 500
+    assert training_steps(bc, 50, 0.5).trainer.steps == 100  # never below trainer.steps
     with pytest.raises(ValueError, match="steps_per_label: expected >= 0"):
         DAggerConfig(steps_per_label=-1.0)
-    from mimetic.runs import RunDirectory
+    from mimetic.reporting.runs import RunDirectory
 
     env = gym.make("Reacher-v5")
     run_dir = RunDirectory.create("dagger-test", str(tmp_path))
     dagger(env, ReacherExpert(), DAggerConfig(
         iterations=3, episodes_per_iteration=1, horizon=10, validation_episodes=1,
-        steps_per_label=0.5, bc=BCConfig(steps=2, batch_size=4, hidden=(8,), features=8)),
+        steps_per_label=0.5, learner=LearnerConfig(
+            BCConfig(hidden=(8,), features=8),
+            TrainerConfig(steps=2, batch_size=4, log_every=1, checkpoint_every=4))),
         run_dir=run_dir, progress=False)
     run_dir.close()
     rows = [line.split(",") for line in (run_dir.path / "metrics.csv").read_text().splitlines()]
     column = rows[0].index("training_steps")
     assert [float(r[column]) for r in rows[1:] if r[0] == "dagger"] == [5.0, 10.0, 15.0]
+    # the learner's cadence reaches each round's training: a row per step, checkpoints
+    assert sum(r[0] == "learner_03" for r in rows) == 15
+    rounds = run_dir.path / "checkpoints"
+    assert sorted(p.name for p in (rounds / "round_03").iterdir()) == [
+        "final.safetensors", "step_0000004.safetensors", "step_0000008.safetensors",
+        "step_0000012.safetensors"]
 
 
 def test_mixture_rollout_executes_the_expert_with_probability_beta() -> None:
@@ -73,32 +91,47 @@ def test_confidence_interval_matches_the_t_formula() -> None:
 def test_dagger_aggregates_expert_labels_and_beats_bc_on_reacher() -> None:
     env = gym.make("Reacher-v5")
     expert = ReacherExpert()
-    demos = [rollout(env, lambda o: expert.label(o), 50, seed).trajectory for seed in range(3)]
-    bc_config = BCConfig(steps=600, hidden=(64, 64), features=64, head="deterministic",
-                         batch_size=128)
-    config = DAggerConfig(iterations=3, episodes_per_iteration=4, horizon=50, bc=bc_config,
-                          validation_episodes=5)
+    demos = [rollout(env, lambda o: expert.label(o), 50, seed).trajectory
+             for seed in env_seeds(stream(0, 8), 3)]
+    bc_config = LearnerConfig(BCConfig(hidden=(64, 64), features=64, head="deterministic"),
+                              TrainerConfig(steps=600, batch_size=128, checkpoint_every=0))
+    config = DAggerConfig(iterations=3, episodes_per_iteration=4, horizon=50,
+                          learner=bc_config, validation_episodes=5)
     result = dagger(env, expert, config, demonstrations=demos, progress=False)
     assert result.labels_per_iteration == [200, 200, 200]
     assert len(result.dataset) == 3 + 12
     assert result.betas == [1.0, 0.0, 0.0]
     # BC with the same number of expert labels (3 + 12 expert episodes' worth)
     bc_demos = [rollout(env, lambda o: expert.label(o), 50, seed).trajectory
-                for seed in range(100, 100 + 15)]
+                for seed in env_seeds(stream(0, 9), 15)]
     bc = train_bc(bc_demos, bc_config, progress=False)
-    bc_return = evaluate(env, lambda o: bc.act(o), 5, 50, seed=10**6, reset=bc.reset)
-    expert_return = evaluate(env, lambda o: expert.label(o), 5, 50, seed=10**6)
+    test = env_seeds(stream(0, 10), 5, exclude=result.validation_seeds)
+    bc_return = evaluate(env, lambda o: bc.act(o), test, 50, reset=bc.reset)
+    expert_return = evaluate(env, lambda o: expert.label(o), test, 50)
+    dagger_return = evaluate(env, lambda o: result.best_policy.act(o), test, 50,
+                             reset=result.best_policy.reset)
     assert expert_return["return_mean"] > -6.0  # a random policy scores about -43
-    best = result.validation[result.best_index]["return_mean"]
-    assert best > -12.0
-    assert best >= bc_return["return_mean"] - 1.0
+    assert dagger_return["return_mean"] > -12.0
+    assert dagger_return["return_mean"] >= bc_return["return_mean"] - 1.0
 
 
 def test_parallel_evaluation_in_worker_processes_equals_the_serial_one() -> None:
-    from mimetic.evaluation.rollouts import evaluate_parallel
+    from mimetic.collection.rollouts import evaluate_parallel
 
     expert = ReacherExpert()
-    serial = evaluate(gym.make("Reacher-v5"), expert, 4, 30, seed=7)
-    parallel = evaluate_parallel("Reacher-v5", expert, 4, 30, seed=7, workers=2)
+    seeds = env_seeds(stream(7), 4)
+    serial = evaluate(gym.make("Reacher-v5"), expert, seeds, 30)
+    parallel = evaluate_parallel("Reacher-v5", expert, seeds, 30, workers=2)
     assert parallel["return_mean"] == pytest.approx(serial["return_mean"], abs=1e-9)
     assert parallel["return_ci95"] == pytest.approx(serial["return_ci95"], abs=1e-9)
+
+
+def test_dagger_seeds_are_streams_and_validation_never_meets_the_rounds() -> None:
+    seeds = DAggerSeeds(4)
+    rounds = {seeds.episode(i, k) for i in range(1, 6) for k in range(10)}
+    assert len(rounds) == 50
+    assert not rounds & set(seeds.validation(50))
+    assert seeds.learner(1).spawn_key != seeds.learner(2).spawn_key
+    assert seeds.episode(1, 0) != DAggerSeeds(5).episode(1, 0)
+    with pytest.raises(ValueError, match="children 0-7 are DAgger's own"):
+        seeds.child(2)

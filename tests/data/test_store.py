@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from mimetic.cli import main
+from mimetic.core.types import Trajectory
 from mimetic.data.store import DemonstrationStore, check_store
-from mimetic.types import Trajectory
 
 
 def _episode(length: int, seed: int, terminated: bool = False) -> Trajectory:

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mimetic.core.types import Trajectory
 from mimetic.data.normalization import NormalizationStats
 from mimetic.data.windows import SequenceWindows, WindowSpec
-from mimetic.types import Trajectory
 
 
 def _episode(length: int, offset: float) -> Trajectory:

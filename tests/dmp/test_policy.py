@@ -7,7 +7,7 @@ import pytest
 
 from mimetic.dmp.discrete import DMPConfig, fit
 from mimetic.dmp.policy import DMPPolicy
-from mimetic.policy import Policy
+from mimetic.policies.base import Policy
 
 TIMES = np.linspace(0.0, 1.0, 200)
 BLEND = 10 * TIMES**3 - 15 * TIMES**4 + 6 * TIMES**5

@@ -79,9 +79,11 @@ def test_bad_bindings_and_a_missing_window_are_named() -> None:
 
 def test_a_person_can_be_daggers_expert_in_carracing(monkeypatch: pytest.MonkeyPatch) -> None:
     pytest.importorskip("Box2D", reason="CarRacing needs the box2d extra")
-    from mimetic.algorithms.bc import BCConfig
+    from mimetic.algorithms.bc import LearnerConfig
     from mimetic.algorithms.dagger import DAggerConfig, dagger
     from mimetic.envs.carracing import make_carracing
+    from mimetic.policies.bc import BCConfig
+    from mimetic.training.config import TrainerConfig
 
     monkeypatch.setitem(os.environ, "SDL_VIDEODRIVER", "dummy")
     env = make_carracing(render_mode="human")
@@ -94,8 +96,9 @@ def test_a_person_can_be_daggers_expert_in_carracing(monkeypatch: pytest.MonkeyP
     try:
         result = dagger(env, expert, DAggerConfig(
             iterations=2, episodes_per_iteration=1, horizon=6, validation_episodes=1,
-            bc=BCConfig(head="deterministic", steps=2, batch_size=4, hidden=(8,),
-                        features=8, keypoints=2)), progress=False)
+            learner=LearnerConfig(BCConfig(head="deterministic", hidden=(8,), features=8,
+                                           keypoints=2),
+                                  TrainerConfig(steps=2, batch_size=4))), progress=False)
     finally:
         env.close()
     labels = np.concatenate([t.actions for t in result.dataset])

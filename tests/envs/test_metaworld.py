@@ -10,8 +10,8 @@ import pytest
 pytest.importorskip("metaworld")
 
 import mimetic.envs  # noqa: F401
+from mimetic.collection.rollouts import rollout
 from mimetic.envs.metaworld import MetaWorldEnv, MetaWorldExpert, scripted_policy
-from mimetic.evaluation.rollouts import rollout
 
 
 def test_state_and_pixel_observations() -> None:

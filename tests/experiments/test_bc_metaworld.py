@@ -7,19 +7,27 @@ from pathlib import Path
 
 import pytest
 
-from mimetic.algorithms.bc import BCConfig
+from mimetic.algorithms.bc import LearnerConfig
 from mimetic.data.store import DemonstrationStore, check_store
 from mimetic.experiments.bc_metaworld import BcMetaWorldConfig, run
+from mimetic.policies.bc import BCConfig
+from mimetic.training.config import TrainerConfig
 
 pytest.importorskip("metaworld")
 
 
+def tiny(steps: int, batch_size: int = 8, keypoints: int = 4, **policy: object) -> LearnerConfig:
+    """A tiny learner: a small network, a few steps."""
+    return LearnerConfig(BCConfig(head="deterministic", hidden=(8,), features=8,
+                                  keypoints=keypoints, conv_strides=(2, 2, 1),
+                                  **policy),  # type: ignore[arg-type]
+                         TrainerConfig(steps=steps, batch_size=batch_size, checkpoint_every=0))
+
+
 def test_run_reports_success_from_state_and_pixels(tmp_path: Path) -> None:
-    tiny = BCConfig(head="deterministic", steps=3, batch_size=8, hidden=(8,), features=8,
-                    keypoints=4, conv_strides=(2, 2, 1))
     config = BcMetaWorldConfig(tasks=("reach-v3",), demonstrations=2, horizon=15,
-                               evaluation_episodes=1, image_size=16, state_bc=tiny,
-                               pixel_bc=tiny, out_root=str(tmp_path), progress=False)
+                               evaluation_episodes=1, image_size=16, state_learner=tiny(3),
+                               pixel_learner=tiny(3), out_root=str(tmp_path), progress=False)
     path = run(config)
     summary = json.loads((path / "summary.json").read_text())
     (row,) = summary["rows"]

@@ -8,8 +8,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mimetic.algorithms.bc import BCConfig
+from mimetic.algorithms.bc import LearnerConfig
 from mimetic.experiments.compounding_errors import CompoundingErrorsConfig, growth_exponent, run
+from mimetic.policies.bc import BCConfig
+from mimetic.training.config import TrainerConfig
+
+
+def tiny(steps: int, batch_size: int = 8, keypoints: int = 4, **policy: object) -> LearnerConfig:
+    """A tiny learner: a small network, a few steps."""
+    return LearnerConfig(BCConfig(head="deterministic", hidden=(8,), features=8,
+                                  keypoints=keypoints, conv_strides=(2, 2, 1),
+                                  **policy),  # type: ignore[arg-type]
+                         TrainerConfig(steps=steps, batch_size=batch_size, checkpoint_every=0))
 
 
 def test_growth_exponent_recovers_power_laws() -> None:
@@ -21,7 +31,8 @@ def test_growth_exponent_recovers_power_laws() -> None:
 def test_run_gives_both_learners_equal_labels_and_reports_exponents(tmp_path: Path) -> None:
     config = CompoundingErrorsConfig(
         horizons=(5, 10), episodes=2, dagger_rounds=2, evaluation_episodes=2,
-        bc=BCConfig(head="deterministic", steps=30, hidden=(16,), features=16),
+        learner=LearnerConfig(BCConfig(head="deterministic", hidden=(16,), features=16),
+                              TrainerConfig(steps=30, checkpoint_every=0)),
         out_root=str(tmp_path), progress=False)
     summary = json.loads((run(config) / "summary.json").read_text())
     assert [r["horizon"] for r in summary["rows"]] == [5, 10]
@@ -40,8 +51,7 @@ def test_carracing_from_pixels_runs_with_the_privileged_expert(tmp_path: Path) -
     pytest.importorskip("Box2D", reason="CarRacing needs the box2d extra")
     config = CompoundingErrorsConfig(
         env="carracing", horizons=(4, 8), episodes=2, dagger_rounds=2, evaluation_episodes=1,
-        pixel_bc=BCConfig(head="deterministic", steps=2, batch_size=4, hidden=(8,),
-                          features=8, keypoints=2, conv_strides=(2, 2, 1)),
+        pixel_learner=tiny(2, 4, keypoints=2),
         steps_per_label=0.25, out_root=str(tmp_path), progress=False)
     path = run(config)
     summary = json.loads((path / "summary.json").read_text())

@@ -7,19 +7,29 @@ from pathlib import Path
 
 import pytest
 
-from mimetic.algorithms.bc import BCConfig
+from mimetic.algorithms.bc import LearnerConfig
+from mimetic.algorithms.dagger import DAggerConfig
 from mimetic.experiments.dagger_carracing import DaggerCarRacingConfig, run
+from mimetic.policies.bc import BCConfig
+from mimetic.training.config import TrainerConfig
 
 pytest.importorskip("Box2D")
 
 
+def tiny(steps: int, batch_size: int = 8, keypoints: int = 4, **policy: object) -> LearnerConfig:
+    """A tiny learner: a small network, a few steps."""
+    return LearnerConfig(BCConfig(head="deterministic", hidden=(8,), features=8,
+                                  keypoints=keypoints, conv_strides=(2, 2, 1),
+                                  **policy),  # type: ignore[arg-type]
+                         TrainerConfig(steps=steps, batch_size=batch_size, checkpoint_every=0))
+
+
 def test_run_compares_bc_and_dagger_at_equal_labels(tmp_path: Path) -> None:
     config = DaggerCarRacingConfig(
-        iterations=2, episodes_per_iteration=1, horizon=25, evaluation_episodes=1,
-        schedule="exponential", beta=0.5,
-        bc=BCConfig(head="deterministic", steps=4, batch_size=8, hidden=(8,), features=8,
-                    keypoints=4, conv_strides=(2, 2, 1)),
-        out_root=str(tmp_path), progress=False)
+        dagger=DAggerConfig(iterations=2, episodes_per_iteration=1, horizon=25,
+                            validation_episodes=1, schedule="exponential", beta=0.5,
+                            learner=tiny(4)),
+        evaluation_episodes=1, out_root=str(tmp_path), progress=False)
     path = run(config)
     summary = json.loads((path / "summary.json").read_text())
     rows = summary["rows"]
@@ -54,17 +64,15 @@ def test_a_person_at_the_keyboard_can_be_the_expert(tmp_path: Path,
 
     monkeypatch.setattr(experiment, "carracing_keyboard_expert", person_holding_gas)
     config = DaggerCarRacingConfig(
-        iterations=2, episodes_per_iteration=1, horizon=10, evaluation_episodes=1,
-        expert="keyboard",
-        bc=BCConfig(head="deterministic", steps=2, batch_size=4, hidden=(8,), features=8,
-                    keypoints=2, conv_strides=(2, 2, 1)),
-        out_root=str(tmp_path), progress=False)
+        dagger=DAggerConfig(iterations=2, episodes_per_iteration=1, horizon=10,
+                            validation_episodes=1, learner=tiny(2, 4, keypoints=2)),
+        evaluation_episodes=1, expert="keyboard", out_root=str(tmp_path), progress=False)
     summary = json.loads((run(config) / "summary.json").read_text())
     assert [Path(v).stem for v in summary["videos"]] == ["bc", "dagger"]
     assert [r["labels_dagger"] for r in summary["rows"]] == [10, 20]
     with pytest.raises(ValueError, match="expert"):
         DaggerCarRacingConfig(expert="joystick")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="beta_1 must be 1"):
-        DaggerCarRacingConfig(schedule="constant", beta=0.5)
+        DaggerCarRacingConfig(dagger=DAggerConfig(schedule="constant", beta=0.5))
     with pytest.raises(ValueError, match="beta: expected a probability"):
-        DaggerCarRacingConfig(schedule="exponential", beta=1.5)
+        DAggerConfig(schedule="exponential", beta=1.5)

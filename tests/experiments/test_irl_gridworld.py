@@ -5,10 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from mimetic.core.types import TrajectorySet
 from mimetic.experiments.irl_gridworld import IrlGridworldConfig, quickstart_config, run
 from mimetic.irl.maxent import MaxEntConfig
 from mimetic.tabular.gridworld import GridWorldConfig
-from mimetic.types import TrajectorySet
 
 
 def _tiny(tmp_path: Path) -> IrlGridworldConfig:

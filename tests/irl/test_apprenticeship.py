@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mimetic.core.types import TrajectorySet
 from mimetic.irl.apprenticeship import (
     ApprenticeshipConfig,
     apprenticeship_learning,
@@ -24,7 +25,6 @@ from mimetic.tabular.planning import (
     value_iteration,
 )
 from mimetic.tabular.sampling import demonstrations
-from mimetic.types import TrajectorySet
 
 SOLVER_TOLERANCE = 1e-4  # conic solvers return slightly inexact optima
 

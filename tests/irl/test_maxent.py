@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from scipy.special import logsumexp
 
+from mimetic.core.types import Trajectory, TrajectorySet
 from mimetic.irl.maxent import (
     MaxEntConfig,
     backward_pass,
@@ -34,7 +35,6 @@ from mimetic.tabular.planning import (
     soft_value_iteration,
 )
 from mimetic.tabular.sampling import DemonstratorConfig, demonstrations, sample_trajectories
-from mimetic.types import Trajectory, TrajectorySet
 
 Chain = Callable[..., TabularMDP]
 Grid = Callable[..., TabularMDP]

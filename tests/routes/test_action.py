@@ -15,7 +15,7 @@ from mimetic.routes.action import (
     most_probable_routes,
     turn_log_likelihood,
 )
-from mimetic.routes.maxent import route_features, time_based_theta
+from mimetic.routes.features import route_features, time_based_theta
 from mimetic.routes.network import SEGMENT_FEATURES, synthetic_city
 from mimetic.routes.trips import HURRIED, TripConfig, cheapest_routes, generate_trips, segment_graph
 

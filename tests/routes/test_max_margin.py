@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mimetic.routes.features import time_based_theta
 from mimetic.routes.max_margin import (
     MaxMarginConfig,
     fit_max_margin,
     hinge_objective,
     loss_augmented_route,
 )
-from mimetic.routes.maxent import time_based_theta
 from mimetic.routes.metrics import matched_share, score_routes
 from mimetic.routes.network import SEGMENT_FEATURES, synthetic_city
 from mimetic.routes.trips import LOCAL, TripConfig, cheapest_routes, generate_trips, segment_graph

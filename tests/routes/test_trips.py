@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.sparse.csgraph import dijkstra
 
-from mimetic.routes.maxent import route_features, turn_indices
+from mimetic.routes.features import route_features, turn_indices
 from mimetic.routes.network import SEGMENT_FEATURES, Link, build_network, synthetic_city
 from mimetic.routes.trips import (
     HURRIED,

@@ -10,6 +10,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from mimetic.core.types import Trajectory, TrajectorySet
 from mimetic.tabular.gridworld import gridworld
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import (
@@ -25,7 +26,6 @@ from mimetic.tabular.planning import (
     trajectory_states,
     value_iteration,
 )
-from mimetic.types import Trajectory, TrajectorySet
 
 Chain = Callable[..., TabularMDP]
 UNIFORM = np.full((3, 2), 0.5)

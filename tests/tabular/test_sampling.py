@@ -12,6 +12,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from mimetic.core.types import TrajectorySet
 from mimetic.tabular.gridworld import gridworld
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import (
@@ -29,7 +30,6 @@ from mimetic.tabular.sampling import (
     sample_next_states,
     sample_trajectories,
 )
-from mimetic.types import TrajectorySet
 
 Chain = Callable[..., TabularMDP]
 UNIFORM = np.full((3, 2), 0.5)

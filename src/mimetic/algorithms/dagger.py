@@ -13,9 +13,16 @@ loop of the lecture notes::
 
 The mixture acts per step: with probability ``beta_i`` the expert's action is executed, else
 the learner's. ``pi_hat_1`` is behaviour cloning on the initial demonstrations (or, with
-none, the expert: ``beta_1 = 1`` is then required). Learners are trained by
-:func:`mimetic.algorithms.bc.train_bc` from scratch on the aggregate at each iteration, for a
-fixed number of steps or (``steps_per_label``) a fixed number of passes over the aggregate.
+none, the expert: ``beta_1 = 1`` is then required). Learners are trained by the training core
+(:func:`mimetic.algorithms.bc.train_bc` with the nested :class:`LearnerConfig`) from scratch
+on the aggregate at each iteration, for a fixed number of steps or (``steps_per_label``) a
+fixed number of passes over the aggregate; with a run directory each learner logs its own
+series (``learner_<i>``) and writes its checkpoints under ``checkpoints/round_<i>/``.
+
+Seeds (:class:`DAggerSeeds`) are streams of ``seed``: child ``(0, i)`` is round ``i`` (its
+episodes ``(0, i, 0, k)``, its learner ``(0, i, 1)``, its expert/learner coin flips
+``(0, i, 2)``), child 1 the validation episodes, child 2 the learner trained on the initial
+demonstrations. Experiments that need more (test episodes) take children from 8 on.
 Theorem 2.2 of the notes: with per-step error ``epsilon`` the cost grows as ``u T epsilon``
 (linearly in the horizon), against ``T^2 epsilon`` for behaviour cloning.
 """
@@ -29,14 +36,20 @@ from typing import Any, Literal
 import numpy as np
 from tqdm.auto import tqdm
 
-from mimetic.algorithms.bc import BCConfig, BCPolicy, train_bc
-from mimetic.configs import check_choices
+from mimetic.algorithms.bc import LearnerConfig, train_bc
+from mimetic.collection.rollouts import evaluate, rollout
+from mimetic.core.configs import check_choices
+from mimetic.core.seeding import SeedLike, derive, env_seed, env_seeds, numpy_generator, stream
+from mimetic.core.types import Trajectory
 from mimetic.envs.experts import Expert
-from mimetic.evaluation.rollouts import evaluate, rollout
-from mimetic.runs import RunDirectory
-from mimetic.types import Trajectory
+from mimetic.policies.bc import BCPolicy
+from mimetic.reporting.runs import RunDirectory
 
 Schedule = Literal["constant", "exponential", "one-then-zero"]
+ROUNDS, VALIDATION, INITIAL = 0, 1, 2
+"""Children of DAgger's root seed."""
+EPISODES, LEARNER, MIXTURE = 0, 1, 2
+"""Children of a round's seed."""
 
 
 def beta_schedule(kind: Schedule, iteration: int, value: float = 0.5) -> float:
@@ -73,13 +86,14 @@ class DAggerConfig:
     """The constant, or the base of the exponential schedule."""
     validation_episodes: int = 5
     """Rollouts of each learner to pick the best one."""
-    bc: BCConfig = field(default_factory=BCConfig)
-    """How each learner is trained on the aggregate."""
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    """Each learner's network and training (its trainer seed picks the child of the round's
+    stream; its cadence applies to every round's training)."""
     steps_per_label: float = 0.0
-    """If > 0, each learner trains for ``max(bc.steps, steps_per_label * |D|)`` steps, so the
-    passes over the aggregate stay constant as it grows (0: always ``bc.steps``)."""
+    """If > 0, each learner trains for ``max(trainer.steps, steps_per_label * |D|)`` steps,
+    so the passes over the aggregate stay constant as it grows (0: always trainer.steps)."""
     seed: int = 0
-    """Seed of rollouts and training."""
+    """Root seed of the rollouts and of every learner's stream."""
 
     def __post_init__(self) -> None:
         check_choices(self)
@@ -92,12 +106,46 @@ class DAggerConfig:
             raise ValueError(f"steps_per_label: expected >= 0, got {self.steps_per_label}")
 
 
-def training_steps(bc: BCConfig, transitions: int, steps_per_label: float) -> BCConfig:
-    """``bc`` with ``max(bc.steps, round(steps_per_label * transitions))`` steps (unchanged
-    for ``steps_per_label = 0``): a fixed number of passes over a growing dataset."""
+class DAggerSeeds:
+    """Every seed of a DAgger run, as streams of its root (see the module docstring)."""
+
+    def __init__(self, seed: SeedLike) -> None:
+        self.root = seed if isinstance(seed, np.random.SeedSequence) else derive(None, seed)
+
+    def episode(self, iteration: int, episode: int) -> int:
+        """Environment seed of episode ``episode`` (0-based) of round ``iteration`` (1-based)."""
+        return env_seed(stream(self.root, ROUNDS, iteration, EPISODES, episode))
+
+    def learner(self, iteration: int) -> np.random.SeedSequence:
+        """The stream the learner of round ``iteration`` is trained from (0: the learner on
+        the initial demonstrations)."""
+        if iteration == 0:
+            return stream(self.root, INITIAL)
+        return stream(self.root, ROUNDS, iteration, LEARNER)
+
+    def mixture(self, iteration: int) -> np.random.Generator:
+        """The coin flips choosing expert or learner at each step of round ``iteration``."""
+        return numpy_generator(stream(self.root, ROUNDS, iteration, MIXTURE))
+
+    def validation(self, count: int) -> list[int]:
+        """Environment seeds of the validation episodes (distinct from every round's)."""
+        return env_seeds(stream(self.root, VALIDATION), count)
+
+    def child(self, index: int) -> np.random.SeedSequence:
+        """A stream for a caller (``index >= 8``: 0-7 are DAgger's)."""
+        if index < 8:
+            raise ValueError(f"index: children 0-7 are DAgger's own, got {index}")
+        return stream(self.root, index)
+
+
+def training_steps(learner: LearnerConfig, transitions: int,
+                   steps_per_label: float) -> LearnerConfig:
+    """``learner`` with ``max(steps, round(steps_per_label * transitions))`` trainer steps
+    (unchanged for ``steps_per_label = 0``): a fixed number of passes over a growing dataset."""
     if steps_per_label <= 0:
-        return bc
-    return replace(bc, steps=max(bc.steps, round(steps_per_label * transitions)))
+        return learner
+    steps = max(learner.trainer.steps, round(steps_per_label * transitions))
+    return replace(learner, trainer=replace(learner.trainer, steps=steps))
 
 
 @dataclass
@@ -109,6 +157,7 @@ class DAggerResult:
     dataset: list[Trajectory]
     labels_per_iteration: list[int]
     betas: list[float]
+    validation_seeds: list[int] = field(default_factory=list)
 
     @property
     def best_index(self) -> int:
@@ -123,51 +172,70 @@ def _act(policy: BCPolicy) -> Callable[[Any], Any]:
     return lambda observation: policy.act(observation)
 
 
+def evaluate_on(env: Any, policy: BCPolicy, seeds: Sequence[int], horizon: int
+                ) -> dict[str, float]:
+    """Mean return (95% interval) and success rate of ``policy`` on episodes ``seeds``."""
+    return evaluate(env, _act(policy), seeds, horizon, reset=policy.reset)
+
+
 def dagger(env: Any, expert: Expert, config: DAggerConfig | None = None, *,
            demonstrations: Sequence[Trajectory] = (), run_dir: RunDirectory | None = None,
-           progress: bool = True) -> DAggerResult:
-    """Run DAgger in ``env`` with ``expert`` labelling every visited state."""
+           progress: bool = True, seed: SeedLike | None = None) -> DAggerResult:
+    """Run DAgger in ``env`` with ``expert`` labelling every visited state.
+
+    Args:
+        seed: an outer loop's stream; DAgger's root is then its child ``config.seed``.
+    """
     config = config or DAggerConfig()
+    seeds = DAggerSeeds(derive(seed, config.seed))
     dataset = list(demonstrations)
     if not dataset and beta_schedule(config.schedule, 1, config.beta) < 1.0:
         raise ValueError("demonstrations: without initial demonstrations the first round "
                          "must follow the expert (beta_1 = 1)")
-    rng = np.random.default_rng(config.seed)
-    def learner_config(seed: int) -> BCConfig:
-        size = sum(len(t) for t in dataset)
-        return replace(training_steps(config.bc, size, config.steps_per_label), seed=seed)
+    validation_seeds = seeds.validation(config.validation_episodes)
 
-    policy = train_bc(dataset, learner_config(config.seed), progress=False) if dataset else None
+    def learner(iteration: int) -> BCPolicy:
+        size = sum(len(t) for t in dataset)
+        evaluator = None
+        if config.learner.trainer.eval_every:
+            def evaluator(policy: Any) -> dict[str, float]:
+                return evaluate_on(env, policy, validation_seeds, config.horizon)
+        return train_bc(dataset, training_steps(config.learner, size, config.steps_per_label),
+                        seed=seeds.learner(iteration), run_dir=run_dir,
+                        series=f"learner_{iteration:02d}",
+                        checkpoint_dir=f"checkpoints/round_{iteration:02d}",
+                        evaluator=evaluator, progress=progress)
+
+    policy = learner(0) if dataset else None
     result = DAggerResult(policies=[], validation=[], dataset=dataset, labels_per_iteration=[],
-                          betas=[])
+                          betas=[], validation_seeds=validation_seeds)
     bar = tqdm(range(1, config.iterations + 1), desc="DAgger", disable=not progress,
                leave=False)
     for iteration in bar:
         beta = beta_schedule(config.schedule, iteration, config.beta)
+        coins = seeds.mixture(iteration)
         labels = 0
         for episode in range(config.episodes_per_iteration):
             if policy is not None:
                 policy.reset()
             act = _act(policy) if policy is not None else (lambda o: expert.label(o, env))
-            seed = config.seed + 1000 * iteration + episode
-            result_episode = rollout(env, act, config.horizon, seed, expert=expert, beta=beta,
-                                     rng=rng)
+            result_episode = rollout(env, act, config.horizon, seeds.episode(iteration, episode),
+                                     expert=expert, beta=beta, rng=coins)
             visited = result_episode.trajectory
             assert result_episode.expert_actions is not None
             dataset.append(Trajectory(observations=visited.observations,
                                       actions=result_episode.expert_actions))
             labels += len(visited)
-        policy = train_bc(dataset, learner_config(config.seed + iteration), progress=False)
-        learner = policy
-        validation = evaluate(env, _act(learner), config.validation_episodes, config.horizon,
-                              seed=config.seed + 10**6, reset=learner.reset)
-        result.policies.append(learner)
+        policy = learner(iteration)
+        validation = evaluate_on(env, policy, validation_seeds, config.horizon)
+        result.policies.append(policy)
         result.validation.append(validation)
         result.labels_per_iteration.append(labels)
         result.betas.append(beta)
         if run_dir is not None:
-            run_dir.log("dagger", iteration, beta=beta, labels=labels,
-                        training_steps=learner_config(0).steps,
+            steps = training_steps(config.learner, sum(len(t) for t in dataset),
+                                   config.steps_per_label).trainer.steps
+            run_dir.log("dagger", iteration, beta=beta, labels=labels, training_steps=steps,
                         dataset_transitions=sum(len(t) for t in dataset),
                         validation_return=validation["return_mean"])
         bar.set_postfix(beta=f"{beta:.2f}", validation=f"{validation['return_mean']:.2f}",

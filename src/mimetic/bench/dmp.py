@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 
 from mimetic.data.lasa import load_lasa
-from mimetic.dmp.discrete import DMPConfig, fit, integrate, rollout_many
-from mimetic.runs import RunDirectory
+from mimetic.dmp.discrete import DMPConfig, RegressionCache, fit, integrate, rollout_many
+from mimetic.reporting.runs import RunDirectory
 
 REFERENCE_SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "dmp_reference.py"
 
@@ -52,7 +52,8 @@ def _ours(config: DmpBenchConfig) -> dict[str, Any]:
     dmps: list = []
     for _ in range(config.repeats):
         start = time.perf_counter()
-        dmps = [fit(p, t, dmp_config) for p, t in demos]
+        cache = RegressionCache()  # LASA shares one time grid: one regression operator
+        dmps = [fit(p, t, dmp_config, cache) for p, t in demos]
         reproduced = rollout_many(dmps, num_steps=1000, substeps=config.substeps).positions
         best = min(best, time.perf_counter() - start)
     velocities = np.stack([np.gradient(p, t, axis=0, edge_order=2)[0] for p, t in demos])

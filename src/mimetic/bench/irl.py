@@ -33,8 +33,8 @@ from mimetic.irl.maxent import (
     demonstration_statistics,
     maxent_step,
 )
-from mimetic.plots import line_plot
-from mimetic.runs import RunDirectory
+from mimetic.reporting.plots import line_plot
+from mimetic.reporting.runs import RunDirectory
 from mimetic.tabular.gridworld import GridWorldConfig, gridworld
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.sampling import demonstrations

@@ -18,10 +18,11 @@ from typing import Any, Literal
 
 import numpy as np
 
-from mimetic.configs import check_choices
-from mimetic.plots import line_plot
-from mimetic.routes.maxent import RouteModel, maxent_gradient, time_based_theta
-from mimetic.runs import RunDirectory
+from mimetic.core.configs import check_choices
+from mimetic.reporting.plots import line_plot
+from mimetic.reporting.runs import RunDirectory
+from mimetic.routes.features import time_based_theta
+from mimetic.routes.maxent import RouteModel, maxent_gradient
 
 
 @dataclass(frozen=True)
@@ -60,13 +61,12 @@ def growth_exponent(sizes: np.ndarray, seconds: np.ndarray) -> float:
 
 def run(config: RoutesBenchConfig) -> Path:
     """Run the benchmark, print the table and write the run directory."""
-    from mimetic.experiments.routes import RoutesConfig, load_network
+    from mimetic.routes.source import load_network
     from mimetic.routes.trips import TripConfig, generate_trips
 
     run_dir = RunDirectory.create("bench-routes", config.out_root)
     run_dir.write_config(config)
-    full = load_network(RoutesConfig(network=config.network,
-                                     synthetic_size=config.synthetic_size, seed=config.seed))
+    full = load_network(config.network, config.synthetic_size, config.seed)
     centre = np.median(full.node_xy[full.tail], axis=0)
     distance = np.linalg.norm(full.node_xy[full.tail] - centre, axis=1)
     radius = float(distance.max())

@@ -10,14 +10,15 @@ silent identity.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from mimetic.fileio import atomic_write_bytes
-from mimetic.types import Trajectory
+from mimetic.core.fileio import atomic_write_bytes
+from mimetic.core.types import Trajectory
 
 STATISTICS = ("mean", "std", "min", "max")
 
@@ -34,21 +35,47 @@ class NormalizationStats:
         """Statistics of every observation key and of the actions (keys in ``skip`` are left
         out, e.g. camera images that an encoder normalises itself)."""
         skipped = set(skip)
-        pools: dict[str, list[np.ndarray]] = {}
-        for trajectory in trajectories:
-            source = (trajectory.observations if isinstance(trajectory.observations, dict)
-                      else {"obs": trajectory.observations})
-            for key, values in {**source, "actions": trajectory.actions}.items():
-                if key not in skipped:
-                    pools.setdefault(key, []).append(np.asarray(values, dtype=np.float64))
-        if not pools:
+
+        def arrays() -> Iterator[dict[str, np.ndarray]]:
+            for trajectory in trajectories:
+                source = (trajectory.observations if isinstance(trajectory.observations, dict)
+                          else {"obs": trajectory.observations})
+                yield {k: np.asarray(v) for k, v in {**source,
+                                                     "actions": trajectory.actions}.items()
+                       if k not in skipped}
+
+        return cls.from_arrays(arrays())
+
+    @classmethod
+    def from_arrays(cls, chunks: Iterable[Mapping[str, np.ndarray]]) -> NormalizationStats:
+        """Statistics over chunks (e.g. one per episode) of ``key -> (n, ...)`` arrays, in one
+        streaming pass: means and variances are merged chunk by chunk (Chan, Golub & LeVeque
+        1979), so a store never has to be loaded whole."""
+        totals: dict[str, list[Any]] = {}  # key -> [count, mean, M2, min, max]
+        for chunk in chunks:
+            for key, values in chunk.items():
+                data = np.asarray(values, dtype=np.float64)
+                if data.shape[0] == 0:
+                    continue
+                count, mean = data.shape[0], data.mean(axis=0)
+                m2 = ((data - mean) ** 2).sum(axis=0)
+                low, high = data.min(axis=0), data.max(axis=0)
+                if key not in totals:
+                    totals[key] = [count, mean, m2, low, high]
+                    continue
+                n, mu, s2, lo, hi = totals[key]
+                delta, merged = mean - mu, n + count
+                totals[key] = [merged, mu + delta * count / merged,
+                               s2 + m2 + delta**2 * n * count / merged,
+                               np.minimum(lo, low), np.maximum(hi, high)]
+        if not totals:
             raise ValueError("trajectories: expected at least one episode")
-        stats = {}
-        for key, arrays in pools.items():
-            data = np.concatenate(arrays)
-            stats[key] = {"mean": data.mean(axis=0), "std": data.std(axis=0),
-                          "min": data.min(axis=0), "max": data.max(axis=0)}
-        return cls(stats)
+        return cls({key: {"mean": mean, "std": np.sqrt(m2 / count), "min": low, "max": high}
+                    for key, (count, mean, m2, low, high) in totals.items()})
+
+    def stats_of(self, key: str) -> Mapping[str, np.ndarray]:
+        """The statistics of ``key``; a KeyError naming the covered keys if absent."""
+        return self._get(key)
 
     def _get(self, key: str) -> Mapping[str, np.ndarray]:
         if key not in self.stats:

@@ -2,7 +2,7 @@
 
 robomimic's own tools open these files; mimetic adds a format version and the final
 observation of each episode (robomimic stores ``T`` observations, mimetic's
-:class:`~mimetic.types.Trajectory` has ``T + 1``)::
+:class:`~mimetic.core.types.Trajectory` has ``T + 1``)::
 
     /data                         attrs: total, env_args (JSON: env_name, type, env_kwargs),
                                          mimetic_format, mimetic_format_version
@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from mimetic.types import Trajectory
+from mimetic.core.types import Trajectory
 
 STORE_FORMAT = "mimetic.demonstrations"
 STORE_FORMAT_VERSION = 1
@@ -312,3 +312,173 @@ def _episode_problems(path: Path, index: int, group: Any,
         if np.issubdtype(values.dtype, np.floating) and not np.all(np.isfinite(values[()])):
             problems.append(f"{where}, key {key}: contains NaN or infinite values")
     return problems
+
+
+# ------------------------------------------------------------------------ training windows
+class StoreWindows:
+    """Sequence windows drawn from a demonstration store without loading it whole.
+
+    Vector observations and actions (small) are read once when the dataset opens, and
+    checked for NaN; camera frames (the bulk) are read on demand, exactly the frames of the
+    requested windows (one HDF5 chunk per frame), so under torchrun each rank reads only the
+    frames of its own shard of windows. Works with :class:`~mimetic.data.windows.WindowSpec`
+    horizons like :class:`~mimetic.data.windows.SequenceWindows`, and gives the same batches.
+
+    Args:
+        path: a demonstration store (see the module docstring).
+        spec: the horizons.
+        keys: observation keys to use (default: all of episode 0's).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], spec: Any = None,
+                 keys: Iterable[str] | None = None) -> None:
+        from mimetic.data.windows import WindowSpec
+
+        self.path = Path(path)
+        self.spec = spec or WindowSpec()
+        problems = header_problems(self.path)
+        if problems:
+            raise ValueError(problems[0])
+        self._handle: Any = None
+        self._pid = -1
+        with _h5py().File(self.path, "r") as handle:
+            data = handle["data"]
+            total = int(data.attrs["total"])
+            if total == 0:
+                raise ValueError(f"{self.path}: the store has no episodes")
+            first = data["demo_0"]
+            available = sorted(first["obs"].keys())
+            self.keys = sorted(keys) if keys is not None else available
+            missing = sorted(set(self.keys) - set(available))
+            if missing:
+                raise KeyError(f"{self.path}: observation key(s) {missing} not in the store; "
+                               f"it has {available}")
+            self.image_keys = [k for k in self.keys if first["obs"][k].ndim == 4]
+            for key in self.image_keys:
+                if first["obs"][key].dtype != np.uint8:
+                    raise ValueError(f"{self.path}: episode 0, key obs/{key}: camera images "
+                                     f"must be uint8, got {first['obs'][key].dtype}")
+            self.vector_keys = [k for k in self.keys if k not in self.image_keys]
+            self._image_shapes = {k: tuple(first["obs"][k].shape[1:]) for k in self.image_keys}
+            lengths: list[int] = []
+            vectors: dict[str, list[np.ndarray]] = {k: [] for k in self.vector_keys}
+            actions: list[np.ndarray] = []
+            for index in range(total):
+                name = f"demo_{index}"
+                if name not in data:
+                    raise ValueError(f"{self.path}: episode {index}: group data/{name} is "
+                                     "missing (run `mimetic data check`)")
+                group = data[name]
+                length = int(group.attrs["num_samples"])
+                if length < 1:
+                    raise ValueError(f"{self.path}: episode {index} has no actions")
+                lengths.append(length)
+                for key in self.keys:
+                    if key not in group["obs"] or key not in group["final_obs"]:
+                        raise KeyError(f"{self.path}: episode {index} lacks observation key "
+                                       f"{key!r} (episode 0 has it)")
+                for key in self.vector_keys:
+                    values = np.concatenate([group["obs"][key][()],
+                                             group["final_obs"][key][()]])
+                    if values.shape[0] != length + 1:
+                        raise ValueError(f"{self.path}: episode {index}, key obs/{key}: "
+                                         f"{values.shape[0] - 1} samples, expected {length}")
+                    if np.issubdtype(values.dtype, np.floating) and not np.all(
+                            np.isfinite(values)):
+                        raise ValueError(f"{self.path}: episode {index}, key obs/{key}: "
+                                         "contains NaN or infinite values")
+                    vectors[key].append(values)
+                episode_actions = group["actions"][()]
+                if episode_actions.shape[0] != length:
+                    raise ValueError(f"{self.path}: episode {index}, key actions: "
+                                     f"{episode_actions.shape[0]} samples, expected {length}")
+                if np.issubdtype(episode_actions.dtype, np.floating) and not np.all(
+                        np.isfinite(episode_actions)):
+                    raise ValueError(f"{self.path}: episode {index}, key actions: contains "
+                                     "NaN or infinite values")
+                actions.append(episode_actions)
+        self.lengths = np.array(lengths, dtype=np.int64)
+        self.vectors = {k: np.concatenate(v) for k, v in vectors.items()}
+        self.actions = np.concatenate(actions)
+        self.episode_index = np.repeat(np.arange(self.lengths.size), self.lengths)
+        self.step_index = np.concatenate([np.arange(n) for n in self.lengths])
+
+    def __len__(self) -> int:
+        return int(self.episode_index.size)
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**self.__dict__, "_handle": None, "_pid": -1}
+
+    def _file(self) -> Any:
+        if self._handle is None or self._pid != os.getpid():  # h5py handles do not survive fork
+            self._handle = _h5py().File(self.path, "r")
+            self._pid = os.getpid()
+        return self._handle
+
+    def close(self) -> None:
+        if self._handle is not None:
+            self._handle.close()
+            self._handle = None
+
+    def batch(self, indices: np.ndarray) -> Any:
+        """The windows at ``indices``, as :class:`~mimetic.data.windows.WindowBatch`."""
+        from mimetic.data.windows import WindowBatch, window_indices
+
+        indices = np.asarray(indices, dtype=np.int64)
+        if indices.size and (indices.min() < 0 or indices.max() >= len(self)):
+            raise IndexError(f"{self.path}: window index out of range [0, {len(self)})")
+        episodes, steps = self.episode_index[indices], self.step_index[indices]
+        obs_rows, act_rows, mask = window_indices(self.lengths, self.spec, episodes, steps)
+        observations = {k: self.vectors[k][obs_rows] for k in self.vector_keys}
+        if self.image_keys:
+            observations.update(self._frames(episodes, obs_rows))
+        return WindowBatch(observations=observations, actions=self.actions[act_rows],
+                           action_mask=mask, episodes=episodes, steps=steps)
+
+    def _frames(self, episodes: np.ndarray, obs_rows: np.ndarray) -> dict[str, np.ndarray]:
+        """Camera frames at the flat observation rows, read episode by episode."""
+        starts = np.concatenate([[0], np.cumsum(self.lengths + 1)[:-1]])
+        out = {k: np.empty((*obs_rows.shape, *self._image_shapes[k]), dtype=np.uint8)
+               for k in self.image_keys}
+        data = self._file()["data"]
+        for episode in np.unique(episodes):
+            where = episodes == episode
+            local = obs_rows[where] - starts[episode]  # (n, T_o) steps within the episode
+            wanted, inverse = np.unique(local, return_inverse=True)
+            length = int(self.lengths[episode])
+            group = data[f"demo_{int(episode)}"]
+            for key in self.image_keys:
+                try:
+                    inside = wanted[wanted < length]
+                    frames = [group["obs"][key][inside]] if inside.size else []
+                    if wanted[-1] == length:  # the final observation o_T
+                        frames.append(group["final_obs"][key][()])
+                    values = np.concatenate(frames)
+                except (OSError, ValueError) as error:
+                    raise OSError(f"{self.path}: episode {int(episode)}, key obs/{key}: read "
+                                  f"failed (damaged file? run `mimetic data check`): {error}"
+                                  ) from error
+                out[key][where] = values[inverse.reshape(local.shape)]
+        return out
+
+    # ------------------------------------------------------------- what a policy needs
+    def observation_shapes(self) -> dict[str, tuple[int, ...]]:
+        shapes = {k: tuple(v.shape[1:]) for k, v in self.vectors.items()}
+        return {**shapes, **self._image_shapes}
+
+    def action_array(self) -> np.ndarray:
+        return self.actions
+
+    def episode_lengths(self) -> np.ndarray:
+        return self.lengths
+
+    def vector_arrays(self, skip: Iterable[str] = ()) -> Iterator[dict[str, np.ndarray]]:
+        """Per episode, the vector observations (not in ``skip``) and ``"actions"``."""
+        skipped = set(skip)
+        observation_starts = np.concatenate([[0], np.cumsum(self.lengths + 1)])
+        action_starts = np.concatenate([[0], np.cumsum(self.lengths)])
+        for episode in range(self.lengths.size):
+            lo, hi = observation_starts[episode], observation_starts[episode + 1]
+            chunk = {k: v[lo:hi] for k, v in self.vectors.items() if k not in skipped}
+            chunk["actions"] = self.actions[action_starts[episode]:action_starts[episode + 1]]
+            yield chunk

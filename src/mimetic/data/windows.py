@@ -1,8 +1,9 @@
-"""Sequence windows over episodes: observation histories and action chunks.
+"""Sequence windows over episodes: the one batch type of every neural policy.
 
-Policies that look at ``T_o`` past observations and predict ``T_a`` future actions (HYDRA's
-hybrid actions, Diffusion Policy's action chunks) train on windows cut from every step of
-every episode. With ``t`` the current step of a window::
+A policy that looks at ``T_o`` past observations and predicts ``T_a`` future actions (HYDRA's
+hybrid actions, Diffusion Policy's action chunks) trains on windows cut from every step of
+every episode; behaviour cloning is the window ``T_o = T_a = 1``. With ``t`` the current step
+of a window::
 
     observations  o_{t-T_o+1} ... o_t                 (T_o of them; "observation horizon")
     actions                     a_t ... a_{t+T_a-1}   (T_a of them; "action horizon")
@@ -13,21 +14,26 @@ every episode. With ``t`` the current step of a window::
 Windows that reach past either end of an episode are padded by repeating the first
 observation and the last action (as Diffusion Policy does), and ``action_mask`` marks the
 padded actions so a loss can ignore them.
+
+A :class:`WindowDataset` is anything with ``len`` and ``batch(indices)``:
+:class:`SequenceWindows` holds episodes in memory (gathering a batch is one vectorised
+index per key), :class:`mimetic.data.store.StoreWindows` reads a demonstration store
+episode by episode without loading it whole.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from mimetic.types import Trajectory
+from mimetic.core.types import Trajectory
 
 
 class WindowBatch(NamedTuple):
-    """A batch of ``B`` windows.
+    """A batch of ``B`` windows (NumPy arrays, or torch tensors after :meth:`to_torch`).
 
     Attributes:
         observations: key -> ``(B, T_o, ...)`` (key ``"obs"`` for array observations).
@@ -36,11 +42,35 @@ class WindowBatch(NamedTuple):
         episodes: ``(B,)`` episode index; steps: ``(B,)`` the current step ``t``.
     """
 
-    observations: dict[str, np.ndarray]
-    actions: np.ndarray
-    action_mask: np.ndarray
-    episodes: np.ndarray
-    steps: np.ndarray
+    observations: Mapping[str, Any]
+    actions: Any
+    action_mask: Any
+    episodes: Any
+    steps: Any
+
+    @property
+    def size(self) -> int:
+        """``B``, the number of windows (``len`` is the tuple's, 5)."""
+        return int(self.actions.shape[0])
+
+    def to_torch(self, device: Any = "cpu") -> WindowBatch:
+        """Tensors on ``device``: floats become float32, integer actions int64, images stay
+        uint8 (encoders scale them)."""
+        import torch
+
+        def tensor(value: Any) -> Any:
+            array = np.asarray(value)
+            if array.dtype == np.uint8 or array.dtype == np.bool_:
+                out = torch.from_numpy(np.ascontiguousarray(array))
+            elif np.issubdtype(array.dtype, np.integer):
+                out = torch.from_numpy(array.astype(np.int64, copy=False))
+            else:
+                out = torch.from_numpy(array.astype(np.float32, copy=False))
+            return out.to(device, non_blocking=True) if str(device) != "cpu" else out
+
+        return WindowBatch({k: tensor(v) for k, v in self.observations.items()},
+                           tensor(self.actions), tensor(self.action_mask),
+                           tensor(self.episodes), tensor(self.steps))
 
 
 @dataclass(frozen=True)
@@ -58,11 +88,58 @@ class WindowSpec:
                              f"{self.observation_horizon} and {self.action_horizon}")
 
 
-class SequenceWindows:
-    """All windows of a list of trajectories, one per (episode, step ``t < T``).
+@runtime_checkable
+class WindowDataset(Protocol):
+    """Windows a trainer can draw batches from."""
+
+    spec: WindowSpec
+
+    def __len__(self) -> int: ...
+
+    def batch(self, indices: np.ndarray) -> WindowBatch:
+        """The windows at ``indices`` (into ``range(len(self))``)."""
+        ...
+
+
+def _observation_map(trajectory: Trajectory) -> Mapping[str, np.ndarray]:
+    if isinstance(trajectory.observations, Mapping):
+        return trajectory.observations
+    return {"obs": np.asarray(trajectory.observations)}
+
+
+def window_indices(lengths: np.ndarray, spec: WindowSpec, episodes: np.ndarray,
+                   steps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat positions of each window's observations and actions in episode-concatenated
+    arrays, and the action mask (a pure function of the episode lengths).
 
     Args:
-        trajectories: the episodes (held in memory here; the store's reader can stand in).
+        lengths: ``(E,)`` actions per episode (``T``; episodes hold ``T + 1`` observations).
+        episodes, steps: ``(B,)`` each window's episode and current step ``t``.
+
+    Returns:
+        ``(B, T_o)`` observation rows (into arrays of ``sum(T + 1)`` rows), ``(B, T_a)``
+        action rows (into ``sum(T)`` rows), ``(B, T_a)`` bool mask.
+    """
+    action_start = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    observation_start = action_start + np.arange(lengths.size)  # T + 1 rows per episode
+    history = np.arange(-spec.observation_horizon + 1, 1)
+    future = np.arange(spec.action_horizon)
+    obs_steps = np.maximum(steps[:, None] + history[None, :], 0)
+    act_steps = steps[:, None] + future[None, :]
+    length = lengths[episodes][:, None]
+    mask = act_steps < length
+    act_steps = np.minimum(act_steps, length - 1)
+    return (observation_start[episodes][:, None] + obs_steps,
+            action_start[episodes][:, None] + act_steps, mask)
+
+
+class SequenceWindows:
+    """All windows of a list of trajectories held in memory, one per (episode, step ``t < T``).
+
+    The episodes are concatenated once per key, so a batch is one fancy index per key.
+
+    Args:
+        trajectories: the episodes (all with the same observation keys and shapes).
         spec: the horizons.
     """
 
@@ -70,13 +147,23 @@ class SequenceWindows:
                  ) -> None:
         self.trajectories = list(trajectories)
         self.spec = spec or WindowSpec()
-        lengths = np.array([len(t) for t in self.trajectories], dtype=np.int64)
-        if np.any(lengths == 0):
-            raise ValueError(f"trajectories: episode {int(np.flatnonzero(lengths == 0)[0])} "
-                             "has no actions")
-        self.episode_index = np.repeat(np.arange(len(lengths)), lengths)
-        self.step_index = np.concatenate([np.arange(n) for n in lengths]) if len(lengths) \
-            else np.zeros(0, dtype=np.int64)
+        if not self.trajectories:
+            raise ValueError("trajectories: expected at least one episode")
+        self.lengths = np.array([len(t) for t in self.trajectories], dtype=np.int64)
+        if np.any(self.lengths == 0):
+            raise ValueError(f"trajectories: episode {int(np.flatnonzero(self.lengths == 0)[0])}"
+                             " has no actions")
+        keys = sorted(_observation_map(self.trajectories[0]))
+        for index, trajectory in enumerate(self.trajectories):
+            found = sorted(_observation_map(trajectory))
+            if found != keys:
+                raise ValueError(f"trajectories[{index}]: observation keys {found}, expected "
+                                 f"episode 0's {keys}")
+        self.observations = {key: np.concatenate([np.asarray(_observation_map(t)[key])
+                                                  for t in self.trajectories]) for key in keys}
+        self.actions = np.concatenate([np.asarray(t.actions) for t in self.trajectories])
+        self.episode_index = np.repeat(np.arange(self.lengths.size), self.lengths)
+        self.step_index = np.concatenate([np.arange(n) for n in self.lengths])
 
     def __len__(self) -> int:
         return int(self.episode_index.size)
@@ -86,28 +173,36 @@ class SequenceWindows:
         indices = np.asarray(indices, dtype=np.int64)
         if indices.size and (indices.min() < 0 or indices.max() >= len(self)):
             raise IndexError(f"window index out of range [0, {len(self)})")
-        to, ta = self.spec.observation_horizon, self.spec.action_horizon
-        observations: dict[str, list[np.ndarray]] = {}
-        actions, masks = [], []
-        for index in indices:
-            trajectory = self.trajectories[int(self.episode_index[index])]
-            t = int(self.step_index[index])
-            obs_steps = np.clip(np.arange(t - to + 1, t + 1), 0, None)
-            act_steps = np.arange(t, t + ta)
-            valid = act_steps < len(trajectory)
-            act_steps = np.minimum(act_steps, len(trajectory) - 1)
-            source = (trajectory.observations if isinstance(trajectory.observations, dict)
-                      else {"obs": trajectory.observations})
-            for key, values in source.items():
-                observations.setdefault(key, []).append(np.asarray(values)[obs_steps])
-            actions.append(trajectory.actions[act_steps])
-            masks.append(valid)
-        return WindowBatch(
-            observations={k: np.stack(v) for k, v in observations.items()},
-            actions=np.stack(actions) if actions else np.zeros((0, ta)),
-            action_mask=np.stack(masks) if masks else np.zeros((0, ta), dtype=bool),
-            episodes=self.episode_index[indices], steps=self.step_index[indices])
+        episodes, steps = self.episode_index[indices], self.step_index[indices]
+        obs_rows, act_rows, mask = window_indices(self.lengths, self.spec, episodes, steps)
+        return WindowBatch(observations={k: v[obs_rows] for k, v in self.observations.items()},
+                           actions=self.actions[act_rows], action_mask=mask,
+                           episodes=episodes, steps=steps)
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> WindowBatch:
         """``batch_size`` windows drawn uniformly with replacement."""
         return self.batch(rng.integers(0, len(self), size=batch_size))
+
+    # ------------------------------------------------------------- what a policy needs
+    def observation_shapes(self) -> dict[str, tuple[int, ...]]:
+        """Per-sample shape of each observation key."""
+        return {k: tuple(v.shape[1:]) for k, v in self.observations.items()}
+
+    def observation_dtypes(self) -> dict[str, np.dtype]:
+        return {k: v.dtype for k, v in self.observations.items()}
+
+    def action_array(self) -> np.ndarray:
+        """Every action, ``(N, ...)``."""
+        return self.actions
+
+    def episode_lengths(self) -> np.ndarray:
+        return self.lengths
+
+    def vector_arrays(self, skip: Iterable[str] = ()) -> Iterable[dict[str, np.ndarray]]:
+        """Per episode, the arrays statistics are computed from (observation keys not in
+        ``skip``, and ``"actions"``)."""
+        skipped = set(skip)
+        for trajectory in self.trajectories:
+            source = dict(_observation_map(trajectory))
+            yield {**{k: np.asarray(v) for k, v in source.items() if k not in skipped},
+                   "actions": np.asarray(trajectory.actions)}

@@ -43,7 +43,7 @@ from typing import Literal
 
 import numpy as np
 
-from mimetic.configs import check_choices
+from mimetic.core.configs import check_choices
 
 Formulation = Literal["pastor2009", "hoffmann2009"]
 
@@ -236,7 +236,7 @@ def forcing_target(positions: np.ndarray, velocities: np.ndarray, accelerations:
 
 
 def fit(positions: np.ndarray, times: np.ndarray,
-        config: DMPConfig | None = None) -> DMP:
+        config: DMPConfig | None = None, cache: RegressionCache | None = None) -> DMP:
     """Learn a DMP from one ``(T, D)`` demonstration sampled at ``(T,)`` times.
 
     Velocities and accelerations are finite differences (``np.gradient``, second order,
@@ -273,36 +273,45 @@ def fit(positions: np.ndarray, times: np.ndarray,
     phase = canonical_phase((times - times[0]) / duration, config.alpha)
     target = forcing_target(positions, velocities, accelerations, phase, start, goal,
                             duration, config)
-    weights = regress_forcing_weights(phase, target, config)
+    weights = regress_forcing_weights(phase, target, config, cache)
     return DMP(weights=weights, start=start, goal=goal, duration=duration, config=config)
 
 
-def regress_forcing_weights(phase: np.ndarray, target: np.ndarray,
-                            config: DMPConfig) -> np.ndarray:
+class RegressionCache:
+    """The last regression operator, for reuse while phases agree within 1e-12.
+
+    Demonstrations sampled on the same normalised time grid (all of LASA) share the operator
+    ``(Phi^T Phi + ridge I)^{-1} Phi^T``; pass one cache to every :func:`fit` of a batch of
+    demonstrations to compute it once. The cache belongs to its caller (no module state).
+    """
+
+    def __init__(self) -> None:
+        self._entry: tuple[DMPConfig, np.ndarray, np.ndarray] | None = None
+
+    def operator(self, phase: np.ndarray, config: DMPConfig) -> np.ndarray:
+        """``regression_operator(phase, config)``, reused when the last call matches."""
+        entry = self._entry
+        if entry is not None and entry[0] == config and entry[1].shape == phase.shape and \
+                np.allclose(entry[1], phase, rtol=0.0, atol=1e-12):
+            return entry[2]
+        operator = regression_operator(phase, config)
+        self._entry = (config, phase.copy(), operator)
+        return operator
+
+
+def regress_forcing_weights(phase: np.ndarray, target: np.ndarray, config: DMPConfig,
+                            cache: RegressionCache | None = None) -> np.ndarray:
     """``(D, N)`` weights minimising the notes' ``J = sum_s (f_target(s) - f(s))^2`` for all
     ``D`` dimensions at once (ridge-regularised normal equations).
 
     Args:
         phase: ``(T,)`` phase of each sample; target: ``(T, D)`` ``f_target``.
-
-    The regression operator depends only on the phase samples and the config, so the last
-    one is reused while the phases agree within 1e-12: demonstrations sampled on the same
-    normalised time grid (all of LASA) share it.
+        cache: reuse the regression operator of the previous call with the same phases.
     """
     phase = np.asarray(phase, dtype=np.float64)
-    cached = _LAST_OPERATOR.get(config)
-    if cached is not None and cached[0].shape == phase.shape and np.allclose(
-            cached[0], phase, rtol=0.0, atol=1e-12):
-        operator = cached[1]
-    else:
-        operator = regression_operator(phase, config)
-        _LAST_OPERATOR.clear()
-        _LAST_OPERATOR[config] = (phase.copy(), operator)
+    operator = (cache.operator(phase, config) if cache is not None
+                else regression_operator(phase, config))
     return (operator @ target).T
-
-
-_LAST_OPERATOR: dict[DMPConfig, tuple[np.ndarray, np.ndarray]] = {}
-"""The last regression operator, reused while phases agree within 1e-12."""
 
 
 def regression_operator(phase: np.ndarray, config: DMPConfig) -> np.ndarray:

@@ -1,6 +1,6 @@
 """A DMP as a policy: the notes' "deterministic and time dependent" policy class.
 
-:class:`DMPPolicy` follows the small policy interface of :mod:`mimetic.policy`: ``reset()``
+:class:`DMPPolicy` follows the small policy interface of :mod:`mimetic.policies.base`: ``reset()``
 restarts the phase; ``act(observation)`` advances the DMP by one control step and returns the
 desired displacement ``dx`` (the position part of the lecture's delta action
 ``a = (dx, dy, dz, ...)``). With ``closed_loop=True`` the observation (the measured position)

@@ -25,14 +25,18 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from mimetic.algorithms.bc import BCConfig, BCPolicy, train_bc
-from mimetic.data.store import DemonstrationStore
+from mimetic.algorithms.bc import LearnerConfig, train_bc
+from mimetic.collection.rollouts import evaluate, rollout
+from mimetic.core.seeding import env_seeds, stream
+from mimetic.data.store import DemonstrationStore, StoreWindows
 from mimetic.envs.metaworld import MetaWorldEnv, MetaWorldExpert
-from mimetic.evaluation.rollouts import evaluate, rollout
 from mimetic.evaluation.video import record_episode
-from mimetic.runs import RunDirectory
+from mimetic.policies.bc import BCConfig, BCPolicy
+from mimetic.reporting.runs import RunDirectory
+from mimetic.training.config import TrainerConfig
 
-VALIDATION_OFFSET = 10**6
+DEMOS, STATE_LEARNER, PIXEL_LEARNER, TEST = 0, 1, 2, 3
+"""Children of a task's stream (``stream(seed, task_index)``)."""
 
 
 @dataclass(frozen=True)
@@ -51,17 +55,21 @@ class BcMetaWorldConfig:
     """Third-person and wrist cameras of the pixel learner."""
     image_size: int = 64
     """Side of the camera images."""
-    state_bc: BCConfig = field(default_factory=lambda: BCConfig(
-        head="deterministic", steps=3000, hidden=(256, 256), features=256, batch_size=256))
-    """Training of the state learner."""
-    pixel_bc: BCConfig = field(default_factory=lambda: BCConfig(
-        head="deterministic", steps=1000, hidden=(256,), features=256, batch_size=64,
-        keypoints=32, conv_strides=(2, 2, 1)))
-    """Training of the pixel learner."""
+    state_learner: LearnerConfig = field(default_factory=lambda: LearnerConfig(
+        BCConfig(head="deterministic", hidden=(256, 256), features=256),
+        TrainerConfig(steps=3000, batch_size=256, checkpoint_every=0)))
+    """The state learner and its training."""
+    pixel_learner: LearnerConfig = field(default_factory=lambda: LearnerConfig(
+        BCConfig(head="deterministic", hidden=(256,), features=256, keypoints=32,
+                 conv_strides=(2, 2, 1)),
+        TrainerConfig(steps=1000, batch_size=64, checkpoint_every=0)))
+    """The pixel learner and its training (trained from the store, frames read on
+    demand)."""
     videos: bool = True
     """Write mp4 videos of held-out episodes."""
     seed: int = 0
-    """Seed of placements and training."""
+    """Root seed: task k's demonstrations, learners and test placements are streams of its
+    child k."""
     out_root: str | None = None
     """Folder that receives the run directory."""
     progress: bool = True
@@ -117,7 +125,9 @@ def run(config: BcMetaWorldConfig) -> Path:
 def _run_task(config: BcMetaWorldConfig, run_dir: RunDirectory, task_index: int,
               task: str) -> tuple[dict[str, Any], list[str]]:
     """Demonstrations, both learners, their evaluation and videos for one task."""
-    evaluation_seed = config.seed + VALIDATION_OFFSET
+    cell = stream(config.seed, task_index)
+    demo_seeds = env_seeds(stream(cell, DEMOS), config.demonstrations)
+    test_seeds = env_seeds(stream(cell, TEST), config.evaluation_episodes, exclude=demo_seeds)
     pixel_keys = [*config.cameras, "proprio"]
     videos: list[str] = []
     env_kwargs: dict[str, Any] = {"task": task, "cameras": config.cameras,
@@ -125,30 +135,31 @@ def _run_task(config: BcMetaWorldConfig, run_dir: RunDirectory, task_index: int,
                                   "max_episode_steps": config.horizon}
     recorder = MetaWorldEnv(observation="all", **env_kwargs)
     expert = MetaWorldExpert(task)
-    demos = [rollout(recorder, lambda o: expert.label(o), config.horizon,
-                     config.seed + 1000 * task_index + k).trajectory
-             for k in tqdm(range(config.demonstrations), desc=f"{task} demos",
+    demos = [rollout(recorder, lambda o: expert.label(o), config.horizon, seed).trajectory
+             for seed in tqdm(demo_seeds, desc=f"{task} demos",
                            disable=not config.progress, leave=False)]
     store = DemonstrationStore.create(run_dir.file(f"artifacts/demos_{task}.hdf5"),
                                       "mimetic/MetaWorld-v0",
                                       {**env_kwargs, "observation": "all"})
     store.append(demos)
-    state_policy = train_bc([d.select(["state"]) for d in demos], config.state_bc,
-                            run_dir=None, progress=config.progress)
-    pixel_policy = train_bc([d.select(pixel_keys) for d in demos], config.pixel_bc,
-                            run_dir=None, progress=config.progress)
+    state_policy = train_bc([d.select(["state"]) for d in demos], config.state_learner,
+                            seed=stream(cell, STATE_LEARNER), series=f"{task}_state",
+                            run_dir=run_dir, checkpoint_dir=f"checkpoints/{task}_state",
+                            progress=config.progress)
+    pixel_data = StoreWindows(store.path, BCPolicy.window, keys=pixel_keys)
+    pixel_policy = train_bc(pixel_data, config.pixel_learner, seed=stream(cell, PIXEL_LEARNER),
+                            series=f"{task}_pixels", run_dir=run_dir,
+                            checkpoint_dir=f"checkpoints/{task}_pixels",
+                            progress=config.progress)
+    pixel_data.close()
 
     state_env = MetaWorldEnv(observation="state", **env_kwargs)
     pixel_env = MetaWorldEnv(observation="pixels", **env_kwargs)
-    expert_score = evaluate(state_env, lambda o: expert.label(o),
-                            config.evaluation_episodes, config.horizon,
-                            seed=evaluation_seed)
-    state_score = evaluate(state_env, _state_actor(state_policy),
-                           config.evaluation_episodes, config.horizon,
-                           seed=evaluation_seed, reset=state_policy.reset)
-    pixel_score = evaluate(pixel_env, pixel_policy.act,
-                           config.evaluation_episodes, config.horizon,
-                           seed=evaluation_seed, reset=pixel_policy.reset)
+    expert_score = evaluate(state_env, lambda o: expert.label(o), test_seeds, config.horizon)
+    state_score = evaluate(state_env, _state_actor(state_policy), test_seeds, config.horizon,
+                           reset=state_policy.reset)
+    pixel_score = evaluate(pixel_env, pixel_policy.act, test_seeds, config.horizon,
+                           reset=pixel_policy.reset)
     row = {"task": task, "demonstrations": config.demonstrations,
            "expert_success": expert_score["success_rate"],
            "state_success": state_score["success_rate"],
@@ -166,7 +177,7 @@ def _run_task(config: BcMetaWorldConfig, run_dir: RunDirectory, task_index: int,
         for name, actor in actors.items():
             state_policy.reset()
             pixel_policy.reset()
-            path, _ = record_episode(video_env, actor, config.horizon, evaluation_seed,
+            path, _ = record_episode(video_env, actor, config.horizon, test_seeds[0],
                                      run_dir.file(f"videos/{task}_{name}.mp4"), fps=40)
             videos.append(str(path.relative_to(run_dir.path)))
         video_env.close()

@@ -20,21 +20,25 @@ privileged pure-pursuit expert (needs the ``box2d`` extra; learners use ``pixel_
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from mimetic.algorithms.bc import BCConfig, BCPolicy, train_bc
+from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.dagger import DAggerConfig, dagger, training_steps
-from mimetic.configs import check_choices
+from mimetic.collection.rollouts import rollout
+from mimetic.core.configs import check_choices
+from mimetic.core.seeding import env_seeds, stream
+from mimetic.core.statistics import confidence_interval
 from mimetic.envs.carracing import CarRacingExpert, make_carracing
 from mimetic.envs.experts import Expert, ReacherExpert
-from mimetic.evaluation.rollouts import confidence_interval, rollout
-from mimetic.plots import line_plot
-from mimetic.runs import RunDirectory
+from mimetic.policies.bc import BCConfig, BCPolicy
+from mimetic.reporting.plots import line_plot
+from mimetic.reporting.runs import RunDirectory
+from mimetic.training.config import TrainerConfig
 
 
 @dataclass(frozen=True)
@@ -52,18 +56,23 @@ class CompoundingErrorsConfig:
     """DAgger rounds the label budget is split over (the first follows the expert)."""
     evaluation_episodes: int = 10
     """Learner rollouts per horizon for the cost."""
-    bc: BCConfig = field(default_factory=lambda: BCConfig(
-        head="deterministic", steps=600, hidden=(64, 64), features=64, batch_size=128))
-    """How every learner is trained (Reacher)."""
-    pixel_bc: BCConfig = field(default_factory=lambda: BCConfig(
-        head="deterministic", steps=600, batch_size=64, hidden=(128,), features=128,
-        keypoints=16, conv_strides=(2, 2, 1)))
+    learner: LearnerConfig = field(default_factory=lambda: LearnerConfig(
+        BCConfig(head="deterministic", hidden=(64, 64), features=64),
+        TrainerConfig(steps=600, batch_size=128, checkpoint_every=0)))
+    """How every learner is trained on Reacher (an MLP on the 10-D state)."""
+    pixel_learner: LearnerConfig = field(default_factory=lambda: LearnerConfig(
+        BCConfig(head="deterministic", hidden=(128,), features=128, keypoints=16,
+                 conv_strides=(2, 2, 1)),
+        TrainerConfig(steps=600, batch_size=64, checkpoint_every=0)))
     """How every learner is trained on CarRacing (a small keypoint CNN)."""
     steps_per_label: float = 0.0
     """If > 0, every learner trains for ``max(steps, steps_per_label * its data size)``
     steps (a fixed number of passes; see :class:`mimetic.algorithms.dagger.DAggerConfig`)."""
+    validation_episodes: int = 3
+    """DAgger's validation rollouts per round (seeds distinct from the test ones)."""
     seed: int = 0
-    """Seed of demonstrations, rollouts and training."""
+    """Root seed: horizon k's demonstrations, learners and test episodes are streams of
+    its child k."""
     out_root: str | None = None
     """Folder that receives the run directory."""
     progress: bool = True
@@ -92,13 +101,13 @@ def _make_env(kind: str, horizon: int) -> Any:
 
 
 def on_policy_cost(env: Any, policy: BCPolicy, expert: Expert, horizon: int,
-                   episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per episode: ``sum_t ||pi_hat(s_t) - pi*(s_t)||^2`` on the learner's rollout, and its
-    return."""
+                   seeds: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Per episode (one per seed): ``sum_t ||pi_hat(s_t) - pi*(s_t)||^2`` on the learner's
+    rollout, and its return."""
     costs, returns = [], []
-    for episode in range(episodes):
+    for seed in seeds:
         policy.reset()
-        result = rollout(env, policy.act, horizon, seed + episode, expert=expert, beta=0.0)
+        result = rollout(env, policy.act, horizon, seed, expert=expert, beta=0.0)
         assert result.expert_actions is not None
         deviation = result.trajectory.actions - result.expert_actions
         costs.append(float(np.sum(deviation**2)))
@@ -116,38 +125,38 @@ def run(config: CompoundingErrorsConfig) -> Path:
     run_dir = RunDirectory.create("compounding-errors", config.out_root)
     run_dir.write_config(config)
     expert: Expert = CarRacingExpert() if config.env == "carracing" else ReacherExpert()
-    bc_config = config.pixel_bc if config.env == "carracing" else config.bc
+    learner = config.pixel_learner if config.env == "carracing" else config.learner
     env_name = {"carracing": "CarRacing-v3", "reacher": "Reacher-v5"}[config.env]
     rows: list[dict[str, Any]] = []
-    for horizon in tqdm(config.horizons, desc="horizons", disable=not config.progress):
+    for index, horizon in enumerate(tqdm(config.horizons, desc="horizons",
+                                         disable=not config.progress)):
         env = _make_env(config.env, horizon)
+        cell = stream(config.seed, index)  # DEMOS 0, BC 1, DAGGER 2, TEST 3
 
         def expert_act(observation: Any) -> Any:
             return expert.label(observation, env)  # noqa: B023  (used within this horizon)
 
-        seed = config.seed + 7919 * horizon
-        demos = [rollout(env, expert_act, horizon, seed + k).trajectory
-                 for k in range(config.episodes)]
-        bc_policy = train_bc(demos, replace(training_steps(
-            bc_config, config.episodes * horizon, config.steps_per_label), seed=seed),
-            progress=False)
+        demo_seeds = env_seeds(stream(cell, 0), config.episodes)
+        demos = [rollout(env, expert_act, horizon, seed).trajectory for seed in demo_seeds]
+        bc_policy = train_bc(demos, training_steps(learner, config.episodes * horizon,
+                                                   config.steps_per_label),
+                             seed=stream(cell, 1), progress=False)
         per_round = config.episodes // config.dagger_rounds
         dagger_result = dagger(env, expert, DAggerConfig(
             iterations=config.dagger_rounds, episodes_per_iteration=per_round,
-            horizon=horizon, schedule="one-then-zero", validation_episodes=3,
-            bc=replace(bc_config, seed=seed), steps_per_label=config.steps_per_label,
-            seed=seed), progress=False)
+            horizon=horizon, schedule="one-then-zero",
+            validation_episodes=config.validation_episodes, learner=learner,
+            steps_per_label=config.steps_per_label), seed=stream(cell, 2), progress=False)
         dagger_policy = dagger_result.policies[-1]
-        evaluation_seed = seed + 10**6
-        expert_returns = np.array([rollout(env, expert_act, horizon,
-                                           evaluation_seed + k).episode_return
-                                   for k in range(config.evaluation_episodes)])
+        test_seeds = env_seeds(stream(cell, 3), config.evaluation_episodes,
+                               exclude=[*demo_seeds, *dagger_result.validation_seeds])
+        expert_returns = np.array([rollout(env, expert_act, horizon, seed).episode_return
+                                   for seed in test_seeds])
         row: dict[str, Any] = {"horizon": horizon, "expert_return": float(expert_returns.mean()),
                                "labels_bc": config.episodes * horizon,
                                "labels_dagger": int(sum(dagger_result.labels_per_iteration))}
         for name, policy in (("bc", bc_policy), ("dagger", dagger_policy)):
-            costs, returns = on_policy_cost(env, policy, expert, horizon,
-                                            config.evaluation_episodes, evaluation_seed)
+            costs, returns = on_policy_cost(env, policy, expert, horizon, test_seeds)
             mean, half = confidence_interval(costs)
             row[f"{name}_cost"] = mean
             row[f"{name}_cost_ci95"] = half

@@ -21,9 +21,9 @@ from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
 from mimetic.data.lasa import LasaShape, load_lasa
-from mimetic.dmp.discrete import DMP, DMPConfig, fit, integrate, obstacle_avoidance
+from mimetic.dmp.discrete import DMP, DMPConfig, RegressionCache, fit, integrate, obstacle_avoidance
 from mimetic.evaluation.trajectory import dtw_distance, rmse
-from mimetic.runs import RunDirectory
+from mimetic.reporting.runs import RunDirectory
 
 
 @dataclass(frozen=True)
@@ -64,8 +64,9 @@ def fit_shape(shape: LasaShape, config: DmpLasaConfig) -> tuple[list[DMP], list[
                                                                  dict[str, float]]:
     """Fit and reproduce every demonstration of a shape; ``(dmps, reproductions, metrics)``."""
     dmps, reproductions, errors, warps = [], [], [], []
+    cache = RegressionCache()
     for positions, times in zip(shape.positions, shape.times, strict=True):
-        dmp = fit(positions, times, config.dmp)
+        dmp = fit(positions, times, config.dmp, cache)
         initial = (np.gradient(positions, times, axis=0, edge_order=2)[0]
                    if config.demo_start_velocity else None)
         reproduced = integrate(dmp, start=dmp.start, goal=dmp.goal, duration=dmp.duration,

@@ -24,7 +24,8 @@ import numpy as np
 import tyro
 from tqdm.auto import tqdm
 
-from mimetic.configs import check_choices
+from mimetic.core.configs import check_choices
+from mimetic.core.types import TrajectorySet
 from mimetic.irl.apprenticeship import ApprenticeshipConfig, apprenticeship_learning
 from mimetic.irl.maxent import MaxEntConfig, Variant, maxent_irl
 from mimetic.irl.metrics import (
@@ -34,8 +35,8 @@ from mimetic.irl.metrics import (
     optimal_value,
     reward_correlation,
 )
-from mimetic.plots import line_plot, reward_heatmaps
-from mimetic.runs import RunDirectory
+from mimetic.reporting.plots import line_plot, reward_heatmaps
+from mimetic.reporting.runs import RunDirectory
 from mimetic.tabular.gridworld import GridWorldConfig, gridworld
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import (
@@ -46,7 +47,6 @@ from mimetic.tabular.planning import (
     value_iteration,
 )
 from mimetic.tabular.sampling import DemonstratorConfig, demonstrations
-from mimetic.types import TrajectorySet
 
 Flat = tyro.conf.OmitArgPrefixes  # --size, not --world.size
 

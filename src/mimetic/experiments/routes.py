@@ -25,11 +25,12 @@ from typing import Any, Literal
 
 import numpy as np
 
-from mimetic.configs import check_choices
+from mimetic.core.configs import check_choices
+from mimetic.reporting.runs import RunDirectory
 from mimetic.routes.action import ActionRouteConfig
 from mimetic.routes.max_margin import MaxMarginConfig
 from mimetic.routes.maxent import MaxEntRouteConfig
-from mimetic.runs import RunDirectory
+from mimetic.routes.source import load_network
 
 MODELS = ("Time-based", "Max Margin", "Action", "Action (Cost)", "MaxEnt")
 
@@ -78,18 +79,6 @@ class RoutesConfig:
                              f"{self.synthetic_size}, {self.test_trips}, {self.maps}")
 
 
-def load_network(config: RoutesConfig) -> Any:
-    """The network named by ``config``, restricted to its largest strongly connected part."""
-    from mimetic.routes.network import read_network, synthetic_city
-    from mimetic.routes.source import fetch_network
-
-    if config.network == "synthetic":
-        network = synthetic_city(config.synthetic_size, config.synthetic_size, seed=config.seed)
-    else:
-        network = read_network(fetch_network())
-    return network.largest_strong_component()
-
-
 def _cheapest(network: Any, segment_cost: np.ndarray, turn_cost: np.ndarray,
               routes: list[np.ndarray]) -> list[np.ndarray]:
     from mimetic.routes.trips import cheapest_routes, segment_graph
@@ -136,7 +125,7 @@ def run(config: RoutesConfig) -> Path:
     run_dir.write_config(config)
     timings: dict[str, float] = {}
     clock = time.perf_counter()
-    network = load_network(config)
+    network = load_network(config.network, config.synthetic_size, config.seed)
     timings["network_s"] = time.perf_counter() - clock
     trip_config = TripConfig(trips=config.trips, min_segments=config.min_segments,
                              train_share=config.train_share, style_shares=config.style_shares,

@@ -38,7 +38,8 @@ import cvxpy as cp
 import numpy as np
 from tqdm.auto import tqdm
 
-from mimetic.configs import check_choices
+from mimetic.core.configs import check_choices
+from mimetic.core.types import TrajectorySet
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import (
     empirical_feature_expectations,
@@ -47,7 +48,6 @@ from mimetic.tabular.planning import (
     value_iteration,
 )
 from mimetic.tabular.sampling import monte_carlo_feature_expectations
-from mimetic.types import TrajectorySet
 
 
 @dataclass(frozen=True)

@@ -71,8 +71,9 @@ from typing import Literal
 import numpy as np
 from tqdm.auto import tqdm
 
-from mimetic.configs import check_choices
-from mimetic.optim import Adam, GradientAscent
+from mimetic.core.ascent import Adam, GradientAscent
+from mimetic.core.configs import check_choices
+from mimetic.core.types import TrajectorySet
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import (
     counted_states,
@@ -83,7 +84,6 @@ from mimetic.tabular.planning import (
     soft_value_iteration,
     trajectory_states,
 )
-from mimetic.types import TrajectorySet
 
 Variant = Literal["trajectory", "causal"]
 LocalPolicy = Literal["time-indexed", "stationary"]

@@ -6,8 +6,9 @@ notes' behaviour cloning, ``L(theta) = -E_(s,a)~D [log pi_theta(a|s)]``.
 * :class:`GMMHead` -- a mixture of diagonal Gaussians (multimodal demonstrations);
 * :class:`CategoricalHead` -- discrete actions, cross-entropy.
 
-Each has ``loss(features, actions) -> scalar`` and ``act(features, deterministic) ->
-actions``.
+Each has ``loss(features, actions) -> scalar`` and ``act(features, deterministic,
+generator) -> actions``; sampling draws from the caller's ``torch.Generator``, never from
+torch's global one.
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ class DeterministicHead(nn.Module):
     def loss(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return ((self.linear(features) - actions) ** 2).sum(-1).mean()
 
-    def act(self, features: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+    def act(self, features: torch.Tensor, deterministic: bool = True,
+            generator: torch.Generator | None = None) -> torch.Tensor:
         return self.linear(features)
 
 
@@ -43,9 +45,13 @@ class GaussianHead(nn.Module):
     def loss(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return -self.distribution(features).log_prob(actions).mean()
 
-    def act(self, features: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+    def act(self, features: torch.Tensor, deterministic: bool = True,
+            generator: torch.Generator | None = None) -> torch.Tensor:
         dist = self.distribution(features)
-        return dist.mean if deterministic else dist.sample()
+        if deterministic:
+            return dist.mean
+        noise = torch.randn(dist.mean.shape, generator=generator, device=features.device)
+        return dist.mean + dist.stddev * noise
 
 
 class GMMHead(nn.Module):
@@ -67,14 +73,18 @@ class GMMHead(nn.Module):
     def loss(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return -self.distribution(features).log_prob(actions).mean()
 
-    def act(self, features: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+    def act(self, features: torch.Tensor, deterministic: bool = True,
+            generator: torch.Generator | None = None) -> torch.Tensor:
         dist = self.distribution(features)
-        if not deterministic:
-            return dist.sample()
-        # the mean of the most likely mode (the mixture mean can fall between modes)
-        best = dist.mixture_distribution.logits.argmax(-1)  # type: ignore[attr-defined]
-        means = dist.component_distribution.mean  # type: ignore[attr-defined]
-        return means[torch.arange(means.shape[0]), best]
+        logits = dist.mixture_distribution.logits  # type: ignore[attr-defined]
+        components = dist.component_distribution  # type: ignore[attr-defined]
+        rows = torch.arange(logits.shape[0], device=features.device)
+        if deterministic:
+            # the mean of the most likely mode (the mixture mean can fall between modes)
+            return components.mean[rows, logits.argmax(-1)]
+        mode = torch.multinomial(torch.softmax(logits, -1), 1, generator=generator)[:, 0]
+        mean, std = components.mean[rows, mode], components.stddev[rows, mode]
+        return mean + std * torch.randn(mean.shape, generator=generator, device=features.device)
 
 
 class CategoricalHead(nn.Module):
@@ -85,8 +95,9 @@ class CategoricalHead(nn.Module):
     def loss(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return nn.functional.cross_entropy(self.linear(features), actions.long().reshape(-1))
 
-    def act(self, features: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+    def act(self, features: torch.Tensor, deterministic: bool = True,
+            generator: torch.Generator | None = None) -> torch.Tensor:
         logits = self.linear(features)
         if deterministic:
             return logits.argmax(-1)
-        return D.Categorical(logits=logits).sample()
+        return torch.multinomial(torch.softmax(logits, -1), 1, generator=generator)[:, 0]

@@ -28,7 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from mimetic.routes.maxent import MIN_COST, turn_indices
+from mimetic.routes.features import MIN_COST, turn_indices
 from mimetic.routes.network import RoadNetwork
 from mimetic.routes.trips import cheapest_routes
 
@@ -145,8 +145,8 @@ def fit_action_model(network: RoadNetwork, routes: Sequence[np.ndarray],
     Adam on mini-batches), from ``initial`` (default: travel time)."""
     from tqdm.auto import tqdm
 
-    from mimetic.optim import Adam
-    from mimetic.routes.maxent import time_based_theta
+    from mimetic.core.ascent import Adam
+    from mimetic.routes.features import time_based_theta
 
     config = config or ActionRouteConfig()
     if not routes:

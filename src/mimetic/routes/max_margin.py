@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mimetic.routes.maxent import MIN_COST, route_features, time_based_theta
+from mimetic.routes.features import MIN_COST, route_features, time_based_theta
 from mimetic.routes.network import SEGMENT_FEATURES, RoadNetwork
 from mimetic.routes.trips import cheapest_routes, segment_graph
 

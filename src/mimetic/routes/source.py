@@ -23,6 +23,7 @@ import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -169,3 +170,18 @@ def fetch_network(source: NetworkSource = COQUIMBO, *, folder: Path | None = Non
     check_archive(archive, source)
     with _open_zip(archive) as bundle:
         return _copy_member(bundle, source.database, database, str(archive))
+
+
+def load_network(kind: str = "coquimbo", synthetic_size: int = 24, seed: int = 0) -> Any:
+    """The ``coquimbo`` network (fetched and cached on first use) or a ``synthetic`` grid city
+    of ``synthetic_size`` x ``synthetic_size`` blocks, restricted to its largest strongly
+    connected part."""
+    from mimetic.routes.network import read_network, synthetic_city
+
+    if kind == "synthetic":
+        network = synthetic_city(synthetic_size, synthetic_size, seed=seed)
+    elif kind == "coquimbo":
+        network = read_network(fetch_network())
+    else:
+        raise ValueError(f"network: expected 'coquimbo' or 'synthetic', got {kind!r}")
+    return network.largest_strong_component()

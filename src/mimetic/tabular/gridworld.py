@@ -18,7 +18,7 @@ from typing import Literal
 import numpy as np
 import scipy.sparse as sp
 
-from mimetic.configs import check_choices
+from mimetic.core.configs import check_choices
 from mimetic.tabular.mdp import TabularMDP
 
 ACTION_NAMES = ("up", "down", "left", "right", "stay")

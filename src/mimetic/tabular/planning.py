@@ -30,8 +30,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from mimetic.core.types import TrajectorySet
 from mimetic.tabular.mdp import TabularMDP
-from mimetic.types import TrajectorySet
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,8 @@ from typing import Literal
 
 import numpy as np
 
-from mimetic.configs import check_choices
+from mimetic.core.configs import check_choices
+from mimetic.core.types import Trajectory, TrajectorySet
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import (
     check_distribution,
@@ -32,7 +33,6 @@ from mimetic.tabular.planning import (
     soft_value_iteration,
     value_iteration,
 )
-from mimetic.types import Trajectory, TrajectorySet
 
 
 def sample_from_rows(probabilities: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mimetic.types import TRAJECTORY_FORMAT_VERSION, Trajectory, TrajectorySet
+from mimetic.core.types import TRAJECTORY_FORMAT_VERSION, Trajectory, TrajectorySet
 
 
 def _array_trajectory(length: int = 3, offset: int = 0, terminated: bool = False) -> Trajectory:

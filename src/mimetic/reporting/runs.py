@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from mimetic.fileio import atomic_write_text
+from mimetic.core.fileio import atomic_write_text
 
 
 def to_jsonable(value: Any) -> Any:

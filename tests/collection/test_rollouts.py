@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from mimetic.evaluation.rollouts import evaluate, rollout, stack_observations
+from mimetic.collection.rollouts import evaluate, rollout, stack_observations
 
 
 class CameraWorld(gymnasium.Env):  # type: ignore[type-arg]
@@ -48,7 +48,7 @@ def test_rollout_with_dict_observations_and_expert_labels() -> None:
     assert observations["camera"].dtype == np.uint8
     assert episode.expert_actions is not None and episode.expert_actions.shape == (8, 1)
     assert episode.success
-    score = evaluate(env, lambda o: np.array([-1.0]), 3, 8)
+    score = evaluate(env, lambda o: np.array([-1.0]), [0, 1, 2], 8)
     assert score["success_rate"] == 0.0 and score["episodes"] == 3.0
 
 

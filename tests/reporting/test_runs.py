@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mimetic.runs import RunDirectory, to_jsonable
+from mimetic.reporting.runs import RunDirectory, to_jsonable
 
 
 @dataclass(frozen=True)

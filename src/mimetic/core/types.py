@@ -32,7 +32,7 @@ from typing import Any, overload
 
 import numpy as np
 
-from mimetic.fileio import atomic_write_bytes
+from mimetic.core.fileio import atomic_write_bytes
 
 Observations = np.ndarray | Mapping[str, np.ndarray]
 

@@ -12,15 +12,15 @@ the environment reports ``info["success"]``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import stats as scipy_stats
 
+from mimetic.core.statistics import confidence_interval
+from mimetic.core.types import Trajectory
 from mimetic.envs.experts import Expert
-from mimetic.types import Trajectory
 
 ActionFunction = Callable[[Any], Any]
 
@@ -77,30 +77,35 @@ def rollout(env: Any, act: ActionFunction, horizon: int, seed: int, *,
                    episode_return=float(np.sum(rewards)), success=success)
 
 
-def confidence_interval(values: np.ndarray, level: float = 0.95) -> tuple[float, float]:
-    """``(mean, half-width)`` of a Student-t interval (half-width 0 for one value)."""
-    values = np.asarray(values, dtype=np.float64)
-    mean = float(values.mean())
-    if values.size < 2:
-        return mean, 0.0
-    half = float(scipy_stats.t.ppf(0.5 + level / 2, values.size - 1)
-                 * values.std(ddof=1) / np.sqrt(values.size))
-    return mean, half
-
-
-def evaluate(env: Any, act: ActionFunction, episodes: int, horizon: int,
-             seed: int = 0, reset: Callable[[], None] | None = None) -> dict[str, float]:
-    """Mean return (with a 95% interval) and success rate over ``episodes`` seeded rollouts."""
+def evaluate(env: Any, act: ActionFunction, seeds: Sequence[int], horizon: int,
+             reset: Callable[[], None] | None = None) -> dict[str, float]:
+    """Mean return (with a 95% interval) and success rate over one rollout per seed in
+    ``seeds`` (draw them with :func:`mimetic.core.seeding.env_seeds`)."""
+    seeds = _checked_seeds(seeds)
     returns, successes = [], []
-    for episode in range(episodes):
+    for seed in seeds:
         if reset is not None:
             reset()
-        result = rollout(env, act, horizon, seed + episode)
+        result = rollout(env, act, horizon, seed)
         returns.append(result.episode_return)
         successes.append(result.success)
-    mean, half = confidence_interval(np.array(returns))
+    return _summary(np.array(returns), successes)
+
+
+def _checked_seeds(seeds: Sequence[int]) -> list[int]:
+    if isinstance(seeds, (int, np.integer)):
+        raise TypeError("seeds: expected a sequence of episode seeds (e.g. env_seeds(stream, "
+                        f"n)), got the single integer {seeds}")
+    out = [int(s) for s in seeds]
+    if not out:
+        raise ValueError("seeds: expected at least one episode seed")
+    return out
+
+
+def _summary(returns: np.ndarray, successes: Sequence[bool]) -> dict[str, float]:
+    mean, half = confidence_interval(returns)
     return {"return_mean": mean, "return_ci95": half,
-            "success_rate": float(np.mean(successes)), "episodes": float(episodes)}
+            "success_rate": float(np.mean(successes)), "episodes": float(len(returns))}
 
 
 def _worker_episode(arguments: tuple[str, dict[str, Any], ActionFunction, int, int]
@@ -121,8 +126,8 @@ def _worker_episode(arguments: tuple[str, dict[str, Any], ActionFunction, int, i
         env.close()
 
 
-def evaluate_parallel(env_id: str, act: ActionFunction, episodes: int, horizon: int,
-                      seed: int = 0, workers: int = 2,
+def evaluate_parallel(env_id: str, act: ActionFunction, seeds: Sequence[int], horizon: int,
+                      workers: int = 2,
                       env_kwargs: dict[str, Any] | None = None) -> dict[str, float]:
     """:func:`evaluate` with the episodes spread over ``workers`` processes.
 
@@ -133,12 +138,9 @@ def evaluate_parallel(env_id: str, act: ActionFunction, episodes: int, horizon: 
 
     if workers < 1:
         raise ValueError(f"workers: expected >= 1, got {workers}")
-    jobs = [(env_id, env_kwargs or {}, act, horizon, seed + k) for k in range(episodes)]
+    seeds = _checked_seeds(seeds)
+    jobs = [(env_id, env_kwargs or {}, act, horizon, seed) for seed in seeds]
     context = multiprocessing.get_context("fork")
-    with context.Pool(processes=min(workers, episodes)) as pool:
+    with context.Pool(processes=min(workers, len(seeds))) as pool:
         outcomes = pool.map(_worker_episode, jobs)
-    returns = np.array([r for r, _ in outcomes])
-    mean, half = confidence_interval(returns)
-    return {"return_mean": mean, "return_ci95": half,
-            "success_rate": float(np.mean([s for _, s in outcomes])),
-            "episodes": float(episodes)}
+    return _summary(np.array([r for r, _ in outcomes]), [s for _, s in outcomes])

@@ -1,0 +1,98 @@
+"""Checks shared by the typed config dataclasses.
+
+Every config calls :func:`check_choices` in ``__post_init__``, so a typo in a ``Literal``
+field (``method="maxmargin"``) fails at construction with the allowed values, instead of
+quietly selecting another code path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from typing import Any, Literal, get_args, get_origin
+
+
+def _allowed(annotation: Any) -> tuple[Any, ...] | None:
+    """The values a ``Literal[...]`` (possibly ``Literal | None``) annotation allows."""
+    origin = get_origin(annotation)
+    if origin is Literal:
+        return get_args(annotation)
+    if origin is typing.Union or str(origin) == "<class 'types.UnionType'>":
+        values: list[Any] = []
+        for member in get_args(annotation):
+            if member is type(None):
+                values.append(None)
+                continue
+            allowed = _allowed(member)
+            if allowed is None:
+                return None
+            values.extend(allowed)
+        return tuple(values)
+    return None
+
+
+def check_choices(config: Any) -> None:
+    """Raise a ValueError naming the first ``Literal`` field (or element of a
+    ``tuple[Literal, ...]`` field) whose value is not one of the allowed choices."""
+    hints = typing.get_type_hints(type(config))
+    for field in dataclasses.fields(config):
+        annotation = hints[field.name]
+        value = getattr(config, field.name)
+        if get_origin(annotation) is tuple:
+            element = get_args(annotation)[0]
+            allowed = _allowed(element)
+            if allowed is not None:
+                for item in value:
+                    if item not in allowed:
+                        raise ValueError(f"{field.name}: expected each entry in "
+                                         f"{list(allowed)}, got {item!r}")
+            continue
+        allowed = _allowed(annotation)
+        if allowed is not None and value not in allowed:
+            raise ValueError(f"{field.name}: expected one of {list(allowed)}, got {value!r}")
+
+
+def from_dict(cls: type[Any], data: Any) -> Any:
+    """Rebuild a (nested) config dataclass from its JSON form, guided by the type hints:
+    nested dataclasses are rebuilt, JSON lists become tuples where a field is a tuple.
+    Unknown keys raise a ValueError naming them; missing keys take the field's default."""
+    if not (dataclasses.is_dataclass(cls) and isinstance(cls, type)):
+        raise TypeError(f"cls: expected a dataclass type, got {cls!r}")
+    if not isinstance(data, dict):
+        raise ValueError(f"{cls.__name__}: expected a JSON object, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown field(s) {unknown}; expected some of "
+                         f"{sorted(names)}")
+    return cls(**{name: _from_json(hints[name], value) for name, value in data.items()})
+
+
+def _from_json(annotation: Any, value: Any) -> Any:
+    origin = get_origin(annotation)
+    if dataclasses.is_dataclass(annotation) and isinstance(annotation, type):
+        return from_dict(annotation, value)
+    if origin is typing.Union or str(origin) == "<class 'types.UnionType'>":
+        if value is None:
+            return None
+        members = [m for m in get_args(annotation) if m is not type(None)]
+        return _from_json(members[0], value) if len(members) == 1 else value
+    if origin is tuple and isinstance(value, list):
+        args = get_args(annotation)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_from_json(args[0], v) for v in value)
+        return tuple(_from_json(a, v) for a, v in zip(args, value, strict=True))
+    return value
+
+
+def leaf_fields(config: Any, prefix: str = "") -> list[str]:
+    """Dotted names of every non-dataclass field of a (nested) config instance."""
+    names = []
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            names += leaf_fields(value, f"{prefix}{field.name}.")
+        else:
+            names.append(prefix + field.name)
+    return names

@@ -1,0 +1,106 @@
+"""The small policy interface every mimetic policy implements, and what a neural policy is
+built from.
+
+``act(obs) -> action`` chooses an action for one observation, ``reset()`` starts a new episode
+(clearing step counters, observation histories or action-chunk queues, which live inside the
+policy). Trainable policies add ``loss(batch) -> (loss, metrics)`` on a
+:class:`~mimetic.data.windows.WindowBatch` of tensors. Optimisation, distributed training and
+logging stay outside the policy, in :mod:`mimetic.training`.
+
+A neural policy class has a registered ``name``, a ``config_type`` (its model settings), a
+``window`` (the observation and action horizons it trains on), and is constructed as
+``cls(config, spec, stats)`` from a :class:`PolicySpec` and the normalisation statistics of
+its training data, so :func:`mimetic.policies.checkpoint.load_policy` can rebuild any of them
+from a checkpoint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal, Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """Anything that acts in an environment, one observation at a time."""
+
+    def act(self, observation: Any) -> Any:
+        """Return the action for ``observation`` at the current step of the episode."""
+        ...
+
+    def reset(self, *, seed: int | None = None) -> None:
+        """Start a new episode; ``seed`` re-seeds the policy's own random generator."""
+        ...
+
+
+@runtime_checkable
+class TrainablePolicy(Policy, Protocol):
+    """A policy learned by gradient descent on a loss."""
+
+    def loss(self, batch: Any, generator: Any = None) -> tuple[Any, dict[str, float]]:
+        """Return ``(loss, metrics)`` for a batch of training data; any noise the loss needs
+        is drawn from ``generator`` (the trainer's ``torch.Generator``)."""
+        ...
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """The data a policy is built for: observation keys with per-sample shapes and dtypes,
+    the action's shape and kind, and the longest episode (``T``, for time inputs)."""
+
+    observation_shapes: dict[str, tuple[int, ...]]
+    """Key -> per-sample shape: ``(D,)`` vectors, ``(H, W, C)`` uint8 images."""
+    action_shape: tuple[int, ...]
+    """Per-sample action shape (``()`` for discrete actions)."""
+    action_kind: Literal["continuous", "discrete"] = "continuous"
+    """Real-valued actions, or integer action ids."""
+    num_actions: int = 0
+    """Number of discrete actions (0 for continuous ones)."""
+    horizon: int = 1
+    """Steps of the longest training episode."""
+
+    def __post_init__(self) -> None:
+        if not self.observation_shapes:
+            raise ValueError("observation_shapes: expected at least one observation key")
+        for key, shape in self.observation_shapes.items():
+            if len(shape) not in (1, 3):
+                raise ValueError(f"observation_shapes[{key!r}]: expected a vector (D,) or an "
+                                 f"image (H, W, C), got {tuple(shape)}")
+        if self.action_kind == "discrete" and self.num_actions < 2:
+            raise ValueError(f"num_actions: expected >= 2 for discrete actions, got "
+                             f"{self.num_actions}")
+
+    def image_keys(self) -> list[str]:
+        return sorted(k for k, s in self.observation_shapes.items() if len(s) == 3)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"observation_shapes": {k: list(v) for k, v in self.observation_shapes.items()},
+                "action_shape": list(self.action_shape), "action_kind": self.action_kind,
+                "num_actions": self.num_actions, "horizon": self.horizon}
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> PolicySpec:
+        return cls(observation_shapes={k: tuple(v) for k, v in
+                                       data["observation_shapes"].items()},
+                   action_shape=tuple(data["action_shape"]),
+                   action_kind=data.get("action_kind", "continuous"),
+                   num_actions=int(data.get("num_actions", 0)), horizon=int(data["horizon"]))
+
+
+def spec_from_data(observation_shapes: dict[str, tuple[int, ...]], actions: np.ndarray,
+                   lengths: np.ndarray, discrete: bool) -> PolicySpec:
+    """The spec of a dataset: ``actions`` is every action ``(N, ...)``; with ``discrete``
+    they must be non-negative integers, and ``num_actions`` is ``max + 1``."""
+    if discrete:
+        if not np.issubdtype(actions.dtype, np.integer) and not np.all(
+                np.equal(np.mod(actions, 1), 0)):
+            raise ValueError(f"actions: a discrete (categorical) policy needs integer action "
+                             f"ids, got dtype {actions.dtype} with fractional values")
+        if actions.size and actions.min() < 0:
+            raise ValueError(f"actions: expected action ids >= 0, got {actions.min()}")
+        return PolicySpec(observation_shapes, (), "discrete", max(int(actions.max()) + 1, 2),
+                          int(lengths.max()))
+    return PolicySpec(observation_shapes, tuple(actions.shape[1:]), "continuous", 0,
+                      int(lengths.max()))

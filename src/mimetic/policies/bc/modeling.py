@@ -1,0 +1,194 @@
+"""The behaviour-cloning network: ``L(theta) = -E_(s,a)~D [log pi_theta(a|s)]`` (Pomerleau
+1989, "ALVINN"; the lecture's "Behavioral Cloning").
+
+``pi_theta`` is an :class:`~mimetic.nn.encoders.ObservationEncoder` (vectors, and cameras
+with spatial-softmax keypoints, Levine et al. 2016) followed by one of the heads of
+:mod:`mimetic.nn.heads`. BC trains on windows of one observation and one action
+(``T_o = T_a = 1``). Vector observations and continuous actions are standardised with the
+statistics of the training data, held as buffers and saved in every checkpoint. With
+``time_input`` the normalised step ``t / T`` is an input: a time-indexed policy instead of a
+state-based one.
+
+Symbols: ``s`` -> ``batch.observations`` (key -> ``(B, 1, ...)``), ``a`` ->
+``batch.actions`` ``(B, 1, A)`` (or ``(B, 1)`` action ids), ``t`` -> ``batch.steps``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+from torch import nn
+
+from mimetic.data.normalization import NormalizationStats
+from mimetic.data.windows import WindowBatch, WindowSpec
+from mimetic.nn.encoders import ObservationEncoder
+from mimetic.nn.heads import CategoricalHead, DeterministicHead, GaussianHead, GMMHead
+from mimetic.nn.init import initialize, untouched_global_generator
+from mimetic.policies.base import PolicySpec
+from mimetic.policies.bc.configuration import BCConfig
+
+
+class Standardizer(nn.Module):
+    """``(x - mean) / max(std, eps)`` and back, with the statistics as buffers."""
+
+    mean: torch.Tensor
+    std: torch.Tensor
+
+    def __init__(self, mean: np.ndarray, std: np.ndarray, eps: float = 1e-6) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.as_tensor(np.asarray(mean), dtype=torch.float32),
+                             persistent=False)
+        self.register_buffer("std", torch.as_tensor(np.maximum(np.asarray(std), eps),
+                                                    dtype=torch.float32), persistent=False)
+
+    def forward(self, values: torch.Tensor) -> torch.Tensor:
+        return (values.float() - self.mean) / self.std
+
+    def inverse(self, values: torch.Tensor) -> torch.Tensor:
+        return values * self.std + self.mean
+
+
+class BCPolicy(nn.Module):
+    """Encoder + head with its normalisation statistics; the mimetic policy interface.
+
+    Args:
+        config: the network settings.
+        spec: observation keys and shapes, action shape, the longest episode ``T``.
+        stats: normalisation statistics of the training data (every vector key, and the
+            actions when they are continuous).
+    """
+
+    name: ClassVar[str] = "bc"
+    config_type: ClassVar[type] = BCConfig
+    window: ClassVar[WindowSpec] = WindowSpec(observation_horizon=1, action_horizon=1)
+
+    def __init__(self, config: BCConfig, spec: PolicySpec, stats: NormalizationStats) -> None:
+        super().__init__()
+        discrete = spec.action_kind == "discrete"
+        if discrete != (config.head == "categorical"):
+            raise ValueError(f"head: {config.head!r} does not fit {spec.action_kind} actions; "
+                             "use 'categorical' for action ids and another head for "
+                             "continuous actions")
+        self.config, self.spec, self.stats = config, spec, stats
+        self.shapes = dict(spec.observation_shapes)
+        self.image_keys = spec.image_keys()
+        self.vector_keys = sorted(k for k in self.shapes if k not in self.image_keys)
+        self.standardizers = nn.ModuleDict({
+            key: Standardizer(stats.stats_of(key)["mean"], stats.stats_of(key)["std"])
+            for key in self.vector_keys})
+        self.action_standardizer = (None if discrete else Standardizer(
+            np.reshape(stats.stats_of("actions")["mean"], -1),
+            np.reshape(stats.stats_of("actions")["std"], -1)))
+        width = config.features
+        size = spec.num_actions if discrete else int(np.prod(spec.action_shape, dtype=int))
+        with untouched_global_generator():  # torch's layers draw initial weights from it
+            self.encoder = ObservationEncoder(self.shapes, config.hidden, config.features,
+                                              config.keypoints,
+                                              extra_inputs=1 if config.time_input else 0,
+                                              strides=config.conv_strides)
+            self.head: nn.Module = {
+                "deterministic": lambda: DeterministicHead(width, size),
+                "gaussian": lambda: GaussianHead(width, size),
+                "gmm": lambda: GMMHead(width, size, config.gmm_modes),
+                "categorical": lambda: CategoricalHead(width, size),
+            }[config.head]()
+        self._t = 0
+        self._generator = torch.Generator()
+
+    @property
+    def horizon(self) -> int:
+        return max(self.spec.horizon, 1)
+
+    @property
+    def action_shape(self) -> tuple[int, ...]:
+        return self.spec.action_shape
+
+    def initialize(self, generator: torch.Generator) -> BCPolicy:
+        """Draw fresh weights from ``generator`` (torch's default distributions)."""
+        initialize(self.encoder, generator)
+        initialize(self.head, generator)
+        return self
+
+    # --------------------------------------------------------------------------- network
+    def _features(self, observations: Mapping[str, torch.Tensor],
+                  steps: torch.Tensor | None) -> torch.Tensor:
+        """``observations``: key -> ``(B, ...)`` tensors (raw: images uint8, vectors in data
+        units); ``steps``: ``(B,)``."""
+        inputs = {key: observations[key] for key in self.image_keys}
+        for key in self.vector_keys:
+            inputs[key] = self.standardizers[key](observations[key])
+        extra = None
+        if self.config.time_input:
+            if steps is None:
+                raise ValueError("steps: a time-input policy needs the step of each sample")
+            extra = steps.to(torch.float32)[:, None] / self.horizon
+        return self.encoder(inputs, extra)
+
+    def loss(self, batch: WindowBatch, generator: torch.Generator | None = None
+             ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Negative log-likelihood (or MSE) of the batch's current actions; ``batch`` holds
+        tensors (:meth:`WindowBatch.to_torch`). BC's loss draws no noise."""
+        del generator
+        for key in self.shapes:
+            if key not in batch.observations:
+                raise KeyError(f"batch: missing observation key {key!r}; the policy is built "
+                               f"for {sorted(self.shapes)}")
+        observations = {key: batch.observations[key][:, -1] for key in self.shapes}
+        actions = batch.actions[:, 0]
+        if self.action_standardizer is None:
+            target = actions.reshape(-1).long()
+        else:
+            target = self.action_standardizer(actions.reshape(actions.shape[0], -1))
+        features = self._features(observations, batch.steps)
+        loss = self.head.loss(features, target)  # type: ignore[operator]
+        return loss, {"loss": loss.detach()}
+
+    # ------------------------------------------------------------------------- interface
+    def _check(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        checked = {}
+        for key, shape in self.shapes.items():
+            if key not in observation:
+                raise KeyError(f"observation: missing key {key!r}; the policy was trained on "
+                               f"{sorted(self.shapes)}")
+            value = np.asarray(observation[key])
+            if value.shape != shape:
+                raise ValueError(f"observation[{key!r}]: expected per-sample shape {shape}, "
+                                 f"got {value.shape}")
+            if key in self.image_keys:
+                if value.dtype != np.uint8:
+                    raise ValueError(f"observation[{key!r}]: expected a uint8 image (0-255), "
+                                     f"got {value.dtype}; convert with "
+                                     "(image * 255).astype(np.uint8)")
+            elif not np.all(np.isfinite(value)):
+                raise ValueError(f"observation[{key!r}]: contains NaN or infinite values")
+            checked[key] = value
+        return checked
+
+    @torch.no_grad()
+    def act(self, observation: Mapping[str, np.ndarray] | np.ndarray,
+            deterministic: bool = True) -> np.ndarray:
+        """One action for one observation (unbatched); advances the policy's step.
+        ``deterministic=False`` samples from the policy's own generator (see :meth:`reset`)."""
+        obs = observation if isinstance(observation, Mapping) else {"obs": observation}
+        device = next(self.parameters()).device
+        inputs = {k: torch.from_numpy(np.array(v)[None]).to(device)
+                  for k, v in self._check(obs).items()}
+        steps = torch.tensor([self._t], device=device)
+        features = self._features(inputs, steps)
+        self._t += 1
+        generator = self._generator if device.type == "cpu" else None
+        out = self.head.act(features, deterministic, generator)  # type: ignore[operator]
+        if self.action_standardizer is None:
+            return np.asarray(out[0].cpu().numpy())
+        action = self.action_standardizer.inverse(out)[0].cpu().numpy().astype(np.float64)
+        return action.reshape(self.spec.action_shape)
+
+    def reset(self, *, seed: int | None = None) -> None:
+        """A new episode: the step counter restarts; ``seed`` re-seeds the policy's own
+        sampling generator (torch's global generator is never touched)."""
+        self._t = 0
+        if seed is not None:
+            self._generator.manual_seed(int(seed))

@@ -1,0 +1,115 @@
+"""Training on several processes with ``torch.distributed``, as ``torchrun`` starts them.
+
+``torchrun --nproc_per_node=N -m mimetic train bc ...`` sets ``RANK``, ``WORLD_SIZE``,
+``LOCAL_RANK``, ``MASTER_ADDR`` and ``MASTER_PORT`` in each process; :func:`setup` reads them
+and joins the process group (``nccl`` when CUDA is present, else ``gloo``). Without them
+training runs in one process and nothing here is initialised. The trainer wraps the policy in
+``DistributedDataParallel``, so gradients are averaged over ranks after every backward pass;
+only rank 0 writes the run directory and checkpoints. End every run with :func:`teardown`
+(a barrier, then ``destroy_process_group``): processes that exit without it abort at exit.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+
+@dataclass(frozen=True)
+class DistributedContext:
+    """This process's place in the job."""
+
+    rank: int = 0
+    world_size: int = 1
+    local_rank: int = 0
+    backend: str = "none"
+
+    @property
+    def is_main(self) -> bool:
+        """Rank 0, the only writer."""
+        return self.rank == 0
+
+    @property
+    def enabled(self) -> bool:
+        return self.world_size > 1
+
+
+def launched_by_torchrun() -> bool:
+    return "WORLD_SIZE" in os.environ and "RANK" in os.environ
+
+
+def setup(device: str = "auto") -> DistributedContext:
+    """Join the process group torchrun described (a no-op context in a plain process)."""
+    if not launched_by_torchrun():
+        return DistributedContext()
+    import torch.distributed as dist
+
+    world = int(os.environ["WORLD_SIZE"])
+    rank = int(os.environ["RANK"])
+    local = int(os.environ.get("LOCAL_RANK", "0"))
+    use_cuda = device == "cuda" or (device == "auto" and torch.cuda.is_available())
+    backend = "nccl" if use_cuda else "gloo"
+    if not dist.is_initialized():
+        if use_cuda:
+            torch.cuda.set_device(local)
+        dist.init_process_group(backend=backend)
+    return DistributedContext(rank=rank, world_size=world, local_rank=local, backend=backend)
+
+
+def teardown(context: DistributedContext) -> None:
+    """Barrier, then leave the process group (no-op without one)."""
+    import torch.distributed as dist
+
+    if context.enabled and dist.is_initialized():
+        dist.barrier()
+        dist.destroy_process_group()
+
+
+def broadcast_object(value: Any, context: DistributedContext) -> Any:
+    """Rank 0's ``value`` on every rank."""
+    if not context.enabled:
+        return value
+    import torch.distributed as dist
+
+    holder = [value]
+    dist.broadcast_object_list(holder, src=0)
+    return holder[0]
+
+
+def gather_objects(value: Any, context: DistributedContext) -> list[Any]:
+    """Every rank's ``value``, in rank order, on every rank."""
+    if not context.enabled:
+        return [value]
+    import torch.distributed as dist
+
+    out: list[Any] = [None] * context.world_size
+    dist.all_gather_object(out, value)
+    return out
+
+
+def mean_over_ranks(values: dict[str, torch.Tensor], context: DistributedContext
+                    ) -> dict[str, float]:
+    """Scalar metrics averaged over ranks (one all-reduce for all of them)."""
+    if not values:
+        return {}
+    names = sorted(values)
+    stacked = torch.stack([values[n].detach().float().reshape(()) for n in names])
+    if context.enabled:
+        import torch.distributed as dist
+
+        dist.all_reduce(stacked)
+        stacked /= context.world_size
+    return {n: float(v) for n, v in zip(names, stacked.cpu().tolist(), strict=True)}
+
+
+def resolve_device(device: str, context: DistributedContext) -> torch.device:
+    """The device of this rank: ``auto`` takes CUDA (the rank's own GPU) when present."""
+    if device == "cuda" or (device == "auto" and torch.cuda.is_available()):
+        if not torch.cuda.is_available():
+            raise RuntimeError("device: 'cuda' was asked for but torch sees no GPU; use "
+                               "--trainer.device cpu")
+        return torch.device("cuda", context.local_rank)
+    return torch.device("cpu")

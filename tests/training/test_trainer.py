@@ -1,0 +1,121 @@
+"""The training core: schedules, clipping, EMA, seeding, cadence and exact resume."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from mimetic.algorithms.bc import LearnerConfig, build_bc_policy, train_bc_result, windows_of
+from mimetic.core.types import Trajectory
+from mimetic.data.windows import SequenceWindows, WindowSpec
+from mimetic.policies.bc import BCConfig
+from mimetic.reporting.runs import RunDirectory
+from mimetic.training.config import OptimizerConfig, TrainerConfig
+from mimetic.training.trainer import learning_rate_factor, train
+
+
+def _demos(count: int = 8, length: int = 12, seed: int = 0) -> list[Trajectory]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        states = rng.normal(size=(length + 1, 3))
+        out.append(Trajectory(observations={"proprio": states},
+                              actions=np.tanh(states[:length, :2] * 2.0)))
+    return out
+
+
+def _learner(steps: int = 30, **optim: object) -> LearnerConfig:
+    return LearnerConfig(BCConfig(hidden=(16,), features=16),
+                         TrainerConfig(steps=steps, batch_size=16, checkpoint_every=10,
+                                       log_every=5,
+                                       optim=OptimizerConfig(**optim)))  # type: ignore[arg-type]
+
+
+def test_learning_rate_schedules() -> None:
+    warm = OptimizerConfig(warmup_steps=4, schedule="cosine")
+    assert [learning_rate_factor(s, warm, 12) for s in range(4)] == [0.25, 0.5, 0.75, 1.0]
+    assert learning_rate_factor(4, warm, 12) == pytest.approx(1.0)
+    assert learning_rate_factor(8, warm, 12) == pytest.approx(0.5)
+    assert learning_rate_factor(12, warm, 12) == pytest.approx(0.0, abs=1e-12)
+    linear = OptimizerConfig(schedule="linear")
+    assert learning_rate_factor(5, linear, 10) == pytest.approx(0.5)
+    assert learning_rate_factor(7, OptimizerConfig(), 10) == 1.0
+    with pytest.raises(ValueError, match="schedule: expected one of"):
+        OptimizerConfig(schedule="step")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="ema_decay: expected a value in"):
+        OptimizerConfig(ema_decay=1.0)
+
+
+def test_the_learning_rate_reaching_the_optimiser_follows_the_schedule(tmp_path: Path) -> None:
+    run = RunDirectory(tmp_path, tensorboard=False)
+    train_bc_result(_demos(), _learner(steps=20, learning_rate=0.01, warmup_steps=5,
+                                       schedule="linear"), run_dir=run, progress=False)
+    rows = [line.split(",") for line in (tmp_path / "metrics.csv").read_text().splitlines()]
+    column = rows[0].index("learning_rate")
+    logged = {int(r[1]): float(r[column]) for r in rows[1:] if r[0] == "bc"}
+    assert logged[0] == pytest.approx(0.002)
+    assert logged[10] == pytest.approx(0.01 * (1 - 5 / 15))
+
+
+def test_gradient_clipping_takes_effect_and_is_logged(tmp_path: Path) -> None:
+    clipped = train_bc_result(_demos(), _learner(steps=5, grad_clip_norm=1e-4),
+                              run_dir=RunDirectory(tmp_path / "a", tensorboard=False),
+                              progress=False)
+    free = train_bc_result(_demos(), _learner(steps=5), progress=False)
+    assert "grad_norm" in (tmp_path / "a" / "metrics.csv").read_text()
+    moved = [float((a - b).detach().abs().max()) for a, b in zip(clipped.policy.parameters(),
+                                                         free.policy.parameters(), strict=True)]
+    assert max(moved) > 1e-4
+    assert clipped.final_metrics["grad_norm"] > 1e-4  # the norm before clipping
+
+
+def test_resume_reproduces_an_uninterrupted_run_exactly(tmp_path: Path) -> None:
+    demos = _demos()
+    config = _learner(steps=30, ema_decay=0.8, warmup_steps=3, schedule="cosine",
+                      grad_clip_norm=1.0, name="adamw", weight_decay=0.01)
+    straight = train_bc_result(demos, config, run_dir=RunDirectory(tmp_path / "a"),
+                               progress=False)
+    resumed = train_bc_result(demos, config, run_dir=RunDirectory(tmp_path / "b"),
+                              resume=tmp_path / "a" / "checkpoints" / "step_0000010.safetensors",
+                              progress=False)
+    for which in ("policy", "raw_policy"):
+        for (name, a), (_, b) in zip(getattr(straight, which).state_dict().items(),
+                                     getattr(resumed, which).state_dict().items(), strict=True):
+            assert torch.equal(a, b), f"{which}.{name}"
+
+
+def test_resume_refuses_other_settings_or_data(tmp_path: Path) -> None:
+    demos = _demos()
+    train_bc_result(demos, _learner(steps=10), run_dir=RunDirectory(tmp_path, tensorboard=False),
+                    progress=False)
+    checkpoint = tmp_path / "checkpoints" / "step_0000010.safetensors"
+    assert not checkpoint.exists()  # the last step writes final, not step_N
+    checkpoint = tmp_path / "checkpoints" / "final.safetensors"
+    other_policy = replace(_learner(steps=20), policy=BCConfig(hidden=(8,), features=16))
+    with pytest.raises(ValueError, match="resume with the same policy settings"):
+        train_bc_result(demos, other_policy, resume=checkpoint, progress=False)
+    with pytest.raises(ValueError, match="dataset of 96 windows"):
+        train_bc_result(demos[:4], _learner(steps=20), resume=checkpoint, progress=False)
+    with pytest.raises(ValueError, match="only steps and the cadence may change"):
+        train_bc_result(demos, _learner(steps=20, learning_rate=0.5), resume=checkpoint,
+                        progress=False)
+    longer = train_bc_result(demos, _learner(steps=20), resume=checkpoint, progress=False)
+    assert longer.steps == 20
+
+
+def test_windows_of_other_horizons_train_through_the_same_loop() -> None:
+    # a policy that reads only the last observation and first action of longer windows
+    demos = _demos()
+    windows = SequenceWindows(demos, WindowSpec(1, 1))
+    policy = build_bc_policy(windows, BCConfig(hidden=(8,), features=8))
+    result = train(policy, windows, TrainerConfig(steps=3, batch_size=8, checkpoint_every=0),
+                   progress=False)
+    assert result.samples_per_second > 0 and np.isfinite(result.final_metrics["loss"])
+    with pytest.raises(ValueError, match="BC trains on windows"):
+        train_bc_result(SequenceWindows(demos, WindowSpec(2, 4)), _learner(steps=2),
+                        progress=False)
+    assert len(windows_of(demos)) == 8 * 12
