@@ -6,7 +6,8 @@
    side by side in one process. The bare loop is the minimum: pre-normalised tensors,
    ``randint`` indices, forward, loss, step. Target: the trainer reaches >= 0.9 of it.
 2. ``torchrun`` with 2 processes against 1 process (gloo, one torch thread per process) on the
-   same store through ``mimetic train bc``: samples per second of the training loop.
+   same store through ``mimetic train bc``: samples per second of the training loop, for
+   vector inputs and for camera inputs (frames read from the store on demand).
 
 The machine's load average is printed beside the figures (this machine is shared).
 """
@@ -64,7 +65,7 @@ class TrainBenchConfig:
     processes: tuple[int, ...] = (1, 2)
     """torchrun process counts to compare (empty: skip part 2)."""
     distributed_steps: int = 200
-    """Steps of each torchrun run."""
+    """Steps of each torchrun run (vector case; the camera case runs a tenth)."""
     out_root: str | None = None
     """Folder that receives the run directory."""
 
@@ -130,16 +131,17 @@ def _compare(config: TrainBenchConfig, image: bool) -> dict[str, Any]:
             "ratio": min(bare) / min(ours)}
 
 
-def _torchrun(processes: int, store: Path, config: TrainBenchConfig, root: Path
+def _torchrun(processes: int, store: Path, config: TrainBenchConfig, root: Path, steps: int
               ) -> dict[str, Any]:
-    out = root / f"np{processes}"
+    out = root / f"{store.stem}-np{processes}"
     command = [sys.executable, "-m", "torch.distributed.run", "--standalone",
                f"--nproc_per_node={processes}", "-m", "mimetic", "train", "bc",
-               "--data", str(store), "--trainer.steps", str(config.distributed_steps),
+               "--data", str(store), "--trainer.steps", str(steps),
                "--trainer.batch-size", str(config.trainer.batch_size),
                "--trainer.checkpoint-every", "0", "--trainer.device", "cpu",
                "--policy.hidden", *map(str, config.policy.hidden),
                "--policy.features", str(config.policy.features),
+               "--policy.keypoints", str(config.policy.keypoints),
                "--policy.head", config.policy.head, "--no-progress", "--out-root", str(out)]
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     done = subprocess.run(command, capture_output=True, text=True, env=environment,
@@ -179,22 +181,28 @@ def run(config: TrainBenchConfig) -> Path:
     if config.processes:
         folder = Path(tempfile.mkdtemp(prefix="mimetic-bench-train-"))
         try:
-            store = DemonstrationStore.create(folder / "demos.hdf5", "synthetic")
-            store.append(_data(config, image=False))
             load = os.getloadavg()
-            print(f"torchrun (gloo, one torch thread per process), {config.distributed_steps} "
-                  f"steps of batch {config.trainer.batch_size} over all processes, vector "
-                  f"inputs (load average {load[0]:.2f})")
-            for processes in config.processes:
-                summary = _torchrun(processes, store.path, config, folder)
-                distributed.append({"processes": processes,
-                                    "samples_per_second": summary["samples_per_second"],
-                                    "final_loss": summary["final_loss"]})
-            base = distributed[0]["samples_per_second"]
-            for row in distributed:
-                row["speed_up"] = row["samples_per_second"] / base
-                print(f"  {row['processes']} process(es)  {row['samples_per_second']:>10,.0f} "
-                      f"samples/s  ({row['speed_up']:.2f}x)")
+            print(f"torchrun (gloo, one torch thread per process), batch "
+                  f"{config.trainer.batch_size} over all processes (load average "
+                  f"{load[0]:.2f})")
+            for image in (False, True):
+                name = "camera" if image else "vector"
+                store = DemonstrationStore.create(folder / f"{name}.hdf5", "synthetic")
+                store.append(_data(config, image=image))
+                steps = max(config.distributed_steps // (10 if image else 1), 5)
+                cases = []
+                for processes in config.processes:
+                    summary = _torchrun(processes, store.path, config, folder, steps)
+                    cases.append({"inputs": "camera + vector" if image else "vector",
+                                  "processes": processes, "steps": steps,
+                                  "samples_per_second": summary["samples_per_second"],
+                                  "final_loss": summary["final_loss"]})
+                for row in cases:
+                    row["speed_up"] = row["samples_per_second"] / cases[0]["samples_per_second"]
+                    print(f"  {row['inputs']:<16} {row['processes']} process(es) "
+                          f"{row['samples_per_second']:>10,.0f} samples/s  "
+                          f"({row['speed_up']:.2f}x)")
+                distributed += cases
         finally:
             shutil.rmtree(folder, ignore_errors=True)
     run_dir.write_summary({"benchmark": "train", "loops": rows, "distributed": distributed,
@@ -202,7 +210,8 @@ def run(config: TrainBenchConfig) -> Path:
     run_dir.write_markdown("# bench train\n\n" + "\n".join(
         f"- {r['inputs']}: trainer {r['trainer_samples_per_second']:,.0f} samples/s, bare loop "
         f"{r['bare_samples_per_second']:,.0f} ({r['ratio']:.2f})" for r in rows) + "\n" + "\n".join(
-        f"- {r['processes']} process(es): {r['samples_per_second']:,.0f} samples/s "
+        f"- torchrun, {r['inputs']}, {r['processes']} process(es): "
+        f"{r['samples_per_second']:,.0f} samples/s "
         f"({r['speed_up']:.2f}x)" for r in distributed) + "\n")
     run_dir.close()
     print(f"  run directory: {run_dir.path}")

@@ -321,17 +321,19 @@ class StoreWindows:
     Vector observations and actions (small) are read once when the dataset opens, and
     checked for NaN; camera frames (the bulk) are read on demand, exactly the frames of the
     requested windows (one HDF5 chunk per frame), so under torchrun each rank reads only the
-    frames of its own shard of windows. Works with :class:`~mimetic.data.windows.WindowSpec`
-    horizons like :class:`~mimetic.data.windows.SequenceWindows`, and gives the same batches.
+    frames of its own shard of windows. Decoded frames are kept, up to ``cache_bytes``, so
+    later epochs read memory instead of decompressing again. Works with
+    :class:`~mimetic.data.windows.WindowSpec` horizons like :class:`~mimetic.data.windows.SequenceWindows`, and gives the same batches.
 
     Args:
         path: a demonstration store (see the module docstring).
         spec: the horizons.
         keys: observation keys to use (default: all of episode 0's).
+        cache_bytes: memory for decoded camera frames (0: read every batch from the file).
     """
 
     def __init__(self, path: str | os.PathLike[str], spec: Any = None,
-                 keys: Iterable[str] | None = None) -> None:
+                 keys: Iterable[str] | None = None, cache_bytes: int = 2 * 1024**3) -> None:
         from mimetic.data.windows import WindowSpec
 
         self.path = Path(path)
@@ -341,6 +343,9 @@ class StoreWindows:
             raise ValueError(problems[0])
         self._handle: Any = None
         self._pid = -1
+        self.cache_bytes = int(cache_bytes)
+        self._cached_bytes = 0
+        self._frame_cache: dict[tuple[str, int], tuple[np.ndarray, np.ndarray]] = {}
         with _h5py().File(self.path, "r") as handle:
             data = handle["data"]
             total = int(data.attrs["total"])
@@ -397,17 +402,22 @@ class StoreWindows:
                     raise ValueError(f"{self.path}: episode {index}, key actions: contains "
                                      "NaN or infinite values")
                 actions.append(episode_actions)
+        from mimetic.data.windows import compact, window_indices
+
         self.lengths = np.array(lengths, dtype=np.int64)
-        self.vectors = {k: np.concatenate(v) for k, v in vectors.items()}
-        self.actions = np.concatenate(actions)
+        self.vectors = {k: compact(np.concatenate(v)) for k, v in vectors.items()}
+        self.actions = compact(np.concatenate(actions))
         self.episode_index = np.repeat(np.arange(self.lengths.size), self.lengths)
         self.step_index = np.concatenate([np.arange(n) for n in self.lengths])
+        self._rows = window_indices(self.lengths, self.spec, self.episode_index,
+                                    self.step_index)
 
     def __len__(self) -> int:
         return int(self.episode_index.size)
 
     def __getstate__(self) -> dict[str, Any]:
-        return {**self.__dict__, "_handle": None, "_pid": -1}
+        return {**self.__dict__, "_handle": None, "_pid": -1, "_frame_cache": {},
+                "_cached_bytes": 0}
 
     def _file(self) -> Any:
         if self._handle is None or self._pid != os.getpid():  # h5py handles do not survive fork
@@ -422,13 +432,13 @@ class StoreWindows:
 
     def batch(self, indices: np.ndarray) -> Any:
         """The windows at ``indices``, as :class:`~mimetic.data.windows.WindowBatch`."""
-        from mimetic.data.windows import WindowBatch, window_indices
+        from mimetic.data.windows import WindowBatch
 
         indices = np.asarray(indices, dtype=np.int64)
         if indices.size and (indices.min() < 0 or indices.max() >= len(self)):
             raise IndexError(f"{self.path}: window index out of range [0, {len(self)})")
         episodes, steps = self.episode_index[indices], self.step_index[indices]
-        obs_rows, act_rows, mask = window_indices(self.lengths, self.spec, episodes, steps)
+        obs_rows, act_rows, mask = (rows[indices] for rows in self._rows)
         observations = {k: self.vectors[k][obs_rows] for k in self.vector_keys}
         if self.image_keys:
             observations.update(self._frames(episodes, obs_rows))
@@ -448,18 +458,45 @@ class StoreWindows:
             length = int(self.lengths[episode])
             group = data[f"demo_{int(episode)}"]
             for key in self.image_keys:
-                try:
-                    inside = wanted[wanted < length]
-                    frames = [group["obs"][key][inside]] if inside.size else []
-                    if wanted[-1] == length:  # the final observation o_T
-                        frames.append(group["final_obs"][key][()])
-                    values = np.concatenate(frames)
-                except (OSError, ValueError) as error:
-                    raise OSError(f"{self.path}: episode {int(episode)}, key obs/{key}: read "
-                                  f"failed (damaged file? run `mimetic data check`): {error}"
-                                  ) from error
+                cached = self._cache_entry(key, int(episode), length)
+                if cached is None:
+                    values = self._read(group, key, wanted, length, int(episode))
+                else:
+                    frames, loaded = cached
+                    missing = wanted[~loaded[wanted]]
+                    if missing.size:
+                        frames[missing] = self._read(group, key, missing, length, int(episode))
+                        loaded[missing] = True
+                    values = frames[wanted]
                 out[key][where] = values[inverse.reshape(local.shape)]
         return out
+
+    def _cache_entry(self, key: str, episode: int, length: int
+                     ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The episode's frame buffer and loaded-mask, allocated while the budget lasts."""
+        entry = self._frame_cache.get((key, episode))
+        if entry is None:
+            shape = (length + 1, *self._image_shapes[key])
+            size = int(np.prod(shape))
+            if self._cached_bytes + size > self.cache_bytes:
+                return None
+            entry = (np.empty(shape, dtype=np.uint8), np.zeros(length + 1, dtype=bool))
+            self._frame_cache[(key, episode)] = entry
+            self._cached_bytes += size
+        return entry
+
+    def _read(self, group: Any, key: str, steps: np.ndarray, length: int, episode: int
+              ) -> np.ndarray:
+        """Frames at sorted ``steps`` (``length`` is the final observation) from the file."""
+        try:
+            inside = steps[steps < length]
+            frames = [group["obs"][key][inside]] if inside.size else []
+            if steps[-1] == length:  # the final observation o_T
+                frames.append(group["final_obs"][key][()])
+            return np.concatenate(frames)
+        except (OSError, ValueError) as error:
+            raise OSError(f"{self.path}: episode {episode}, key obs/{key}: read failed "
+                          f"(damaged file? run `mimetic data check`): {error}") from error
 
     # ------------------------------------------------------------- what a policy needs
     def observation_shapes(self) -> dict[str, tuple[int, ...]]:

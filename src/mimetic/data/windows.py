@@ -60,7 +60,7 @@ class WindowBatch(NamedTuple):
 
         def tensor(value: Any) -> Any:
             array = np.asarray(value)
-            if array.dtype == np.uint8 or array.dtype == np.bool_:
+            if array.dtype == np.float32 or array.dtype == np.uint8 or array.dtype == np.bool_:
                 out = torch.from_numpy(np.ascontiguousarray(array))
             elif np.issubdtype(array.dtype, np.integer):
                 out = torch.from_numpy(array.astype(np.int64, copy=False))
@@ -133,10 +133,16 @@ def window_indices(lengths: np.ndarray, spec: WindowSpec, episodes: np.ndarray,
             action_start[episodes][:, None] + act_steps, mask)
 
 
+def compact(array: np.ndarray) -> np.ndarray:
+    """Floating-point arrays as float32 (what the networks read); others unchanged."""
+    return array.astype(np.float32) if np.issubdtype(array.dtype, np.floating) else array
+
+
 class SequenceWindows:
     """All windows of a list of trajectories held in memory, one per (episode, step ``t < T``).
 
-    The episodes are concatenated once per key, so a batch is one fancy index per key.
+    The episodes are concatenated once per key (floats as float32) and every window's rows
+    are computed once, so a batch is one fancy index per key.
 
     Args:
         trajectories: the episodes (all with the same observation keys and shapes).
@@ -159,11 +165,14 @@ class SequenceWindows:
             if found != keys:
                 raise ValueError(f"trajectories[{index}]: observation keys {found}, expected "
                                  f"episode 0's {keys}")
-        self.observations = {key: np.concatenate([np.asarray(_observation_map(t)[key])
-                                                  for t in self.trajectories]) for key in keys}
-        self.actions = np.concatenate([np.asarray(t.actions) for t in self.trajectories])
+        self.observations = {key: compact(np.concatenate([
+            np.asarray(_observation_map(t)[key]) for t in self.trajectories])) for key in keys}
+        self.actions = compact(np.concatenate([np.asarray(t.actions)
+                                               for t in self.trajectories]))
         self.episode_index = np.repeat(np.arange(self.lengths.size), self.lengths)
         self.step_index = np.concatenate([np.arange(n) for n in self.lengths])
+        self._rows = window_indices(self.lengths, self.spec, self.episode_index,
+                                    self.step_index)
 
     def __len__(self) -> int:
         return int(self.episode_index.size)
@@ -173,11 +182,10 @@ class SequenceWindows:
         indices = np.asarray(indices, dtype=np.int64)
         if indices.size and (indices.min() < 0 or indices.max() >= len(self)):
             raise IndexError(f"window index out of range [0, {len(self)})")
-        episodes, steps = self.episode_index[indices], self.step_index[indices]
-        obs_rows, act_rows, mask = window_indices(self.lengths, self.spec, episodes, steps)
+        obs_rows, act_rows, mask = (rows[indices] for rows in self._rows)
         return WindowBatch(observations={k: v[obs_rows] for k, v in self.observations.items()},
                            actions=self.actions[act_rows], action_mask=mask,
-                           episodes=episodes, steps=steps)
+                           episodes=self.episode_index[indices], steps=self.step_index[indices])
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> WindowBatch:
         """``batch_size`` windows drawn uniformly with replacement."""

@@ -60,8 +60,8 @@ class TrainerConfig:
     log_every: int = 50
     """Steps between metric rows (metrics.csv and TensorBoard)."""
     eval_every: int = 0
-    """Steps between evaluations by the caller's evaluator (0: none; where an evaluator is
-    given, it also runs at the end)."""
+    """Steps between evaluations by the caller's evaluator, and at the end (0: none; callers
+    without an environment, such as `mimetic train bc`, reject values above 0)."""
     checkpoint_every: int = 500
     """Steps between checkpoints in the run directory (0: only the final one)."""
     device: Literal["auto", "cpu", "cuda"] = "auto"

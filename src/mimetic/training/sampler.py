@@ -60,6 +60,8 @@ class WindowSampler:
         positions = np.arange(step * self.batch_size + self.rank, (step + 1) * self.batch_size,
                               self.world_size, dtype=np.int64)
         epochs, offsets = np.divmod(positions, self.num_windows)
+        if epochs[0] == epochs[-1]:  # the usual case: the batch lies inside one epoch
+            return self.permutation(int(epochs[0]))[offsets]
         out = np.empty(positions.size, dtype=np.int64)
         for epoch in np.unique(epochs):
             where = epochs == epoch

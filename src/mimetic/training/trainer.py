@@ -137,6 +137,10 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
             another policy, config or dataset.
     """
     context = context or DistributedContext()
+    if config.eval_every and evaluator is None:
+        raise ValueError(f"eval_every: {config.eval_every}, but nothing evaluates this "
+                         "policy during training here (no environment to roll it out in); "
+                         "set the trainer's eval_every to 0")
     root = derive(seed, config.seed)
     device = resolve_device(config.device, context)
     policy.to(device)
@@ -158,7 +162,7 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
         module = DistributedDataParallel(
             module, device_ids=[device.index] if device.type == "cuda" else None)
     writer = run_dir if context.is_main else None
-    evaluate_every = config.eval_every if evaluator is not None else 0
+    evaluate_every = config.eval_every
 
     def checkpoint(name: str, step: int) -> None:
         state = TrainingState(
@@ -238,7 +242,8 @@ def _restore(path: str | os.PathLike[str], policy: nn.Module, data: WindowDatase
     state = training_state(metadata, tensors)
     saved = build_policy(metadata, tensors)
     where = Path(path)
-    if type(saved) is not type(policy) or saved.config != policy.config:
+    if type(saved) is not type(policy) or to_jsonable(saved.config) != to_jsonable(
+            policy.config):
         raise ValueError(f"{where}: written for policy {metadata['policy']!r} with "
                          f"{saved.config}, not {policy.config}; resume with the same "
                          "policy settings")
@@ -251,7 +256,7 @@ def _restore(path: str | os.PathLike[str], policy: nn.Module, data: WindowDatase
     current = from_dict(TrainerConfig, {k: v for k, v in to_jsonable(config).items()
                                         if k not in ("steps", "eval_every", "log_every",
                                                      "checkpoint_every", "device")})
-    if recorded != current:
+    if to_jsonable(recorded) != to_jsonable(current):
         raise ValueError(f"{where}: written with trainer settings {recorded}, not {current}; "
                          "only steps and the cadence may change on resume")
     if state.step > config.steps:

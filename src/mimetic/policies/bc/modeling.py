@@ -36,16 +36,21 @@ class Standardizer(nn.Module):
 
     mean: torch.Tensor
     std: torch.Tensor
+    scale: torch.Tensor
+    shift: torch.Tensor
 
     def __init__(self, mean: np.ndarray, std: np.ndarray, eps: float = 1e-6) -> None:
         super().__init__()
-        self.register_buffer("mean", torch.as_tensor(np.asarray(mean), dtype=torch.float32),
-                             persistent=False)
-        self.register_buffer("std", torch.as_tensor(np.maximum(np.asarray(std), eps),
-                                                    dtype=torch.float32), persistent=False)
+        std = np.maximum(np.asarray(std, dtype=np.float64), eps)
+        mean = np.asarray(mean, dtype=np.float64)
+        for name, value in (("mean", mean), ("std", std), ("scale", 1.0 / std),
+                            ("shift", -mean / std)):
+            self.register_buffer(name, torch.as_tensor(value, dtype=torch.float32),
+                                 persistent=False)
 
     def forward(self, values: torch.Tensor) -> torch.Tensor:
-        return (values.float() - self.mean) / self.std
+        """``x * (1 / std) - mean / std`` in one fused operation."""
+        return torch.addcmul(self.shift, values.float(), self.scale)
 
     def inverse(self, values: torch.Tensor) -> torch.Tensor:
         return values * self.std + self.mean

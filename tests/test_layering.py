@@ -1,0 +1,69 @@
+"""The package imports downward only: each subpackage may import its own modules and those of
+lower layers (lazy imports inside functions included), never a sibling of its own layer, so
+the tree shows the architecture."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import mimetic
+
+LAYERS: list[set[str]] = [
+    {"core"},                                                   # data types, configs, seeds
+    {"data", "tabular", "nn", "reporting", "evaluation"},       # storage, MDPs, networks, runs
+    {"envs", "dmp", "irl", "routes", "policies"},               # worlds, experts, models
+    {"collection", "training"},                                 # rollouts, the training core
+    {"algorithms"},                                             # BC, DAgger (compose the above)
+    {"bench", "experiments"},                                   # never import one another
+    {"registry"},                                               # the edges: names -> code,
+    {"cli"},                                                    # the command,
+    {"__main__"},                                               # python -m mimetic
+]
+ALLOWED = {("policies", "registry")}  # checkpoint loading looks the policy class up by name
+
+
+def _layer(package: str) -> int:
+    for index, members in enumerate(LAYERS):
+        if package in members:
+            return index
+    raise AssertionError(f"mimetic.{package} is in no layer of tests/test_layering.py")
+
+
+def _imports() -> dict[tuple[str, str], list[str]]:
+    root = Path(mimetic.__file__).parent
+    found: dict[tuple[str, str], list[str]] = {}
+    for path in sorted(root.rglob("*.py")):
+        relative = path.relative_to(root)
+        if relative.name == "__init__.py" and len(relative.parts) == 1:
+            continue
+        package = relative.parts[0] if len(relative.parts) > 1 else relative.stem
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([node.module] if isinstance(node, ast.ImportFrom) and node.module
+                     else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            for name in names:
+                parts = name.split(".")
+                if parts[0] == "mimetic" and len(parts) > 1 and parts[1] != package:
+                    found.setdefault((package, parts[1]), []).append(str(relative))
+    return found
+
+
+def test_every_subpackage_has_a_layer() -> None:
+    root = Path(mimetic.__file__).parent
+    for entry in root.iterdir():
+        if entry.is_dir() and (entry / "__init__.py").exists():
+            _layer(entry.name)
+
+
+def test_imports_point_downward() -> None:
+    wrong = [f"{files[0]} imports mimetic.{target} (layer {_layer(target)} >= its own "
+             f"{_layer(source)})"
+             for (source, target), files in _imports().items()
+             if (source, target) not in ALLOWED and _layer(target) >= _layer(source)]
+    assert not wrong, "\n".join(wrong)
+
+
+def test_the_check_sees_lazy_imports() -> None:
+    imports = _imports()
+    assert ("policies", "registry") in imports  # imported inside a function
+    assert ("bench", "experiments") not in imports
