@@ -1,6 +1,6 @@
 """DAgger: dataset aggregation (Ross, Gordon & Bagnell 2011, "A reduction of imitation
 learning and structured prediction to no-regret online learning", AISTATS), exactly the
-loop of the lecture notes::
+loop of the paper's DAgger algorithm::
 
     initialise D <- {} and pi_hat_1 to any policy
     for i = 1 .. N:
@@ -23,8 +23,10 @@ Seeds (:class:`DAggerSeeds`) are streams of ``seed``: child ``(0, i)`` is round 
 episodes ``(0, i, 0, k)``, its learner ``(0, i, 1)``, its expert/learner coin flips
 ``(0, i, 2)``), child 1 the validation episodes, child 2 the learner trained on the initial
 demonstrations. Experiments that need more (test episodes) take children from 8 on.
-Theorem 2.2 of the notes: with per-step error ``epsilon`` the cost grows as ``u T epsilon``
-(linearly in the horizon), against ``T^2 epsilon`` for behaviour cloning.
+
+Ross, Gordon & Bagnell 2011 bound DAgger's cost: with per-step error ``epsilon`` it grows
+as ``u T epsilon`` (linearly in the horizon), against ``T^2 epsilon`` for behaviour cloning
+(Ross & Bagnell 2010).
 """
 
 from __future__ import annotations

@@ -322,8 +322,9 @@ class StoreWindows:
     checked for NaN; camera frames (the bulk) are read on demand, exactly the frames of the
     requested windows (one HDF5 chunk per frame), so under torchrun each rank reads only the
     frames of its own shard of windows. Decoded frames are kept, up to ``cache_bytes``, so
-    later epochs read memory instead of decompressing again. Works with
-    :class:`~mimetic.data.windows.WindowSpec` horizons like :class:`~mimetic.data.windows.SequenceWindows`, and gives the same batches.
+    later epochs read memory instead of decompressing again. Takes the same
+    :class:`~mimetic.data.windows.WindowSpec` horizons as
+    :class:`~mimetic.data.windows.SequenceWindows`, and gives the same batches.
 
     Args:
         path: a demonstration store (see the module docstring).

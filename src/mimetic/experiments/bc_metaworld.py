@@ -7,7 +7,7 @@ observation (two camera images, proprioception and the 39-D state; see
 (``artifacts/demos_<task>.hdf5``). Two learners are cloned from the same episodes:
 
 * ``state``: an MLP on the 39-D state;
-* ``pixels``: the notes' ``s = (third-person view, wrist view, proprio)``, one small
+* ``pixels``: ``s = (third-person view, wrist view, proprio)``, one small
   spatial-softmax CNN per camera fused with the proprioception.
 
 Each learner's success rate (Meta-World's ``info["success"]`` at any step) is measured on the

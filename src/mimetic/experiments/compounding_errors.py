@@ -1,8 +1,8 @@
 """Experiment ``compounding-errors``: how imitation error grows with the horizon, BC vs DAgger.
 
-The lecture notes' bounds (Ross & Bagnell 2010, Theorem 2.1; Ross, Gordon & Bagnell 2011,
-Theorem 2.2): with per-step error ``epsilon`` under the expert's state distribution, behaviour
-cloning's cost can grow as ``T^2 epsilon``, DAgger's as ``u T epsilon``.
+The bounds of Ross & Bagnell 2010 and Ross, Gordon & Bagnell 2011: with per-step error
+``epsilon`` under the expert's state distribution, behaviour cloning's cost can grow as
+``T^2 epsilon``, DAgger's as ``u T epsilon``.
 
 For each horizon ``T`` both learners get the same number of expert labels:
 
@@ -192,7 +192,7 @@ def run(config: CompoundingErrorsConfig) -> Path:
     run_dir.write_summary(summary)
     lines = ["# compounding-errors", "", f"Environment: {env_name}.", "",
              f"Growth exponent of the on-policy cost in T: BC {summary['bc_exponent']:.2f}, "
-             f"DAgger {summary['dagger_exponent']:.2f} (the notes' bounds: 2 and 1).", "",
+             f"DAgger {summary['dagger_exponent']:.2f} (the worst-case bounds: 2 and 1).", "",
              "| T | labels | BC cost | DAgger cost | BC lost return | DAgger lost return |",
              "|---|---|---|---|---|---|"]
     lines += [f"| {r['horizon']} | {r['labels_bc']} | {r['bc_cost']:.3f} | "

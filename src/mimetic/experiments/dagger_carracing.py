@@ -10,7 +10,7 @@ At equal numbers of expert labels (``k * episodes_per_iteration * horizon`` for
 * BC trains on ``k * episodes_per_iteration`` expert demonstrations;
 * DAgger (Ross, Gordon & Bagnell 2011) starts from the same first round of expert
   demonstrations, then each round rolls out ``pi_i = beta_i pi* + (1 - beta_i) pi_hat_i``
-  (by default ``beta = 0`` after the first round: the notes' one-then-zero schedule), has the
+  (by default ``beta = 0`` after the first round: the one-then-zero schedule), has the
   expert label every visited frame, aggregates and retrains.
 
 Each learner's return is measured on the same held-out test tracks (seeds distinct from

@@ -1,6 +1,6 @@
 """Observation encoders (torch): an MLP for vectors, a small CNN with spatial-softmax keypoints
 per camera, and their fusion for dict observations ``s = (third-person view, wrist view,
-proprio)`` as in the lecture notes.
+proprio)`` as in HYDRA (Belkhale et al. 2023) and robomimic.
 
 The CNN follows the keypoint encoders of Levine, Finn, Darrell & Abbeel (2016, "End-to-end
 training of deep visuomotor policies"): convolutions, then a spatial softmax per channel that

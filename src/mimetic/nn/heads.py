@@ -1,5 +1,5 @@
 """Action heads (torch): each maps features to an action distribution, with the loss of the
-notes' behaviour cloning, ``L(theta) = -E_(s,a)~D [log pi_theta(a|s)]``.
+behaviour cloning (Pomerleau 1989), ``L(theta) = -E_(s,a)~D [log pi_theta(a|s)]``.
 
 * :class:`DeterministicHead` -- mean squared error (the Gaussian NLL with fixed variance);
 * :class:`GaussianHead` -- diagonal Gaussian, negative log-likelihood;

@@ -1,5 +1,5 @@
 """The behaviour-cloning network: ``L(theta) = -E_(s,a)~D [log pi_theta(a|s)]`` (Pomerleau
-1989, "ALVINN"; the lecture's "Behavioral Cloning").
+1989, "ALVINN: an autonomous land vehicle in a neural network").
 
 ``pi_theta`` is an :class:`~mimetic.nn.encoders.ObservationEncoder` (vectors, and cameras
 with spatial-softmax keypoints, Levine et al. 2016) followed by one of the heads of
