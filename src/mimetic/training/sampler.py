@@ -57,11 +57,14 @@ class WindowSampler:
 
     def indices(self, step: int) -> np.ndarray:
         """This rank's ``B / W`` window indices at global step ``step``."""
-        positions = np.arange(step * self.batch_size + self.rank, (step + 1) * self.batch_size,
-                              self.world_size, dtype=np.int64)
+        first = step * self.batch_size + self.rank
+        last = (step + 1) * self.batch_size - self.world_size + self.rank
+        epoch = first // self.num_windows
+        if epoch == last // self.num_windows:  # the usual case: inside one epoch, a slice
+            start = first - epoch * self.num_windows
+            return self.permutation(epoch)[start:start + last - first + 1:self.world_size].copy()
+        positions = np.arange(first, last + 1, self.world_size, dtype=np.int64)
         epochs, offsets = np.divmod(positions, self.num_windows)
-        if epochs[0] == epochs[-1]:  # the usual case: the batch lies inside one epoch
-            return self.permutation(int(epochs[0]))[offsets]
         out = np.empty(positions.size, dtype=np.int64)
         for epoch in np.unique(epochs):
             where = epochs == epoch

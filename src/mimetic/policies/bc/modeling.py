@@ -124,7 +124,7 @@ class BCPolicy(nn.Module):
         units); ``steps``: ``(B,)``."""
         inputs = {key: observations[key] for key in self.image_keys}
         for key in self.vector_keys:
-            inputs[key] = self.standardizers[key](observations[key])
+            inputs[key] = self.standardizers[key].forward(observations[key])  # no hooks here
         extra = None
         if self.config.time_input:
             if steps is None:
@@ -137,16 +137,16 @@ class BCPolicy(nn.Module):
         """Negative log-likelihood (or MSE) of the batch's current actions; ``batch`` holds
         tensors (:meth:`WindowBatch.to_torch`). BC's loss draws no noise."""
         del generator
-        for key in self.shapes:
-            if key not in batch.observations:
-                raise KeyError(f"batch: missing observation key {key!r}; the policy is built "
-                               f"for {sorted(self.shapes)}")
-        observations = {key: batch.observations[key][:, -1] for key in self.shapes}
+        try:
+            observations = {key: batch.observations[key][:, -1] for key in self.shapes}
+        except KeyError as error:
+            raise KeyError(f"batch: missing observation key {error}; the policy is built for "
+                           f"{sorted(self.shapes)}") from None
         actions = batch.actions[:, 0]
         if self.action_standardizer is None:
             target = actions.reshape(-1).long()
         else:
-            target = self.action_standardizer(actions.reshape(actions.shape[0], -1))
+            target = self.action_standardizer.forward(actions.reshape(actions.shape[0], -1))
         features = self._features(observations, batch.steps)
         loss = self.head.loss(features, target)  # type: ignore[operator]
         return loss, {"loss": loss.detach()}
@@ -178,10 +178,11 @@ class BCPolicy(nn.Module):
         """One action for one observation (unbatched); advances the policy's step.
         ``deterministic=False`` samples from the policy's own generator (see :meth:`reset`)."""
         obs = observation if isinstance(observation, Mapping) else {"obs": observation}
-        device = next(self.parameters()).device
-        inputs = {k: torch.from_numpy(np.array(v)[None]).to(device)
-                  for k, v in self._check(obs).items()}
-        steps = torch.tensor([self._t], device=device)
+        device: torch.device = self.head.linear.weight.device  # type: ignore[union-attr,assignment]
+        inputs = {k: torch.from_numpy(np.array(v)[None]) for k, v in self._check(obs).items()}
+        if device.type != "cpu":
+            inputs = {k: v.to(device) for k, v in inputs.items()}
+        steps = torch.tensor([self._t], device=device) if self.config.time_input else None
         features = self._features(inputs, steps)
         self._t += 1
         generator = self._generator if device.type == "cpu" else None
