@@ -119,3 +119,14 @@ def test_windows_of_other_horizons_train_through_the_same_loop() -> None:
         train_bc_result(SequenceWindows(demos, WindowSpec(2, 4)), _learner(steps=2),
                         progress=False)
     assert len(windows_of(demos)) == 8 * 12
+
+
+def test_asking_for_a_missing_gpu_is_a_clear_error() -> None:
+    from mimetic.training.distributed import DistributedContext, resolve_device
+
+    assert resolve_device("cpu", DistributedContext()).type == "cpu"
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU")
+    assert resolve_device("auto", DistributedContext()).type == "cpu"
+    with pytest.raises(ValueError, match="torch sees no GPU"):
+        resolve_device("cuda", DistributedContext())

@@ -37,12 +37,19 @@ class DistributedContext:
         return self.world_size > 1
 
 
+def _check_cuda(device: str) -> None:
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device: 'cuda' was asked for but torch sees no GPU; use "
+                         "--trainer.device cpu (or auto)")
+
+
 def launched_by_torchrun() -> bool:
     return "WORLD_SIZE" in os.environ and "RANK" in os.environ
 
 
 def setup(device: str = "auto") -> DistributedContext:
     """Join the process group torchrun described (a no-op context in a plain process)."""
+    _check_cuda(device)
     if not launched_by_torchrun():
         return DistributedContext()
     import torch.distributed as dist
@@ -108,8 +115,6 @@ def mean_over_ranks(values: dict[str, torch.Tensor], context: DistributedContext
 def resolve_device(device: str, context: DistributedContext) -> torch.device:
     """The device of this rank: ``auto`` takes CUDA (the rank's own GPU) when present."""
     if device == "cuda" or (device == "auto" and torch.cuda.is_available()):
-        if not torch.cuda.is_available():
-            raise RuntimeError("device: 'cuda' was asked for but torch sees no GPU; use "
-                               "--trainer.device cpu")
+        _check_cuda(device)
         return torch.device("cuda", context.local_rank)
     return torch.device("cpu")
