@@ -124,6 +124,8 @@ def test_a_killed_two_process_run_resumes_to_the_uninterrupted_weights(
         "the run finished before it was killed; the test proves nothing"
     metadata, _ = read_checkpoint(checkpoint)
     assert metadata["world_size"] == "2" and int(metadata["step"]) == every
+    (metrics,) = (tmp_path / "killed").glob("*/metrics.csv")  # kept up to the checkpoint
+    assert f"bc,{every - 10}," in metrics.read_text()
     _torchrun(_arguments(store, tmp_path / "resumed", steps, *cadence,
                          "--resume", str(checkpoint)))
     straight, resumed = _weights(tmp_path / "straight"), _weights(tmp_path / "resumed")

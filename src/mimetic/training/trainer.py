@@ -173,6 +173,7 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
             numpy_rng=gather_objects(numpy_noise.bit_generator.state, context))
         if writer is not None:
             save_checkpoint(writer.file(f"{checkpoint_dir}/{name}.safetensors"), policy, state)
+            writer.flush_metrics()  # a run killed later keeps its rows up to here
 
     def evaluate(step: int) -> dict[str, float]:
         target = ema.module if ema is not None else policy
@@ -220,8 +221,6 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
     seconds = time.perf_counter() - began
     bar.close()
     checkpoint("final", config.steps)
-    if writer is not None:
-        writer.flush_metrics()
     policy.eval()
     trained = policy
     if ema is not None:
