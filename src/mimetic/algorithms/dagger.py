@@ -41,7 +41,15 @@ from tqdm.auto import tqdm
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.collection.rollouts import evaluate, rollout
 from mimetic.core.configs import check_choices
-from mimetic.core.seeding import SeedLike, derive, env_seed, env_seeds, numpy_generator, stream
+from mimetic.core.seeding import (
+    SeedLike,
+    derive,
+    env_seed,
+    env_seeds,
+    numpy_generator,
+    seed_sequence,
+    stream,
+)
 from mimetic.core.types import Trajectory
 from mimetic.envs.experts import Expert
 from mimetic.policies.bc import BCPolicy
@@ -112,7 +120,7 @@ class DAggerSeeds:
     """Every seed of a DAgger run, as streams of its root (see the module docstring)."""
 
     def __init__(self, seed: SeedLike) -> None:
-        self.root = seed if isinstance(seed, np.random.SeedSequence) else derive(None, seed)
+        self.root = seed_sequence(seed)
 
     def episode(self, iteration: int, episode: int) -> int:
         """Environment seed of episode ``episode`` (0-based) of round ``iteration`` (1-based)."""

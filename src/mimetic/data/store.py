@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from mimetic.core.types import Trajectory
+from mimetic.data.windows import WindowBatch, WindowSpec, compact, window_indices
 
 STORE_FORMAT = "mimetic.demonstrations"
 STORE_FORMAT_VERSION = 1
@@ -335,8 +336,6 @@ class StoreWindows:
 
     def __init__(self, path: str | os.PathLike[str], spec: Any = None,
                  keys: Iterable[str] | None = None, cache_bytes: int = 2 * 1024**3) -> None:
-        from mimetic.data.windows import WindowSpec
-
         self.path = Path(path)
         self.spec = spec or WindowSpec()
         problems = header_problems(self.path)
@@ -403,8 +402,6 @@ class StoreWindows:
                     raise ValueError(f"{self.path}: episode {index}, key actions: contains "
                                      "NaN or infinite values")
                 actions.append(episode_actions)
-        from mimetic.data.windows import compact, window_indices
-
         self.lengths = np.array(lengths, dtype=np.int64)
         self.vectors = {k: compact(np.concatenate(v)) for k, v in vectors.items()}
         self.actions = compact(np.concatenate(actions))
@@ -431,10 +428,8 @@ class StoreWindows:
             self._handle.close()
             self._handle = None
 
-    def batch(self, indices: np.ndarray) -> Any:
+    def batch(self, indices: np.ndarray) -> WindowBatch:
         """The windows at ``indices``, as :class:`~mimetic.data.windows.WindowBatch`."""
-        from mimetic.data.windows import WindowBatch
-
         indices = np.asarray(indices, dtype=np.int64)
         if indices.size and (indices.min() < 0 or indices.max() >= len(self)):
             raise IndexError(f"{self.path}: window index out of range [0, {len(self)})")

@@ -162,14 +162,15 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
         module = DistributedDataParallel(
             module, device_ids=[device.index] if device.type == "cuda" else None)
     writer = run_dir if context.is_main else None
-    evaluate_every = config.eval_every
 
     def checkpoint(name: str, step: int) -> None:
+        if writer is None and not context.enabled:
+            return  # nothing to write, and no other rank waits for the gathers below
         state = TrainingState(
             step=step, optimizer=optimizer.state_dict(), trainer=to_jsonable(config),
             windows=len(data), world_size=context.world_size,
             ema=None if ema is None else ema.module.state_dict(),
-            torch_rng=[s for s in gather_objects(torch_noise.get_state(), context)],
+            torch_rng=gather_objects(torch_noise.get_state(), context),
             numpy_rng=gather_objects(numpy_noise.bit_generator.state, context))
         if writer is not None:
             save_checkpoint(writer.file(f"{checkpoint_dir}/{name}.safetensors"), policy, state)
@@ -211,7 +212,7 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
                 writer.log(series, step, **metrics, learning_rate=config.optim.learning_rate
                            * factor, epoch=sampler.epoch(done))
             bar.set_postfix(loss=f"{metrics.get('loss', float('nan')):.4f}", refresh=False)
-        if evaluate_every and (done % evaluate_every == 0 or done == config.steps):
+        if config.eval_every and (done % config.eval_every == 0 or done == config.steps):
             scores = evaluate(done)
             bar.set_postfix(loss=f"{metrics.get('loss', float('nan')):.4f}",
                             **{k: f"{v:.3g}" for k, v in list(scores.items())[:2]})
@@ -232,6 +233,15 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
                           final_metrics=metrics)
 
 
+_MAY_CHANGE_ON_RESUME = ("steps", "eval_every", "log_every", "checkpoint_every", "device")
+
+
+def _fixed_settings(trainer: dict[str, Any]) -> dict[str, Any]:
+    """The trainer settings a resume must keep, with defaults filled in (``from_dict``)."""
+    kept = {k: v for k, v in trainer.items() if k not in _MAY_CHANGE_ON_RESUME}
+    return dict(to_jsonable(from_dict(TrainerConfig, kept)))
+
+
 def _restore(path: str | os.PathLike[str], policy: nn.Module, data: WindowDataset,
              config: TrainerConfig, context: DistributedContext,
              optimizer: torch.optim.Optimizer, ema: Any, torch_noise: torch.Generator,
@@ -249,13 +259,8 @@ def _restore(path: str | os.PathLike[str], policy: nn.Module, data: WindowDatase
     if state.windows != len(data):
         raise ValueError(f"{where}: written for a dataset of {state.windows} windows, this "
                          f"one has {len(data)}; resume on the same data")
-    recorded = from_dict(TrainerConfig, {k: v for k, v in state.trainer.items()
-                                         if k not in ("steps", "eval_every", "log_every",
-                                                      "checkpoint_every", "device")})
-    current = from_dict(TrainerConfig, {k: v for k, v in to_jsonable(config).items()
-                                        if k not in ("steps", "eval_every", "log_every",
-                                                     "checkpoint_every", "device")})
-    if to_jsonable(recorded) != to_jsonable(current):
+    recorded, current = _fixed_settings(state.trainer), _fixed_settings(to_jsonable(config))
+    if recorded != current:
         raise ValueError(f"{where}: written with trainer settings {recorded}, not {current}; "
                          "only steps and the cadence may change on resume")
     if state.step > config.steps:
