@@ -11,7 +11,7 @@ import sys
 from collections.abc import Sequence
 
 from mimetic import __version__
-from mimetic.registry import BENCHMARKS, EXPERIMENTS, TRAINERS, Entry
+from mimetic.registry import BENCHMARKS, EXPERIMENTS, EXPERTS, TRAINERS, Entry
 
 USAGE = """\
 usage: mimetic COMMAND NAME [OPTIONS]
@@ -22,6 +22,8 @@ commands:
   run EXPERIMENT   run a registered experiment end to end      (mimetic run --list)
   train ALGO       train one algorithm on a built-in problem   (mimetic train --list)
   bench NAME       run a benchmark and print its figures       (mimetic bench --list)
+  check-expert ENV measure an expert before it teaches: return, recovery from forced
+                   mistakes, predictability of its labels (mimetic check-expert --list)
   data info FILE   summarise a demonstration store (HDF5, robomimic layout)
   data check FILE  check a demonstration store; exit 1 and list problems if damaged
 
@@ -38,6 +40,7 @@ TABLES: dict[str, tuple[str, dict[str, Entry]]] = {
     "run": ("experiments", EXPERIMENTS),
     "train": ("algorithms", TRAINERS),
     "bench": ("benchmarks", BENCHMARKS),
+    "check-expert": ("experts", EXPERTS),
 }
 
 

@@ -71,6 +71,18 @@ EXPERIMENTS: dict[str, Entry] = {
         "Max Margin, Action, Action (Cost) and MaxEnt; weights and maps."),
 }
 
+_CHECK = "mimetic.collection.expert_check"
+EXPERTS: dict[str, Entry] = {
+    "lane-keeping": Entry(f"{_CHECK}:lane_keeping_check", f"{_CHECK}:run",
+                          "The stabilising lane keeper (mimetic.envs.lane_keeping)."),
+    "reacher": Entry(f"{_CHECK}:reacher_check", f"{_CHECK}:run",
+                     "Reacher-v5's IK + PD expert (needs the 'mujoco' extra)."),
+    "carracing": Entry(f"{_CHECK}:carracing_check", f"{_CHECK}:run",
+                       "CarRacing-v3's pursuit expert (needs the 'box2d' extra)."),
+}
+"""Experts ``mimetic check-expert`` measures: return, recovery from perturbations, and how
+predictable their labels are from what a learner sees."""
+
 TRAINERS: dict[str, Entry] = {
     "bc": Entry("mimetic.algorithms.bc:TrainBCConfig", "mimetic.algorithms.bc:run",
                 "Behaviour cloning from a demonstration store (--data FILE.hdf5), on one "

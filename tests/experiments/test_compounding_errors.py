@@ -1,4 +1,5 @@
-"""The compounding-errors study end to end on a tiny budget, and its exponent fit."""
+"""The compounding-error study: exponents only where epsilon*T <= 1, paired regrets, and
+end-to-end runs on lane keeping, Reacher and CarRacing on tiny budgets."""
 
 from __future__ import annotations
 
@@ -9,7 +10,12 @@ import numpy as np
 import pytest
 
 from mimetic.algorithms.bc import LearnerConfig
-from mimetic.experiments.compounding_errors import CompoundingErrorsConfig, growth_exponent, run
+from mimetic.experiments.compounding_errors import (
+    CompoundingErrorsConfig,
+    fitted_exponent,
+    growth_exponent,
+    run,
+)
 from mimetic.policies.bc import BCConfig
 from mimetic.training.config import TrainerConfig
 
@@ -28,35 +34,86 @@ def test_growth_exponent_recovers_power_laws() -> None:
     assert growth_exponent(horizons, 0.5 * horizons) == pytest.approx(1.0)
 
 
-def test_run_gives_both_learners_equal_labels_and_reports_exponents(tmp_path: Path) -> None:
+def test_an_exponent_is_claimed_only_where_epsilon_t_is_at_most_one() -> None:
+    horizons = np.array([10.0, 20.0, 40.0, 80.0])
+    value, note = fitted_exponent(horizons, 0.01 * horizons**2, epsilon=1 / 40)
+    assert value == pytest.approx(2.0) and "T = 10, 20, 40" in note
+    value, note = fitted_exponent(horizons, 0.01 * horizons**2, epsilon=0.5)
+    assert value is None and "not claimed" in note
+    value, note = fitted_exponent(horizons, np.zeros(4), epsilon=0.0)
+    assert value is None and "positive regret" in note
+
+
+def test_lane_keeping_run_scores_every_learner_on_the_same_test_episodes(
+        tmp_path: Path) -> None:
     config = CompoundingErrorsConfig(
-        horizons=(5, 10), episodes=2, dagger_rounds=2, evaluation_episodes=2,
-        learner=LearnerConfig(BCConfig(head="deterministic", hidden=(16,), features=16),
-                              TrainerConfig(steps=30, checkpoint_every=0)),
-        out_root=str(tmp_path), progress=False)
-    summary = json.loads((run(config) / "summary.json").read_text())
-    assert [r["horizon"] for r in summary["rows"]] == [5, 10]
+        horizons=(10, 20, 40), labels=40, episode_steps=10, dagger_rounds=2,
+        training_seeds=2, evaluation_episodes=4, validation_episodes=1, check_episodes=2,
+        learner=tiny(20), out_root=str(tmp_path), progress=False)
+    path = run(config)
+    summary = json.loads((path / "summary.json").read_text())
+    assert [r["horizon"] for r in summary["rows"]] == [10, 20, 40]
+    assert len(summary["test_seeds"]) == 4
     for row in summary["rows"]:
-        assert row["labels_bc"] == row["labels_dagger"] == 2 * row["horizon"]
-        assert row["bc_cost"] >= 0 and row["dagger_cost"] >= 0
-    assert np.isfinite(summary["bc_exponent"]) and np.isfinite(summary["dagger_exponent"])
+        assert row["bc_low"] <= row["bc_regret"] <= row["bc_high"]
+        assert row["bc_epsilon_T"] == pytest.approx(summary["epsilon"]["bc"] * row["horizon"])
+        assert row["dagger_bound"] == pytest.approx(summary["u"] * row["horizon"]
+                                                    * summary["epsilon"]["dagger"])
+    # regrets are cumulative: a longer prefix never costs less than its expert difference
+    # allows, and the expert's own cost grows with T
+    costs = [r["expert_cost"] for r in summary["rows"]]
+    assert costs == sorted(costs)
+    assert "significant" in summary["significance"]
+    assert summary["expert_check"]["verdict"]
+    assert (path / summary["plots"][0]).exists()
+    assert "epsilon" in (path / "summary.md").read_text()
+
+
+def test_parallel_training_seeds_give_the_same_figures(tmp_path: Path) -> None:
+    base = dict(horizons=(10, 20), labels=20, episode_steps=10, dagger_rounds=2,
+                training_seeds=2, evaluation_episodes=3, validation_episodes=1,
+                check_episodes=2, learner=tiny(10), progress=False)
+    one = json.loads((run(CompoundingErrorsConfig(**base, out_root=str(tmp_path / "a")))
+                      / "summary.json").read_text())  # type: ignore[arg-type]
+    two = json.loads((run(CompoundingErrorsConfig(**base, workers=2,  # type: ignore[arg-type]
+                                                  out_root=str(tmp_path / "b")))
+                      / "summary.json").read_text())
+    assert one["rows"] == two["rows"]
+    assert one["epsilon"] == two["epsilon"]
 
 
 def test_label_budgets_must_split_evenly() -> None:
+    with pytest.raises(ValueError, match="labels: expected a multiple"):
+        CompoundingErrorsConfig(labels=105, episode_steps=10)
     with pytest.raises(ValueError, match="dagger_rounds: expected >= 2 and dividing"):
-        CompoundingErrorsConfig(episodes=5, dagger_rounds=2)
+        CompoundingErrorsConfig(labels=300, episode_steps=100, dagger_rounds=2)
+    with pytest.raises(ValueError, match="env"):
+        CompoundingErrorsConfig(env="pong")  # type: ignore[arg-type]
 
 
-def test_carracing_from_pixels_runs_with_the_privileged_expert(tmp_path: Path) -> None:
+def test_quick_shrinks_the_run() -> None:
+    quick = CompoundingErrorsConfig(quick=True).effective()
+    assert quick.training_seeds == 2 and quick.evaluation_episodes == 10
+    assert max(quick.horizons) <= 100
+
+
+def test_reacher_runs_as_a_secondary_setting(tmp_path: Path) -> None:
+    pytest.importorskip("mujoco")
+    config = CompoundingErrorsConfig(
+        env="reacher", horizons=(5, 10), labels=20, episode_steps=10, dagger_rounds=2,
+        training_seeds=1, evaluation_episodes=2, validation_episodes=1, check_episodes=2,
+        learner=tiny(10), out_root=str(tmp_path), progress=False)
+    summary = json.loads((run(config) / "summary.json").read_text())
+    assert summary["env"] == "Reacher-v5"
+
+
+def test_carracing_runs_from_frame_and_dashboard(tmp_path: Path) -> None:
     pytest.importorskip("Box2D", reason="CarRacing needs the box2d extra")
     config = CompoundingErrorsConfig(
-        env="carracing", horizons=(4, 8), episodes=2, dagger_rounds=2, evaluation_episodes=1,
-        pixel_learner=tiny(2, 4, keypoints=2),
-        steps_per_label=0.25, out_root=str(tmp_path), progress=False)
+        env="carracing", horizons=(4, 8), labels=8, episode_steps=4, dagger_rounds=2,
+        training_seeds=1, evaluation_episodes=1, validation_episodes=1, check_episodes=2,
+        pixel_learner=tiny(2, 4, keypoints=2), out_root=str(tmp_path), progress=False)
     path = run(config)
     summary = json.loads((path / "summary.json").read_text())
     assert summary["env"] == "CarRacing-v3"
-    assert [r["labels_dagger"] for r in summary["rows"]] == [8, 16]
     assert "CarRacing-v3" in (path / "summary.md").read_text()
-    with pytest.raises(ValueError, match="env"):
-        CompoundingErrorsConfig(env="pong")  # type: ignore[arg-type]

@@ -29,14 +29,19 @@ def test_run_compares_bc_and_dagger_at_equal_labels(tmp_path: Path) -> None:
         dagger=DAggerConfig(iterations=2, episodes_per_iteration=1, horizon=25,
                             validation_episodes=1, schedule="exponential", beta=0.5,
                             learner=tiny(4)),
-        evaluation_episodes=1, out_root=str(tmp_path), progress=False)
+        training_seeds=2, evaluation_episodes=3, check_episodes=0, workers=2,
+        out_root=str(tmp_path), progress=False)
     path = run(config)
     summary = json.loads((path / "summary.json").read_text())
     rows = summary["rows"]
     assert [r["labels_bc"] for r in rows] == [r["labels_dagger"] for r in rows] == [25, 50]
     # round 1 of DAgger follows the expert on the same seeds: the same learner as BC's first
-    assert rows[0]["bc_return"] == pytest.approx(rows[0]["dagger_return"])
+    assert rows[0]["bc_per_seed"] == pytest.approx(rows[0]["dagger_per_seed"])
+    assert rows[0]["difference"] == pytest.approx(0.0)
+    assert "not significant" in rows[0]["sentence"]
+    assert len(rows[0]["bc_per_seed"]) == 2 and len(summary["test_seeds"]) == 3
     assert summary["expert_return"] > summary["random_return"]
+    assert 0.0 <= rows[1]["dagger_success"] <= 1.0
     for relative in summary["plots"] + summary["videos"]:
         assert (path / relative).stat().st_size > 0
     assert len(summary["videos"]) == 3
@@ -66,7 +71,8 @@ def test_a_person_at_the_keyboard_can_be_the_expert(tmp_path: Path,
     config = DaggerCarRacingConfig(
         dagger=DAggerConfig(iterations=2, episodes_per_iteration=1, horizon=10,
                             validation_episodes=1, learner=tiny(2, 4, keypoints=2)),
-        evaluation_episodes=1, expert="keyboard", out_root=str(tmp_path), progress=False)
+        evaluation_episodes=1, expert="keyboard", workers=1, out_root=str(tmp_path),
+        progress=False)
     summary = json.loads((run(config) / "summary.json").read_text())
     assert [Path(v).stem for v in summary["videos"]] == ["bc", "dagger"]
     assert [r["labels_dagger"] for r in summary["rows"]] == [10, 20]
@@ -76,3 +82,20 @@ def test_a_person_at_the_keyboard_can_be_the_expert(tmp_path: Path,
         DaggerCarRacingConfig(dagger=DAggerConfig(schedule="constant", beta=0.5))
     with pytest.raises(ValueError, match="beta: expected a probability"):
         DAggerConfig(schedule="exponential", beta=1.5)
+
+
+def test_the_old_expert_and_pixels_only_are_selectable_and_quick_shrinks(tmp_path: Path) -> None:
+    config = DaggerCarRacingConfig(
+        dagger=DAggerConfig(iterations=1, episodes_per_iteration=1, horizon=12,
+                            validation_episodes=1, learner=tiny(2, 4, keypoints=2)),
+        compare_rounds=(1, 5), training_seeds=1, evaluation_episodes=1, check_episodes=0,
+        expert="pursuit-v0.2", observation="pixels", workers=1, videos=False,
+        out_root=str(tmp_path), progress=False)
+    summary = json.loads((run(config) / "summary.json").read_text())
+    assert [r["iteration"] for r in summary["rows"]] == [1]  # round 5 is past the run
+    assert summary["observation"] == "pixels" and summary["videos"] == []
+    quick = DaggerCarRacingConfig(quick=True).effective()
+    assert quick.training_seeds == 1 and quick.dagger.iterations == 2
+    with pytest.raises(ValueError, match="compare_rounds"):
+        run(DaggerCarRacingConfig(compare_rounds=(9,), check_episodes=0,
+                                  dagger=DAggerConfig(iterations=2), out_root=str(tmp_path)))

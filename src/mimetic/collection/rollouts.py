@@ -33,6 +33,8 @@ class Episode:
     expert_actions: np.ndarray | None
     episode_return: float
     success: bool
+    probes: np.ndarray | None = None
+    """``probe(env)`` after each step, when a probe was given."""
 
 
 def stack_observations(observations: list[Any]) -> Any:
@@ -45,15 +47,19 @@ def stack_observations(observations: list[Any]) -> Any:
 
 def rollout(env: Any, act: ActionFunction, horizon: int, seed: int, *,
             expert: Expert | None = None, beta: float = 0.0,
-            rng: np.random.Generator | None = None) -> Episode:
-    """Run one episode of at most ``horizon`` steps from ``env.reset(seed=seed)``."""
+            rng: np.random.Generator | None = None,
+            probe: Callable[[Any], float] | None = None) -> Episode:
+    """Run one episode of at most ``horizon`` steps from ``env.reset(seed=seed)``.
+
+    ``probe(env)``, if given, is read after every step (e.g. a task's cost of the state
+    reached) and returned as ``Episode.probes``."""
     if not 0.0 <= beta <= 1.0:
         raise ValueError(f"beta: expected a probability in [0, 1], got {beta}")
     if beta > 0 and expert is None:
         raise ValueError("beta > 0 needs an expert")
     rng = rng or np.random.default_rng(seed)
     observation, _ = env.reset(seed=seed)
-    observations, actions, rewards, labels = [observation], [], [], []
+    observations, actions, rewards, labels, probes = [observation], [], [], [], []
     success = False
     terminated = False
     for _ in range(horizon):
@@ -66,6 +72,8 @@ def rollout(env: Any, act: ActionFunction, horizon: int, seed: int, *,
         rewards.append(float(reward))
         if label is not None:
             labels.append(np.asarray(label))
+        if probe is not None:
+            probes.append(float(probe(env)))
         success = success or bool(info.get("success", False))
         if terminated or truncated:
             break
@@ -74,7 +82,8 @@ def rollout(env: Any, act: ActionFunction, horizon: int, seed: int, *,
                             terminated=bool(terminated))
     return Episode(trajectory=trajectory,
                    expert_actions=np.asarray(labels) if expert is not None else None,
-                   episode_return=float(np.sum(rewards)), success=success)
+                   episode_return=float(np.sum(rewards)), success=success,
+                   probes=np.asarray(probes) if probe is not None else None)
 
 
 def evaluate(env: Any, act: ActionFunction, seeds: Sequence[int], horizon: int,
@@ -144,3 +153,90 @@ def evaluate_parallel(env_id: str, act: ActionFunction, seeds: Sequence[int], ho
     with context.Pool(processes=min(workers, len(seeds))) as pool:
         outcomes = pool.map(_worker_episode, jobs)
     return _summary(np.array([r for r, _ in outcomes]), [s for _, s in outcomes])
+
+
+@dataclass(frozen=True)
+class TaskScores:
+    """Per test episode of an :class:`~mimetic.envs.tasks.ImitationTask`."""
+
+    returns: np.ndarray
+    """(E,) environment returns."""
+    costs: np.ndarray
+    """(E, T) the task's 0-1 cost per step (absorbing ends filled in)."""
+    success: np.ndarray
+    """(E,) the episode ended well: a costless termination (e.g. a finished lap) or, at the
+    horizon, a costless last state (on course)."""
+
+
+def _score_chunk(arguments: tuple[Any, ActionFunction, list[int], int]
+                 ) -> list[tuple[float, np.ndarray, bool]]:
+    from mimetic.envs.tasks import episode_costs
+
+    task, act, seeds, horizon = arguments
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover - torch is a dependency
+        pass
+    env = task.make_env(horizon)
+    bind = getattr(act, "bind", None)
+    if callable(bind):  # a privileged expert reads the simulator it acts in
+        bind(env)
+    out = []
+    try:
+        for seed in seeds:
+            reset = getattr(act, "reset", None)
+            if callable(reset):
+                reset()
+            episode = rollout(env, act, horizon, seed, probe=task.state_cost)
+            terminated = episode.trajectory.terminated
+            absorbing = task.absorbing_cost(env) if terminated else 0.0
+            assert episode.probes is not None
+            costs = episode_costs(episode.probes, terminated, absorbing, horizon)
+            success = (absorbing == 0.0) if terminated else bool(costs[-1] == 0.0)
+            out.append((episode.episode_return, costs, bool(success)))
+    finally:
+        env.close()
+    return out
+
+
+def score_task(task: Any, act: ActionFunction, seeds: Sequence[int], horizon: int,
+               workers: int = 1) -> TaskScores:
+    """Roll ``act`` out once per seed in ``task``'s environment and score each episode;
+    with ``workers > 1`` the seeds are split over forked processes (one torch thread each),
+    with the same results. ``act`` (e.g. a :class:`~mimetic.policies.bc.BCPolicy`) must be
+    picklable for workers; its ``reset()``, if any, runs before every episode, and its
+    ``bind(env)``, if any, receives the environment first."""
+    import multiprocessing
+
+    seeds = _checked_seeds(seeds)
+    if workers < 1:
+        raise ValueError(f"workers: expected >= 1, got {workers}")
+    chunks = [seeds[index::workers] for index in range(min(workers, len(seeds)))]
+    if len(chunks) == 1:
+        results = [_score_chunk((task, act, seeds, horizon))]
+    else:
+        with multiprocessing.get_context("fork").Pool(len(chunks)) as pool:
+            results = pool.map(_score_chunk, [(task, act, chunk, horizon) for chunk in chunks])
+    by_seed: dict[int, tuple[float, np.ndarray, bool]] = {}
+    for chunk, outcome in zip(chunks, results, strict=True):
+        for seed, value in zip(chunk, outcome, strict=True):
+            by_seed[seed] = value
+    ordered = [by_seed[seed] for seed in seeds]
+    return TaskScores(returns=np.array([o[0] for o in ordered]),
+                      costs=np.stack([o[1] for o in ordered]),
+                      success=np.array([o[2] for o in ordered]))
+
+
+class PolicyActions:
+    """A policy with ``act`` and ``reset`` as a picklable action function (for workers)."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+
+    def __call__(self, observation: Any) -> Any:
+        return self.policy.act(observation)
+
+    def reset(self) -> None:
+        self.policy.reset()

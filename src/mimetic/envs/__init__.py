@@ -11,6 +11,10 @@ no environment module; ``gymnasium.make("mimetic/ObjectWorld-v0", size=8)`` does
   ``metaworld``); keyword arguments ``task``, ``observation`` (``state`` or ``pixels``),
   ``cameras``, ``image_size``, ``max_episode_steps``, ``render_mode``.
 
+* ``mimetic/LaneKeeping-v0`` -- :class:`mimetic.envs.lane_keeping.LaneKeepingEnv`; keyword
+  arguments ``max_episode_steps`` (the horizon), ``render_mode`` and any
+  ``LaneKeepingConfig`` field.
+
 The environments truncate episodes at the MDP's own horizon, so no ``max_episode_steps``.
 """
 
@@ -22,6 +26,7 @@ ENTRY_POINTS = {
     "mimetic/GridWorld-v0": "mimetic.envs.tabular:make_gridworld_env",
     "mimetic/ObjectWorld-v0": "mimetic.envs.tabular:make_objectworld_env",
     "mimetic/MetaWorld-v0": "mimetic.envs.metaworld:MetaWorldEnv",
+    "mimetic/LaneKeeping-v0": "mimetic.envs.lane_keeping:LaneKeepingEnv",
 }
 
 

@@ -1,26 +1,38 @@
-"""Experiment ``compounding-errors``: how imitation error grows with the horizon, BC vs DAgger.
+"""Experiment ``compounding-errors``: BC vs DAgger cost against the horizon, in the bounds'
+regime.
 
-The bounds of Ross & Bagnell 2010 and Ross, Gordon & Bagnell 2011: with per-step error
-``epsilon`` under the expert's state distribution, behaviour cloning's cost can grow as
-``T^2 epsilon``, DAgger's as ``u T epsilon``.
+The bounds (Ross & Bagnell 2010, Theorem 2.1; Ross, Gordon & Bagnell 2011, Theorem 3.2), for
+a task cost ``C(s) in [0, 1]`` per step and the 0-1 mistake ``l(s, pi)``:
 
-For each horizon ``T`` both learners get the same number of expert labels:
+* behaviour cloning with ``epsilon = E_{s ~ d_pi*}[l(s, pi)]`` (its error on the *expert's*
+  states): ``J(pi) <= J(pi*) + T^2 epsilon``;
+* DAgger with ``epsilon = E_{s ~ d_pi}[l(s, pi)]`` (its error on its *own* states) and an
+  expert whose one-mistake regret is at most ``u``: ``J(pi) <= J(pi*) + u T epsilon``.
 
-* BC: ``episodes`` expert demonstrations of ``T`` steps;
-* DAgger: one expert round, then rounds of pure learner rollouts (``one-then-zero``) labelled
-  by the expert, until the label budget is spent.
+Both are statements at a fixed ``epsilon``, so here every learner is trained **once**, on a
+label budget that does not depend on ``T`` (``labels`` expert labels in episodes of
+``episode_steps``), and scored on the first ``T`` steps of one rollout of ``max(horizons)``
+steps per test episode. Per ``T`` the run reports the regret ``J_T(pi) - J_T(pi*)`` (paired:
+the expert drives the same test episodes), ``epsilon`` and ``epsilon * T``, and the bound
+values ``T^2 epsilon`` and ``u T epsilon`` with the measured ``epsilon`` and ``u``
+(:mod:`mimetic.collection.expert_check`, whose verdict says whether the expert can teach).
+A growth exponent is fitted, in log-log, only on the points with ``epsilon * T <= 1`` (at
+most one expected mistake per episode) and positive regret.
 
-Cost = the learner's deviation from the expert *on its own rollouts*,
-``sum_t ||pi_hat(s_t) - pi*(s_t)||^2`` per episode (the quantity the bounds are about),
-plus the lost return ``J(pi*) - J(pi_hat)``. The growth exponent is the slope of
-``log cost`` against ``log T``. Runs on Gymnasium's Reacher-v5 with the IK+PD expert (needs
-the ``mujoco`` extra), or with ``env="carracing"`` from CarRacing-v3's pixels with the
-privileged pure-pursuit expert (needs the ``box2d`` extra; learners use ``pixel_bc``).
+Statistics: ``training_seeds`` learners per method, each scored on the same
+``evaluation_episodes`` test episodes (seeds disjoint from every demonstration, DAgger and
+validation seed); means with a two-way bootstrap interval over seeds and episodes, and the
+paired difference BC - DAgger with its interval and a sentence on its significance.
+
+Tasks (:mod:`mimetic.envs.tasks`): ``lane-keeping`` (default; stationary, recoverable, no
+extra), ``reacher`` (Reacher-v5, extra ``mujoco``) and ``carracing`` (CarRacing-v3 from frame
+and dashboard, extra ``box2d``; slow).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import multiprocessing
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -28,51 +40,69 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
-from mimetic.algorithms.dagger import DAggerConfig, dagger, training_steps
+from mimetic.algorithms.dagger import DAggerConfig, DAggerSeeds, dagger, training_steps
+from mimetic.collection.expert_check import ExpertCheckConfig, check_expert, report_lines
 from mimetic.collection.rollouts import rollout
 from mimetic.core.configs import check_choices
-from mimetic.core.seeding import env_seeds, stream
-from mimetic.core.statistics import confidence_interval
-from mimetic.envs.carracing import CarRacingExpert, make_carracing
-from mimetic.envs.experts import Expert, ReacherExpert
+from mimetic.core.seeding import derive, env_seeds, numpy_generator, seed_sequence, stream
+from mimetic.core.statistics import crossed_bootstrap_interval, difference_sentence
+from mimetic.envs.tasks import ImitationTask, episode_costs, imitation_task, mistakes
 from mimetic.policies.bc import BCConfig, BCPolicy
 from mimetic.reporting.plots import line_plot
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import TrainerConfig
 
+TEST, CHECK, LEARNERS, BOOTSTRAP = 0, 1, 2, 3
+"""Children of the experiment's seed (learners: ``(2, r)`` for training seed ``r``)."""
+DEMOS, BC, DAGGER = 0, 1, 2
+"""Children of a training seed's stream."""
+METHODS = ("bc", "dagger")
+
 
 @dataclass(frozen=True)
 class CompoundingErrorsConfig:
-    """BC vs DAgger cost as a function of the horizon."""
+    """BC vs DAgger regret as a function of the horizon, at a fixed label budget."""
 
-    env: Literal["reacher", "carracing"] = "reacher"
-    """Reacher-v5 from its 10-D state, or CarRacing-v3 from 96 x 96 pixels (slow: pass
-    longer horizons, e.g. 100 200 400)."""
-    horizons: tuple[int, ...] = (10, 20, 40, 80)
-    """Horizons T to test."""
-    episodes: int = 6
-    """Expert episodes worth of labels per learner (labels = episodes * T)."""
-    dagger_rounds: int = 3
-    """DAgger rounds the label budget is split over (the first follows the expert)."""
-    evaluation_episodes: int = 10
-    """Learner rollouts per horizon for the cost."""
+    env: Literal["lane-keeping", "reacher", "carracing"] = "lane-keeping"
+    """The task: lane keeping from state, Reacher-v5 from state, or CarRacing-v3 from frame
+    and dashboard (slow: pass e.g. --labels 800 --horizons 50 100 200 400)."""
+    horizons: tuple[int, ...] = (25, 50, 100, 200, 400)
+    """Horizons T at which every learner is scored (prefixes of one rollout of max T)."""
+    labels: int = 400
+    """Expert labels per learner, the same for every T (so epsilon does not vary with T)."""
+    episode_steps: int = 100
+    """Steps per demonstration and per DAgger rollout (labels / episode_steps episodes)."""
+    dagger_rounds: int = 4
+    """DAgger rounds the budget is split over (round 1 follows the expert)."""
+    training_seeds: int = 3
+    """Learners trained per method (each on its own demonstrations and initialisation)."""
+    evaluation_episodes: int = 50
+    """Paired test episodes per learner (the expert drives the same ones)."""
+    validation_episodes: int = 5
+    """DAgger's validation rollouts per round (seeds disjoint from the test ones)."""
+    check_episodes: int = 10
+    """Episodes of the expert check that measures u and the recovery rate."""
+    mistake_tolerance: float = 0.0
+    """An action is a mistake when off the expert's by more than this (0: the task's)."""
     learner: LearnerConfig = field(default_factory=lambda: LearnerConfig(
         BCConfig(head="deterministic", hidden=(64, 64), features=64),
-        TrainerConfig(steps=600, batch_size=128, checkpoint_every=0)))
-    """How every learner is trained on Reacher (an MLP on the 10-D state)."""
+        TrainerConfig(steps=1000, batch_size=64, checkpoint_every=0)))
+    """How every learner is trained on a state task (an MLP)."""
     pixel_learner: LearnerConfig = field(default_factory=lambda: LearnerConfig(
         BCConfig(head="deterministic", hidden=(128,), features=128, keypoints=16,
                  conv_strides=(2, 2, 1)),
         TrainerConfig(steps=600, batch_size=64, checkpoint_every=0)))
-    """How every learner is trained on CarRacing (a small keypoint CNN)."""
+    """How every learner is trained on CarRacing (a small keypoint CNN and the dashboard)."""
     steps_per_label: float = 0.0
-    """If > 0, every learner trains for ``max(steps, steps_per_label * its data size)``
-    steps (a fixed number of passes; see :class:`mimetic.algorithms.dagger.DAggerConfig`)."""
-    validation_episodes: int = 3
-    """DAgger's validation rollouts per round (seeds distinct from the test ones)."""
+    """If > 0, learners train for ``max(steps, steps_per_label * labels)`` steps."""
+    workers: int = 1
+    """Processes training and scoring the training seeds in parallel (one torch thread
+    each)."""
+    quick: bool = False
+    """A smoke run: 2 training seeds, 10 test episodes, horizons up to 100, 3 check
+    episodes."""
     seed: int = 0
-    """Root seed: horizon k's demonstrations, learners and test episodes are streams of
-    its child k."""
+    """Root seed of demonstrations, learners, test episodes and the expert check."""
     out_root: str | None = None
     """Folder that receives the run directory."""
     progress: bool = True
@@ -82,127 +112,323 @@ class CompoundingErrorsConfig:
         check_choices(self)
         if not self.horizons or min(self.horizons) < 2:
             raise ValueError(f"horizons: expected horizons >= 2, got {self.horizons}")
-        if self.dagger_rounds < 2 or self.episodes % self.dagger_rounds:
-            raise ValueError(f"dagger_rounds: expected >= 2 and dividing episodes = "
-                             f"{self.episodes} (equal label budgets), got {self.dagger_rounds}")
+        if self.episode_steps < 1 or self.labels % self.episode_steps:
+            raise ValueError(f"labels: expected a multiple of episode_steps = "
+                             f"{self.episode_steps}, got {self.labels}")
+        episodes = self.labels // self.episode_steps
+        if self.dagger_rounds < 2 or episodes % self.dagger_rounds:
+            raise ValueError(f"dagger_rounds: expected >= 2 and dividing the {episodes} "
+                             f"episodes of the budget (equal labels), got {self.dagger_rounds}")
+        for name in ("training_seeds", "evaluation_episodes", "validation_episodes",
+                     "workers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
+        if self.check_episodes < 2:
+            raise ValueError(f"check_episodes: expected >= 2, got {self.check_episodes}")
+        if self.mistake_tolerance < 0:
+            raise ValueError(f"mistake_tolerance: expected >= 0, got {self.mistake_tolerance}")
+
+    def effective(self) -> CompoundingErrorsConfig:
+        """The settings actually run (``quick`` applied)."""
+        if not self.quick:
+            return self
+        return replace(self, quick=False, training_seeds=min(self.training_seeds, 2),
+                       evaluation_episodes=min(self.evaluation_episodes, 10),
+                       horizons=tuple(h for h in self.horizons if h <= 100) or self.horizons,
+                       check_episodes=min(self.check_episodes, 3))
 
 
-def _make_env(kind: str, horizon: int) -> Any:
-    if kind == "carracing":
-        return make_carracing(max_episode_steps=horizon)
+@dataclass(frozen=True)
+class SeedOutcome:
+    """One training seed's measurements (arrays over test episodes and steps)."""
+
+    expert_costs: np.ndarray
+    """(E, T_max) the expert's cost per step on the test episodes."""
+    costs: dict[str, np.ndarray]
+    """Per method, (E, T_max) the learner's cost per step."""
+    epsilon_expert: dict[str, float]
+    """Per method, the mistake rate on the expert's test states."""
+    epsilon_own: dict[str, float]
+    """Per method, the mistake rate on its own rollouts' states."""
+    excluded: list[int]
+    """Seeds the learners met in training (the test seeds must avoid them)."""
+
+
+def _training_seeds(config: CompoundingErrorsConfig, index: int) -> tuple[list[int], Any]:
+    cell = stream(seed_sequence(config.seed), LEARNERS, index)
+    episodes = config.labels // config.episode_steps
+    demo_seeds = env_seeds(stream(cell, DEMOS), episodes)
+    dagger_seeds = DAggerSeeds(derive(stream(cell, DAGGER), 0))
+    per_round = episodes // config.dagger_rounds
+    seen = [*demo_seeds, *dagger_seeds.validation(config.validation_episodes),
+            *(dagger_seeds.episode(i, k) for i in range(1, config.dagger_rounds + 1)
+              for k in range(per_round))]
+    return seen, cell
+
+
+def _seed_outcome(arguments: tuple[CompoundingErrorsConfig, ImitationTask, int, list[int]]
+                  ) -> SeedOutcome:
+    """Train BC and DAgger for training seed ``index`` and score them on ``test_seeds``."""
+    config, task, index, test_seeds = arguments
+    import torch
+
+    torch.set_num_threads(1)
+    horizon = max(config.horizons)
+    learner = config.pixel_learner if task.name == "carracing" else config.learner
+    tolerance = config.mistake_tolerance or task.mistake_tolerance
+    seen, cell = _training_seeds(config, index)
+    episodes = config.labels // config.episode_steps
+    train_env = task.make_env(config.episode_steps)
+    env = task.make_env(horizon)
     try:
-        import gymnasium as gym
+        demo_seeds = env_seeds(stream(cell, DEMOS), episodes)
+        demos = [rollout(train_env, lambda o: task.expert.label(o, train_env),
+                         config.episode_steps, seed).trajectory for seed in demo_seeds]
+        policies: dict[str, BCPolicy] = {
+            "bc": train_bc(demos, training_steps(learner, config.labels,
+                                                 config.steps_per_label),
+                           seed=stream(cell, BC), progress=False)}
+        result = dagger(train_env, task.expert, DAggerConfig(
+            iterations=config.dagger_rounds,
+            episodes_per_iteration=episodes // config.dagger_rounds,
+            horizon=config.episode_steps, schedule="one-then-zero",
+            validation_episodes=config.validation_episodes, learner=learner,
+            steps_per_label=config.steps_per_label), seed=stream(cell, DAGGER), progress=False)
+        policies["dagger"] = result.policies[-1]  # the learner trained on every label
 
-        return gym.make("Reacher-v5", max_episode_steps=horizon)
-    except Exception as error:  # gymnasium raises DependencyNotInstalled and friends
-        raise ModuleNotFoundError(f"compounding-errors runs Reacher-v5 and needs the "
-                                  f"optional extra 'mujoco' (pip install 'mimetic[mujoco]'): "
-                                  f"{error}") from error
+        def probe(world: Any) -> float:
+            return task.state_cost(world)
+
+        def costs_of(episode: Any) -> np.ndarray:
+            trajectory = episode.trajectory
+            absorbing = task.absorbing_cost(env) if trajectory.terminated else 0.0
+            return episode_costs(episode.probes, trajectory.terminated, absorbing, horizon)
+
+        expert_costs, expert_states, expert_labels = [], [], []
+        for seed in test_seeds:
+            episode = rollout(env, lambda o: task.expert.label(o, env), horizon, seed,
+                              probe=probe)
+            expert_costs.append(costs_of(episode))
+            observations = episode.trajectory.observations
+            steps = len(episode.trajectory)
+            expert_states.append(observations if not isinstance(observations, dict) else
+                                 {key: value for key, value in observations.items()})
+            expert_labels.append((steps, episode.trajectory.actions))
+        costs: dict[str, np.ndarray] = {}
+        epsilon_expert: dict[str, float] = {}
+        epsilon_own: dict[str, float] = {}
+        for name, policy in policies.items():
+            rows, own = [], []
+            for seed in test_seeds:
+                policy.reset()
+                episode = rollout(env, policy.act, horizon, seed, expert=task.expert,
+                                  probe=probe)
+                rows.append(costs_of(episode))
+                assert episode.expert_actions is not None
+                own.append(mistakes(episode.trajectory.actions, episode.expert_actions,
+                                    tolerance))
+            costs[name] = np.array(rows)
+            epsilon_own[name] = float(np.concatenate(own).mean())
+            on_expert = []
+            for states, (steps, labels) in zip(expert_states, expert_labels, strict=True):
+                policy.reset()
+                actions = np.array([policy.act(_index(states, t)) for t in range(steps)])
+                on_expert.append(mistakes(actions, labels, tolerance))
+            epsilon_expert[name] = float(np.concatenate(on_expert).mean())
+        return SeedOutcome(expert_costs=np.array(expert_costs), costs=costs,
+                           epsilon_expert=epsilon_expert, epsilon_own=epsilon_own,
+                           excluded=seen)
+    finally:
+        train_env.close()
+        env.close()
 
 
-def on_policy_cost(env: Any, policy: BCPolicy, expert: Expert, horizon: int,
-                   seeds: list[int]) -> tuple[np.ndarray, np.ndarray]:
-    """Per episode (one per seed): ``sum_t ||pi_hat(s_t) - pi*(s_t)||^2`` on the learner's
-    rollout, and its return."""
-    costs, returns = [], []
-    for seed in seeds:
-        policy.reset()
-        result = rollout(env, policy.act, horizon, seed, expert=expert, beta=0.0)
-        assert result.expert_actions is not None
-        deviation = result.trajectory.actions - result.expert_actions
-        costs.append(float(np.sum(deviation**2)))
-        returns.append(result.episode_return)
-    return np.array(costs), np.array(returns)
+def _index(observations: Any, step: int) -> Any:
+    if isinstance(observations, dict):
+        return {key: value[step] for key, value in observations.items()}
+    return observations[step]
 
 
 def growth_exponent(horizons: np.ndarray, costs: np.ndarray) -> float:
-    """Least-squares slope of ``log cost`` on ``log T``."""
-    return float(np.polyfit(np.log(horizons), np.log(np.maximum(costs, 1e-12)), 1)[0])
+    """Least-squares slope of ``log cost`` on ``log T`` (costs must be positive)."""
+    return float(np.polyfit(np.log(horizons), np.log(costs), 1)[0])
+
+
+def fitted_exponent(horizons: np.ndarray, regrets: np.ndarray, epsilon: float
+                    ) -> tuple[float | None, str]:
+    """The growth exponent over the points with ``epsilon * T <= 1`` and positive regret,
+    and a note; ``None`` when fewer than two points qualify."""
+    usable = (epsilon * horizons <= 1.0) & (regrets > 0)
+    if usable.sum() < 2:
+        return None, (f"not claimed: {int(usable.sum())} point(s) with epsilon*T <= 1 and "
+                      f"positive regret")
+    chosen = horizons[usable]
+    return (growth_exponent(chosen, regrets[usable]),
+            f"fitted on T = {', '.join(str(int(t)) for t in chosen)}")
 
 
 def run(config: CompoundingErrorsConfig) -> Path:
     """Run the study; returns the run directory."""
+    config = config.effective()
+    task = imitation_task(config.env)
     run_dir = RunDirectory.create("compounding-errors", config.out_root)
     run_dir.write_config(config)
-    expert: Expert = CarRacingExpert() if config.env == "carracing" else ReacherExpert()
-    learner = config.pixel_learner if config.env == "carracing" else config.learner
-    env_name = {"carracing": "CarRacing-v3", "reacher": "Reacher-v5"}[config.env]
-    rows: list[dict[str, Any]] = []
-    for index, horizon in enumerate(tqdm(config.horizons, desc="horizons",
-                                         disable=not config.progress)):
-        env = _make_env(config.env, horizon)
-        cell = stream(config.seed, index)  # DEMOS 0, BC 1, DAGGER 2, TEST 3
+    root = seed_sequence(config.seed)
+    horizon = max(config.horizons)
+    report = check_expert(task, ExpertCheckConfig(
+        env=config.env, episodes=config.check_episodes, horizon=horizon,
+        perturbation_steps=(1, 2, 3, 4, 5), progress=config.progress), seed=stream(root, CHECK))
+    seen = [s for index in range(config.training_seeds)
+            for s in _training_seeds(config, index)[0]]
+    test_seeds = env_seeds(stream(root, TEST), config.evaluation_episodes, exclude=seen)
+    jobs = [(config, task, index, test_seeds) for index in range(config.training_seeds)]
+    bar = tqdm(total=len(jobs), desc="training seeds", disable=not config.progress)
+    outcomes: list[SeedOutcome] = []
+    if config.workers > 1:
+        with multiprocessing.get_context("fork").Pool(min(config.workers, len(jobs))) as pool:
+            for outcome in pool.imap(_seed_outcome, jobs):
+                outcomes.append(outcome)
+                bar.update()
+    else:
+        for job in jobs:
+            outcomes.append(_seed_outcome(job))
+            bar.update()
+    bar.close()
+    for outcome in outcomes[1:]:
+        if not np.array_equal(outcome.expert_costs, outcomes[0].expert_costs):
+            raise RuntimeError("the expert's test episodes differ between processes; the "
+                               "environment is not reproducible from its seed")
 
-        def expert_act(observation: Any) -> Any:
-            return expert.label(observation, env)  # noqa: B023  (used within this horizon)
-
-        demo_seeds = env_seeds(stream(cell, 0), config.episodes)
-        demos = [rollout(env, expert_act, horizon, seed).trajectory for seed in demo_seeds]
-        bc_policy = train_bc(demos, training_steps(learner, config.episodes * horizon,
-                                                   config.steps_per_label),
-                             seed=stream(cell, 1), progress=False)
-        per_round = config.episodes // config.dagger_rounds
-        dagger_result = dagger(env, expert, DAggerConfig(
-            iterations=config.dagger_rounds, episodes_per_iteration=per_round,
-            horizon=horizon, schedule="one-then-zero",
-            validation_episodes=config.validation_episodes, learner=learner,
-            steps_per_label=config.steps_per_label), seed=stream(cell, 2), progress=False)
-        dagger_policy = dagger_result.policies[-1]
-        test_seeds = env_seeds(stream(cell, 3), config.evaluation_episodes,
-                               exclude=[*demo_seeds, *dagger_result.validation_seeds])
-        expert_returns = np.array([rollout(env, expert_act, horizon, seed).episode_return
-                                   for seed in test_seeds])
-        row: dict[str, Any] = {"horizon": horizon, "expert_return": float(expert_returns.mean()),
-                               "labels_bc": config.episodes * horizon,
-                               "labels_dagger": int(sum(dagger_result.labels_per_iteration))}
-        for name, policy in (("bc", bc_policy), ("dagger", dagger_policy)):
-            costs, returns = on_policy_cost(env, policy, expert, horizon, test_seeds)
-            mean, half = confidence_interval(costs)
-            row[f"{name}_cost"] = mean
-            row[f"{name}_cost_ci95"] = half
-            row[f"{name}_lost_return"] = float(expert_returns.mean() - returns.mean())
-        env.close()
-        rows.append(row)
-        run_dir.log("horizons", horizon, **{k: v for k, v in row.items() if k != "horizon"})
-    run_dir.flush_metrics()
-
-    horizons = np.array([r["horizon"] for r in rows], dtype=np.float64)
-    summary: dict[str, Any] = {"experiment": "compounding-errors", "env": env_name,
-                               "rows": rows}
-    for name in ("bc", "dagger"):
-        summary[f"{name}_exponent"] = growth_exponent(horizons,
-                                                      np.array([r[f"{name}_cost"] for r in rows]))
-    first_bc, first_dagger = rows[0]["bc_cost"], rows[0]["dagger_cost"]
-    ratio = horizons / horizons[0]
-    grid = horizons.tolist()
-    plot = line_plot(run_dir.plot_path("cost_vs_horizon"), {
-        "BC": (grid, [r["bc_cost"] for r in rows]),
-        "DAgger": (grid, [r["dagger_cost"] for r in rows]),
-        "T^2 epsilon bound shape (from BC at the first T)": (grid,
-                                                             (first_bc * ratio**2).tolist()),
-        "u T epsilon bound shape (from DAgger at the first T)": (grid,
-                                                                 (first_dagger * ratio).tolist())},
-        errors={"BC": [r["bc_cost_ci95"] for r in rows],
-                "DAgger": [r["dagger_cost_ci95"] for r in rows]},
-        xlabel="horizon T", ylabel="sum_t ||pi_hat(s_t) - pi*(s_t)||^2 on own rollouts",
-        logx=True, logy=True,
-        title=f"{env_name}: growth exponent BC {summary['bc_exponent']:.2f}, "
-              f"DAgger {summary['dagger_exponent']:.2f}")
-    summary["plots"] = [str(plot.relative_to(run_dir.path))]
+    summary = summarise(config, task, report, outcomes, test_seeds,
+                        numpy_generator(stream(root, BOOTSTRAP)))
+    summary["plots"] = [str(_plot(run_dir, task, summary).relative_to(run_dir.path))]
     run_dir.write_summary(summary)
-    lines = ["# compounding-errors", "", f"Environment: {env_name}.", "",
-             f"Growth exponent of the on-policy cost in T: BC {summary['bc_exponent']:.2f}, "
-             f"DAgger {summary['dagger_exponent']:.2f} (the worst-case bounds: 2 and 1).", "",
-             "| T | labels | BC cost | DAgger cost | BC lost return | DAgger lost return |",
-             "|---|---|---|---|---|---|"]
-    lines += [f"| {r['horizon']} | {r['labels_bc']} | {r['bc_cost']:.3f} | "
-              f"{r['dagger_cost']:.3f} | {r['bc_lost_return']:.3f} | "
-              f"{r['dagger_lost_return']:.3f} |" for r in rows]
-    lines += ["", f"![cost]({summary['plots'][0]})"]
+    for row in summary["rows"]:
+        run_dir.log("horizons", row["horizon"], **{k: v for k, v in row.items()
+                                                   if isinstance(v, float)})
+    run_dir.flush_metrics()
+    lines = _markdown(task, report, summary)
     run_dir.write_markdown("\n".join(lines) + "\n")
-    print(f"compounding-errors: growth exponent BC {summary['bc_exponent']:.2f}, DAgger "
-          f"{summary['dagger_exponent']:.2f}")
-    for r in rows:
-        print(f"  T={r['horizon']:>4}  BC cost {r['bc_cost']:.3f}  DAgger cost "
-              f"{r['dagger_cost']:.3f}  (labels {r['labels_bc']} / {r['labels_dagger']})")
+    print("\n".join(_console(task, report, summary)))
     return run_dir.path
+
+
+def summarise(config: CompoundingErrorsConfig, task: ImitationTask, report: Any,
+              outcomes: list[SeedOutcome], test_seeds: list[int],
+              generator: np.random.Generator) -> dict[str, Any]:
+    """Rows per horizon, epsilons, bounds, exponents and the significance sentences."""
+    horizons = np.array(sorted(config.horizons), dtype=np.float64)
+    expert = outcomes[0].expert_costs
+    epsilon = {
+        "bc": float(np.mean([o.epsilon_expert["bc"] for o in outcomes])),
+        "dagger": float(np.mean([o.epsilon_own["dagger"] for o in outcomes]))}
+    diagnostics = {f"{name}_epsilon_{where}": float(np.mean([getattr(o, f"epsilon_{where}")
+                                                             [name] for o in outcomes]))
+                   for name in METHODS for where in ("expert", "own")}
+    u = report.u
+    rows: list[dict[str, Any]] = []
+    for horizon in horizons.astype(int):
+        row: dict[str, Any] = {"horizon": int(horizon),
+                               "expert_cost": float(expert[:, :horizon].sum(axis=1).mean())}
+        regrets = {}
+        for name in METHODS:
+            per_seed = np.stack([o.costs[name][:, :horizon].sum(axis=1)
+                                 - expert[:, :horizon].sum(axis=1) for o in outcomes])
+            regrets[name] = per_seed
+            mean, low, high = crossed_bootstrap_interval(per_seed, generator)
+            row.update({f"{name}_regret": mean, f"{name}_low": low, f"{name}_high": high,
+                        f"{name}_epsilon_T": epsilon[name] * horizon})
+        mean, low, high = crossed_bootstrap_interval(regrets["bc"] - regrets["dagger"],
+                                                     generator)
+        row.update({"difference": mean, "difference_low": low, "difference_high": high,
+                    "significant": bool(low > 0 or high < 0),
+                    "bc_bound": float(horizon**2 * epsilon["bc"]),
+                    "dagger_bound": float(u * horizon * epsilon["dagger"])})
+        rows.append(row)
+    exponents = {}
+    for name in METHODS:
+        value, note = fitted_exponent(horizons, np.array([r[f"{name}_regret"] for r in rows]),
+                                      epsilon[name])
+        exponents[name] = {"exponent": value, "note": note}
+    last = rows[-1]
+    return {"experiment": "compounding-errors", "env": task.title, "labels": config.labels,
+            "training_seeds": config.training_seeds,
+            "evaluation_episodes": config.evaluation_episodes, "test_seeds": test_seeds,
+            "mistake_tolerance": config.mistake_tolerance or task.mistake_tolerance,
+            "epsilon": epsilon, **diagnostics, "u": u, "expert_check": report.to_json(),
+            "rows": rows, "exponents": exponents,
+            "significance": difference_sentence(
+                "BC", "DAgger", last["difference"], last["difference_low"],
+                last["difference_high"], what=f"regret over T = {last['horizon']} steps")}
+
+
+def _plot(run_dir: RunDirectory, task: ImitationTask, summary: dict[str, Any]) -> Path:
+    rows = summary["rows"]
+    grid = [float(r["horizon"]) for r in rows]
+    series = {name: (grid, [max(r[f"{key}_regret"], 1e-3) for r in rows])
+              for name, key in (("BC (measured)", "bc"), ("DAgger (measured)", "dagger"))}
+    series["T^2 epsilon_BC"] = (grid, [max(r["bc_bound"], 1e-3) for r in rows])
+    series["u T epsilon_DAgger"] = (grid, [max(r["dagger_bound"], 1e-3) for r in rows])
+    return line_plot(
+        run_dir.plot_path("regret_vs_horizon"), series,
+        errors={"BC (measured)": [(r["bc_high"] - r["bc_low"]) / 2 for r in rows],
+                "DAgger (measured)": [(r["dagger_high"] - r["dagger_low"]) / 2 for r in rows]},
+        xlabel="horizon T", ylabel="J_T(pi) - J_T(pi*) (steps of cost; floor 1e-3)",
+        logx=True, logy=True,
+        title=f"{task.title}: regret at {summary['labels']} labels, with the bounds")
+
+
+def _exponent_text(summary: dict[str, Any], name: str) -> str:
+    entry = summary["exponents"][name]
+    value = entry["exponent"]
+    return f"{value:.2f} ({entry['note']})" if value is not None else entry["note"]
+
+
+def _console(task: ImitationTask, report: Any, summary: dict[str, Any]) -> list[str]:
+    eps = summary["epsilon"]
+    lines = [f"compounding-errors on {task.title}: {summary['labels']} labels per learner, "
+             f"{summary['training_seeds']} training seeds x "
+             f"{summary['evaluation_episodes']} paired test episodes",
+             f"  {report.verdict()}",
+             f"  epsilon: BC {eps['bc']:.4f} (on expert states), DAgger {eps['dagger']:.4f} "
+             f"(on its own); u = {summary['u']:.2f}",
+             f"  growth exponent of the regret: BC {_exponent_text(summary, 'bc')}; "
+             f"DAgger {_exponent_text(summary, 'dagger')}"]
+    for r in summary["rows"]:
+        lines.append(f"  T={r['horizon']:>4}  BC {r['bc_regret']:8.2f} "
+                     f"[{r['bc_low']:.2f}, {r['bc_high']:.2f}]  DAgger {r['dagger_regret']:8.2f}"
+                     f" [{r['dagger_low']:.2f}, {r['dagger_high']:.2f}]  eps*T "
+                     f"{r['bc_epsilon_T']:.2f} / {r['dagger_epsilon_T']:.2f}  expert cost "
+                     f"{r['expert_cost']:.2f}")
+    lines.append(f"  {summary['significance']}")
+    return lines
+
+
+def _markdown(task: ImitationTask, report: Any, summary: dict[str, Any]) -> list[str]:
+    eps = summary["epsilon"]
+    lines = ["# compounding-errors", "", f"Task: {task.title}. {summary['labels']} expert "
+             f"labels per learner at every T; {summary['training_seeds']} training seeds per "
+             f"method, each scored on the same {summary['evaluation_episodes']} test "
+             f"episodes as the expert. Intervals: 95%, two-way bootstrap over seeds and "
+             f"episodes.", "", "## The expert", "", *report_lines(report, task.title), "",
+             "## Regret against the horizon", "",
+             f"epsilon (mistake: an action off the expert's by more than "
+             f"{summary['mistake_tolerance']}): BC {eps['bc']:.4f} on the expert's states "
+             f"({summary['bc_epsilon_own']:.4f} on its own), DAgger {eps['dagger']:.4f} on "
+             f"its own states ({summary['dagger_epsilon_expert']:.4f} on the expert's); u = "
+             f"{summary['u']:.2f}.", "",
+             "| T | expert cost | BC regret | DAgger regret | BC - DAgger | eps*T (BC / "
+             "DAgger) | T^2 eps | u T eps |", "|---|---|---|---|---|---|---|---|"]
+    for r in summary["rows"]:
+        lines.append(
+            f"| {r['horizon']} | {r['expert_cost']:.2f} | {r['bc_regret']:.2f} "
+            f"[{r['bc_low']:.2f}, {r['bc_high']:.2f}] | {r['dagger_regret']:.2f} "
+            f"[{r['dagger_low']:.2f}, {r['dagger_high']:.2f}] | {r['difference']:+.2f} "
+            f"[{r['difference_low']:+.2f}, {r['difference_high']:+.2f}]"
+            f"{' *' if r['significant'] else ''} | {r['bc_epsilon_T']:.2f} / "
+            f"{r['dagger_epsilon_T']:.2f} | {r['bc_bound']:.2f} | {r['dagger_bound']:.2f} |")
+    lines += ["", "(* the interval excludes 0.)", "",
+              f"Growth exponent of the regret: BC {_exponent_text(summary, 'bc')}; DAgger "
+              f"{_exponent_text(summary, 'dagger')}.", "", summary["significance"], "",
+              f"![regret]({summary['plots'][0]})"]
+    return lines

@@ -1,8 +1,11 @@
-"""Experiment ``dagger-carracing``: behaviour cloning vs DAgger from pixels on CarRacing-v3.
+"""Experiment ``dagger-carracing``: behaviour cloning vs DAgger on CarRacing-v3.
 
 The expert (:class:`mimetic.envs.carracing.CarRacingExpert`) is privileged: it reads the
-track and the car's pose from the simulator. Both learners see only the 96 x 96 x 3 frames
-and are trained by :func:`mimetic.algorithms.bc.train_bc` with the same network and steps.
+track and the car's pose from the simulator, but only as far ahead as the frame shows, and it
+recovers from mistakes (``mimetic check-expert carracing`` measures this first; the summary
+carries its verdict). Both learners see the 96 x 96 x 3 frame and the dashboard (speed, yaw
+rate, steering; ``observation="pixels"`` drops it) and are trained by
+:func:`mimetic.algorithms.bc.train_bc` with the same network and steps.
 
 At equal numbers of expert labels (``k * episodes_per_iteration * horizon`` for
 ``k = 1 .. iterations``):
@@ -13,10 +16,14 @@ At equal numbers of expert labels (``k * episodes_per_iteration * horizon`` for
   (by default ``beta = 0`` after the first round: the one-then-zero schedule), has the
   expert label every visited frame, aggregates and retrains.
 
-Each learner's return is measured on the same held-out test tracks (seeds distinct from
-DAgger's validation tracks, which only pick its best learner), beside the expert's and a
-random policy's. Writes ``summary.json``, ``plots/return_vs_labels.png`` and mp4 videos of the
-expert, the last BC learner and DAgger's best learner. Needs the ``box2d`` extra.
+Statistics: ``training_seeds`` independent runs of both methods, each learner scored on the
+same ``evaluation_episodes`` held-out test tracks as the expert (seeds disjoint from every
+demonstration, DAgger round and validation track; validation only picks DAgger's best
+learner). Per compared round: mean return and success rate (the car on course at the end, or
+the lap finished) with two-way bootstrap 95% intervals over seeds and tracks, the paired
+difference DAgger - BC with its interval, and a sentence on its significance. Writes
+``summary.json``, ``plots/return_vs_labels.png`` and mp4 videos of the expert, the last BC
+learner and DAgger's best learner (training seed 0). Needs the ``box2d`` extra.
 
 With ``--expert keyboard`` a person is the expert (:mod:`mimetic.envs.keyboard`): a window
 shows every rollout, the person drives the demonstrations and, in DAgger's later rounds,
@@ -25,7 +32,7 @@ holds the keys they would press while the learner drives.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -33,31 +40,31 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
-from mimetic.algorithms.dagger import (
-    DAggerConfig,
-    DAggerSeeds,
-    dagger,
-    evaluate_on,
-    training_steps,
-)
-from mimetic.collection.rollouts import evaluate, rollout
+from mimetic.algorithms.dagger import DAggerConfig, DAggerSeeds, dagger, training_steps
+from mimetic.collection.expert_check import ExpertCheckConfig, check_expert, report_lines
+from mimetic.collection.rollouts import PolicyActions, rollout, score_task
 from mimetic.core.configs import check_choices
-from mimetic.core.seeding import env_seeds, numpy_generator
+from mimetic.core.seeding import derive, env_seeds, numpy_generator, seed_sequence, stream
+from mimetic.core.statistics import crossed_bootstrap_interval, difference_sentence
+from mimetic.core.types import Trajectory
 from mimetic.envs.carracing import CarRacingExpert, make_carracing
 from mimetic.envs.keyboard import carracing_keyboard_expert
+from mimetic.envs.tasks import ImitationTask, carracing_task
 from mimetic.evaluation.video import record_episode
 from mimetic.policies.bc import BCConfig, BCPolicy
 from mimetic.reporting.plots import line_plot
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import TrainerConfig
 
-TEST, RANDOM_POLICY = 8, 9
-"""Children of DAgger's seed this experiment uses (DAgger's own are 0-7)."""
+TEST, RANDOM_POLICY, CHECK, BOOTSTRAP = 8, 9, 10, 11
+"""Children of the experiment's seed stream used here (0-7 are DAgger's own, for training
+seed 0; training seed ``r`` runs DAgger on the stream ``(12, r)``)."""
+TRAINING_SEEDS = 12
 
 
 def _default_dagger() -> DAggerConfig:
     return DAggerConfig(
-        iterations=4, episodes_per_iteration=2, horizon=400, validation_episodes=5,
+        iterations=8, episodes_per_iteration=1, horizon=400, validation_episodes=5,
         learner=LearnerConfig(
             policy=BCConfig(head="deterministic", hidden=(128,), features=128, keypoints=16,
                             conv_strides=(2, 2, 1)),
@@ -67,19 +74,34 @@ def _default_dagger() -> DAggerConfig:
 
 @dataclass(frozen=True)
 class DaggerCarRacingConfig:
-    """BC vs DAgger from pixels on CarRacing-v3 at equal expert labels."""
+    """BC vs DAgger on CarRacing-v3 at equal expert labels, with statistical power."""
 
     dagger: DAggerConfig = field(default_factory=_default_dagger)
     """DAgger's rounds (T = 400 steps; a full lap takes about 900), schedule (one-then-zero:
     the expert drives round 1 only; exponential: beta_i = beta^(i-1)), validation episodes,
-    learner (a small keypoint CNN on the frames) and seed. BC is trained at the same label
-    counts with the same learner settings and steps per label."""
-    evaluation_episodes: int = 5
-    """Held-out test episodes per learner (seeds distinct from DAgger's validation ones)."""
-    expert: Literal["pursuit", "keyboard"] = "pursuit"
-    """Who demonstrates and labels: the privileged pure-pursuit controller, or a person at
-    the arrow keys of the window that opens (left/right steer, up gas, down brake; Escape
-    stops). With ``keyboard`` no expert video is recorded."""
+    learner (a small keypoint CNN on the frame, fused with the dashboard) and seed. BC is
+    trained at the same label counts with the same learner settings and steps per label."""
+    compare_rounds: tuple[int, ...] = (1, 2, 4, 8)
+    """Rounds at which BC and DAgger are both scored on the test tracks (labels = round *
+    episodes_per_iteration * horizon); rounds past dagger.iterations are ignored."""
+    training_seeds: int = 3
+    """Independent runs of both methods (demonstrations, DAgger rounds, initialisation)."""
+    evaluation_episodes: int = 50
+    """Held-out test tracks, the same for every learner and the expert (paired)."""
+    observation: Literal["dashboard", "pixels"] = "dashboard"
+    """What the learners see: the frame and the dashboard (speed, yaw rate, steering), or
+    the frame alone."""
+    expert: Literal["pursuit", "pursuit-v0.2", "keyboard"] = "pursuit"
+    """Who demonstrates and labels: the pursuit controller built to teach, mimetic 0.2's
+    pursuit controller (far preview, no recovery), or a person at the arrow keys of the
+    window that opens (left/right steer, up gas, down brake; Escape stops; one training
+    seed, no expert check or expert video)."""
+    check_episodes: int = 5
+    """Tracks of the expert check run first (0 skips it)."""
+    workers: int = 2
+    """Processes scoring the test tracks (one torch thread each)."""
+    quick: bool = False
+    """A smoke run: 1 training seed, 4 test tracks, 2 rounds of 100 steps, no check."""
     videos: bool = True
     """Write mp4 videos of the expert and the learners."""
     out_root: str | None = None
@@ -89,124 +111,276 @@ class DaggerCarRacingConfig:
 
     def __post_init__(self) -> None:
         check_choices(self)
-        if self.evaluation_episodes < 1:
-            raise ValueError(f"evaluation_episodes: expected >= 1, got "
-                             f"{self.evaluation_episodes}")
+        for name in ("evaluation_episodes", "training_seeds", "workers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
+        if self.check_episodes < 0 or self.check_episodes == 1:
+            raise ValueError(f"check_episodes: expected 0 (skip) or >= 2, got "
+                             f"{self.check_episodes}")
+        if not self.compare_rounds or min(self.compare_rounds) < 1:
+            raise ValueError(f"compare_rounds: expected rounds >= 1, got "
+                             f"{self.compare_rounds}")
         if self.dagger.schedule == "constant" and self.dagger.beta < 1.0:
             raise ValueError("schedule: round 1 is the expert demonstrations BC also gets, so "
                              f"beta_1 must be 1; 'constant' with beta={self.dagger.beta} is not")
 
+    def effective(self) -> DaggerCarRacingConfig:
+        """The settings actually run (``quick`` and a person at the keys applied)."""
+        config = self
+        if config.quick:
+            config = replace(config, quick=False, training_seeds=1,
+                             evaluation_episodes=min(config.evaluation_episodes, 4),
+                             check_episodes=0, compare_rounds=(1, 2),
+                             dagger=replace(config.dagger, iterations=2,
+                                            horizon=min(config.dagger.horizon, 100),
+                                            validation_episodes=2))
+        if config.expert == "keyboard":
+            config = replace(config, training_seeds=1, check_episodes=0)
+        return config
+
+
+def _task(config: DaggerCarRacingConfig) -> ImitationTask:
+    task = carracing_task()
+    if config.expert == "pursuit-v0.2":
+        task = replace(task, expert=CarRacingExpert.v0_2())
+    if config.observation == "pixels":
+        task = replace(task, make_env=_pixel_env)
+    return task
+
+
+def _pixel_env(horizon: int, **kwargs: Any) -> Any:
+    return make_carracing(max_episode_steps=horizon, **kwargs)
+
 
 def run(config: DaggerCarRacingConfig) -> Path:
     """Run the comparison; returns the run directory."""
+    config = config.effective()
     person = config.expert == "keyboard"
     settings = config.dagger
     horizon = settings.horizon
-    env = make_carracing(render_mode="human") if person else make_carracing()
+    rounds = sorted({r for r in config.compare_rounds if r <= settings.iterations})
+    if not rounds:
+        raise ValueError(f"compare_rounds: none of {config.compare_rounds} is within the "
+                         f"{settings.iterations} DAgger rounds")
+    task = _task(config)
+    if person:
+        task = replace(task, expert=carracing_keyboard_expert())
     run_dir = RunDirectory.create("dagger-carracing", config.out_root)
     run_dir.write_config(config)
-    expert = carracing_keyboard_expert() if person else CarRacingExpert()
-    seeds = DAggerSeeds(settings.seed)
-    validation = seeds.validation(settings.validation_episodes)
-    test_seeds = env_seeds(seeds.child(TEST), config.evaluation_episodes, exclude=validation)
+    root = seed_sequence(settings.seed)
+    report = None
+    if config.check_episodes:
+        report = check_expert(task, ExpertCheckConfig(
+            env="carracing", episodes=config.check_episodes, horizon=horizon,
+            perturbation_steps=(1, 3, 5, 10), progress=config.progress),
+            seed=stream(root, CHECK))
 
-    def expert_act(observation: Any) -> Any:
-        return expert.label(observation, env)
+    runs = [DAggerSeeds(derive(stream(root, TRAINING_SEEDS, r), settings.seed))
+            for r in range(config.training_seeds)]
+    seen = [seed for seeds in runs for seed in (
+        *seeds.validation(settings.validation_episodes),
+        *(seeds.episode(i, k) for i in range(1, settings.iterations + 1)
+          for k in range(settings.episodes_per_iteration)))]
+    test_seeds = env_seeds(stream(root, TEST), config.evaluation_episodes, exclude=seen)
+    random_generator = numpy_generator(stream(root, RANDOM_POLICY))
+    expert_scores = None
+    if not person:
+        expert_scores = score_task(task, ExpertPolicy(task), test_seeds, horizon,
+                                   config.workers)
+    random_scores = score_task(task, RandomPolicy(random_generator), test_seeds, horizon, 1)
 
-    expert_score = evaluate(env, expert_act, test_seeds, horizon)
-    random_generator = numpy_generator(seeds.child(RANDOM_POLICY))
-    random_score = evaluate(env, lambda o: np.array([random_generator.uniform(-1, 1),
-                                                     *random_generator.uniform(0, 1, 2)],
-                                                    dtype=np.float32), test_seeds, horizon)
-
-    # DAgger: round 1 follows the expert, later rounds the learner (labels from the expert)
-    result = dagger(env, expert, settings, run_dir=run_dir, progress=config.progress)
-
-    # BC at the same label counts: demonstrations on the seeds of DAgger's rounds, each
-    # learner from the stream of DAgger's learner of that round (round 1: the same learner)
-    demos = []
-    rows: list[dict[str, Any]] = []
-    bc_policy: BCPolicy | None = None
-    bar = tqdm(range(1, settings.iterations + 1), desc="BC", disable=not config.progress,
-               leave=False)
-    for iteration in bar:
-        for episode in range(settings.episodes_per_iteration):
-            demos.append(rollout(env, expert_act, horizon,
-                                 seeds.episode(iteration, episode)).trajectory)
-        size = sum(len(d) for d in demos)
-        bc_policy = train_bc(demos, training_steps(settings.learner, size,
-                                                   settings.steps_per_label),
-                             seed=seeds.learner(iteration), progress=False)
-        score = evaluate_on(env, bc_policy, test_seeds, horizon)
-        dagger_score = evaluate_on(env, result.policies[iteration - 1], test_seeds, horizon)
-        row = {"iteration": iteration,
-               "labels_bc": int(sum(len(d) for d in demos)),
-               "labels_dagger": int(sum(result.labels_per_iteration[:iteration])),
-               "bc_return": score["return_mean"], "bc_return_ci95": score["return_ci95"],
-               "dagger_return": dagger_score["return_mean"],
-               "dagger_return_ci95": dagger_score["return_ci95"],
-               "dagger_validation_return": result.validation[iteration - 1]["return_mean"]}
-        rows.append(row)
-        run_dir.log("comparison", iteration, **{k: v for k, v in row.items()
-                                                if k != "iteration"})
+    # per (method, round): (training seeds, test tracks) returns and successes
+    returns: dict[tuple[str, int], list[np.ndarray]] = {}
+    successes: dict[tuple[str, int], list[np.ndarray]] = {}
+    labels: dict[tuple[str, int], int] = {}
+    validation_rows: list[list[float]] = []
+    last: dict[str, Any] = {}
+    for index, seeds in enumerate(tqdm(runs, desc="training seeds",
+                                       disable=not config.progress)):
+        env = task.make_env(horizon, **({"render_mode": "human"} if person else {}))
+        try:
+            result = dagger(env, task.expert, settings, run_dir=run_dir if index == 0 else None,
+                            progress=config.progress, seed=stream(root, TRAINING_SEEDS, index))
+            validation_rows.append([v["return_mean"] for v in result.validation])
+            demos: list[Trajectory] = []
+            for iteration in range(1, settings.iterations + 1):
+                for episode in range(settings.episodes_per_iteration):
+                    demos.append(rollout(env, lambda o: task.expert.label(o, env),  # noqa: B023
+                                         horizon, seeds.episode(iteration, episode)).trajectory)
+                if iteration not in rounds:
+                    continue
+                size = sum(len(d) for d in demos)
+                bc_policy = train_bc(demos, training_steps(settings.learner, size,
+                                                           settings.steps_per_label),
+                                     seed=seeds.learner(iteration), progress=False)
+                for name, policy in (("bc", bc_policy),
+                                     ("dagger", result.policies[iteration - 1])):
+                    scores = score_task(task, PolicyActions(policy), test_seeds, horizon,
+                                        config.workers)
+                    returns.setdefault((name, iteration), []).append(scores.returns)
+                    successes.setdefault((name, iteration), []).append(scores.success)
+                labels[("bc", iteration)] = size
+                labels[("dagger", iteration)] = int(sum(result.labels_per_iteration[:iteration]))
+                if index == 0:
+                    last = {"bc": bc_policy, "dagger": result.best_policy}
+        finally:
+            env.close()
     run_dir.close()
 
+    generator = numpy_generator(stream(root, BOOTSTRAP))
+    expert_return = (float(expert_scores.returns.mean()) if expert_scores is not None
+                     else float("nan"))
+    rows: list[dict[str, Any]] = []
+    for iteration in rounds:
+        row: dict[str, Any] = {"iteration": iteration,
+                               "labels_bc": labels[("bc", iteration)],
+                               "labels_dagger": labels[("dagger", iteration)]}
+        for name in ("bc", "dagger"):
+            values = np.stack(returns[(name, iteration)])
+            mean, low, high = crossed_bootstrap_interval(values, generator)
+            rate, rate_low, rate_high = crossed_bootstrap_interval(
+                np.stack(successes[(name, iteration)]).astype(np.float64), generator)
+            row.update({f"{name}_return": mean, f"{name}_low": low, f"{name}_high": high,
+                        f"{name}_success": rate, f"{name}_success_low": rate_low,
+                        f"{name}_success_high": rate_high,
+                        f"{name}_expert_fraction": mean / expert_return,
+                        f"{name}_per_seed": values.mean(axis=1).tolist()})
+        difference = np.stack(returns[("dagger", iteration)]) - np.stack(returns[("bc",
+                                                                                  iteration)])
+        mean, low, high = crossed_bootstrap_interval(difference, generator)
+        row.update({"difference": mean, "difference_low": low, "difference_high": high,
+                    "significant": bool(low > 0 or high < 0),
+                    "sentence": difference_sentence("DAgger", "BC", mean, low, high,
+                                                    what=f"return at {row['labels_dagger']} "
+                                                         f"labels")})
+        rows.append(row)
+        run_dir.log("comparison", iteration, **{k: v for k, v in row.items()
+                                                if isinstance(v, float)})
+    run_dir.flush_metrics()
     summary: dict[str, Any] = {
         "experiment": "dagger-carracing", "env": "CarRacing-v3", "horizon": horizon,
-        "expert_return": expert_score["return_mean"],
-        "expert_return_ci95": expert_score["return_ci95"],
-        "random_return": random_score["return_mean"], "rows": rows,
-        "dagger_best_iteration": result.best_index + 1,
-        "dagger_best_return": rows[result.best_index]["dagger_return"],
-        "dagger_best_validation_return": result.validation[result.best_index]["return_mean"],
-        "test_seeds": test_seeds, "validation_seeds": validation,
-        "bc_final_return": rows[-1]["bc_return"],
+        "observation": config.observation, "expert": config.expert,
+        "training_seeds": config.training_seeds,
+        "evaluation_episodes": config.evaluation_episodes,
+        "expert_return": expert_return,
+        "expert_success": (float(expert_scores.success.mean()) if expert_scores is not None
+                           else float("nan")),
+        "random_return": float(random_scores.returns.mean()), "rows": rows,
+        "dagger_validation_returns": validation_rows,
+        "test_seeds": test_seeds,
+        "expert_check": report.to_json() if report is not None else None,
     }
-    labels = [float(r["labels_dagger"]) for r in rows]
-    plot = line_plot(run_dir.plot_path("return_vs_labels"), {
-        "BC": ([float(r["labels_bc"]) for r in rows], [r["bc_return"] for r in rows]),
-        "DAgger": (labels, [r["dagger_return"] for r in rows]),
-        "expert": (labels, [expert_score["return_mean"]] * len(rows)),
-        "random": (labels, [random_score["return_mean"]] * len(rows))},
-        errors={"BC": [r["bc_return_ci95"] for r in rows],
-                "DAgger": [r["dagger_return_ci95"] for r in rows]},
-        xlabel="expert labels (frames)", ylabel=f"return over {horizon} steps",
-        title="CarRacing-v3 from pixels: BC vs DAgger")
-    summary["plots"] = [str(plot.relative_to(run_dir.path))]
-    summary["videos"] = []
-    if config.videos:
-        video_env = make_carracing(render_mode="rgb_array")
-        best = result.best_policy
-        assert bc_policy is not None
-        learners: dict[str, Any] = {"bc": bc_policy, "dagger": best}
-        if not person:  # a person would have to drive again, unseen, for this video
-            learners = {"expert": lambda o: expert.label(o, video_env), **learners}
-        for name, actor in tqdm(learners.items(), desc="videos", disable=not config.progress,
-                                leave=False):
-            if isinstance(actor, BCPolicy):
-                actor.reset()
-                actor = actor.act
-            path, _ = record_episode(video_env, actor, horizon, test_seeds[0],
-                                     run_dir.file(f"videos/{name}.mp4"), fps=50)
-            summary["videos"].append(str(path.relative_to(run_dir.path)))
-        video_env.close()
-    env.close()
+    summary["plots"] = [str(_plot(run_dir, summary).relative_to(run_dir.path))]
+    summary["videos"] = _videos(run_dir, config, task, last, test_seeds[0], person)
     run_dir.write_summary(summary)
-    lines = ["# dagger-carracing", "",
-             f"Expert return {expert_score['return_mean']:.1f} "
-             f"(+/- {expert_score['return_ci95']:.1f}), random {random_score['return_mean']:.1f},"
-             f" over {horizon} steps on {config.evaluation_episodes} held-out tracks.", "",
-             "| round | labels | BC return | DAgger return |", "|---|---|---|---|"]
-    lines += [f"| {r['iteration']} | {r['labels_dagger']} | {r['bc_return']:.1f} +/- "
-              f"{r['bc_return_ci95']:.1f} | {r['dagger_return']:.1f} +/- "
-              f"{r['dagger_return_ci95']:.1f} |" for r in rows]
-    lines += ["", f"![return]({summary['plots'][0]})", ""]
-    lines += [f"- [{Path(v).stem}]({v})" for v in summary["videos"]]
-    run_dir.write_markdown("\n".join(lines) + "\n")
-    print(f"dagger-carracing: expert {expert_score['return_mean']:.1f}, random "
-          f"{random_score['return_mean']:.1f} (T={horizon})")
-    for r in rows:
-        print(f"  labels {r['labels_dagger']:>6}  BC {r['bc_return']:8.1f}  DAgger "
-              f"{r['dagger_return']:8.1f}")
+    run_dir.write_markdown("\n".join(_markdown(summary, report)) + "\n")
+    print("\n".join(_console(summary, report)))
     print(f"  run directory: {run_dir.path}")
     return run_dir.path
+
+
+class ExpertPolicy:
+    """The task's expert as a picklable policy (for worker processes); :func:`score_task`
+    binds it to the environment it labels in."""
+
+    def __init__(self, task: ImitationTask) -> None:
+        self.expert = task.expert
+        self.env: Any = None
+
+    def bind(self, env: Any) -> None:
+        self.env = env
+
+    def __call__(self, observation: Any) -> Any:
+        return self.expert.label(observation, self.env)
+
+
+class RandomPolicy:
+    """Uniform CarRacing actions from a generator."""
+
+    def __init__(self, generator: np.random.Generator) -> None:
+        self.generator = generator
+
+    def __call__(self, observation: Any) -> np.ndarray:
+        del observation
+        return np.array([self.generator.uniform(-1, 1), *self.generator.uniform(0, 1, 2)],
+                        dtype=np.float32)
+
+
+def _plot(run_dir: RunDirectory, summary: dict[str, Any]) -> Path:
+    rows = summary["rows"]
+    grid = [float(r["labels_dagger"]) for r in rows]
+    return line_plot(run_dir.plot_path("return_vs_labels"), {
+        "BC": ([float(r["labels_bc"]) for r in rows], [r["bc_return"] for r in rows]),
+        "DAgger": (grid, [r["dagger_return"] for r in rows]),
+        "expert": (grid, [summary["expert_return"]] * len(rows)),
+        "0.9 x expert": (grid, [0.9 * summary["expert_return"]] * len(rows)),
+        "random": (grid, [summary["random_return"]] * len(rows))},
+        errors={"BC": [(r["bc_high"] - r["bc_low"]) / 2 for r in rows],
+                "DAgger": [(r["dagger_high"] - r["dagger_low"]) / 2 for r in rows]},
+        xlabel="expert labels (frames)", ylabel=f"return over {summary['horizon']} steps",
+        title=f"CarRacing-v3 ({summary['observation']}): BC vs DAgger, "
+              f"{summary['training_seeds']} seeds x {summary['evaluation_episodes']} tracks")
+
+
+def _videos(run_dir: RunDirectory, config: DaggerCarRacingConfig, task: ImitationTask,
+            learners: dict[str, Any], seed: int, person: bool) -> list[str]:
+    if not config.videos:
+        return []
+    video_env = task.make_env(config.dagger.horizon, render_mode="rgb_array")
+    actors: dict[str, Any] = dict(learners)
+    if not person:  # a person would have to drive again, unseen, for this video
+        actors = {"expert": lambda o: task.expert.label(o, video_env), **actors}
+    paths = []
+    for name, actor in tqdm(actors.items(), desc="videos", disable=not config.progress,
+                            leave=False):
+        if isinstance(actor, BCPolicy):
+            actor.reset()
+            actor = actor.act
+        path, _ = record_episode(video_env, actor, config.dagger.horizon, seed,
+                                 run_dir.file(f"videos/{name}.mp4"), fps=50)
+        paths.append(str(path.relative_to(run_dir.path)))
+    video_env.close()
+    return paths
+
+
+def _console(summary: dict[str, Any], report: Any) -> list[str]:
+    lines = [f"dagger-carracing ({summary['observation']}, expert {summary['expert']}): "
+             f"expert {summary['expert_return']:.1f}, random {summary['random_return']:.1f} "
+             f"(T={summary['horizon']}, {summary['training_seeds']} training seeds x "
+             f"{summary['evaluation_episodes']} test tracks)"]
+    if report is not None:
+        lines.append(f"  {report.verdict()}")
+    for r in summary["rows"]:
+        lines.append(f"  labels {r['labels_dagger']:>6}  BC {r['bc_return']:7.1f} "
+                     f"[{r['bc_low']:.1f}, {r['bc_high']:.1f}] success {r['bc_success']:.2f}"
+                     f"  DAgger {r['dagger_return']:7.1f} [{r['dagger_low']:.1f}, "
+                     f"{r['dagger_high']:.1f}] success {r['dagger_success']:.2f}")
+        lines.append(f"    {r['sentence']}")
+    return lines
+
+
+def _markdown(summary: dict[str, Any], report: Any) -> list[str]:
+    lines = ["# dagger-carracing", "",
+             f"Learners see: {summary['observation']}. Expert: {summary['expert']}; return "
+             f"{summary['expert_return']:.1f} (success {summary['expert_success']:.2f}), "
+             f"random {summary['random_return']:.1f}, over {summary['horizon']} steps on "
+             f"{summary['evaluation_episodes']} held-out tracks; "
+             f"{summary['training_seeds']} training seeds per method. Intervals: 95%, two-way "
+             f"bootstrap over seeds and tracks.", ""]
+    if report is not None:
+        lines += ["## The expert", "", *report_lines(report, "CarRacing-v3"), ""]
+    lines += ["## BC vs DAgger", "",
+              "| round | labels | BC return | BC success | DAgger return | DAgger success | "
+              "DAgger - BC |", "|---|---|---|---|---|---|---|"]
+    for r in summary["rows"]:
+        lines.append(
+            f"| {r['iteration']} | {r['labels_dagger']} | {r['bc_return']:.1f} "
+            f"[{r['bc_low']:.1f}, {r['bc_high']:.1f}] | {r['bc_success']:.2f} | "
+            f"{r['dagger_return']:.1f} [{r['dagger_low']:.1f}, {r['dagger_high']:.1f}] | "
+            f"{r['dagger_success']:.2f} | {r['difference']:+.1f} [{r['difference_low']:+.1f}, "
+            f"{r['difference_high']:+.1f}]{' *' if r['significant'] else ''} |")
+    lines += ["", "(* the interval excludes 0.)", ""]
+    lines += [r["sentence"] for r in summary["rows"]]
+    lines += ["", f"![return]({summary['plots'][0]})", ""]
+    lines += [f"- [{Path(v).stem}]({v})" for v in summary["videos"]]
+    return lines
