@@ -108,8 +108,9 @@ def lane_keeping_check() -> ExpertCheckConfig:
 
 
 def reacher_check() -> ExpertCheckConfig:
-    """``mimetic check-expert reacher``'s defaults."""
-    return ExpertCheckConfig(env="reacher")
+    """``mimetic check-expert reacher``'s defaults (150 steps: its PD takes ~20 steps to
+    reach a target, so a 50-step episode leaves no room to recover)."""
+    return ExpertCheckConfig(env="reacher", horizon=150)
 
 
 def carracing_check() -> ExpertCheckConfig:
@@ -169,9 +170,11 @@ class ExpertReport:
         """One sentence for a summary."""
         rate = self.teacher_recovery
         if self.is_teacher:
-            return (f"The expert recovers from at least {rate:.0%} of the perturbations of "
-                    f"each kind and length k <= {TEACHER_STEPS} (threshold "
-                    f"{self.threshold:.0%}): it can teach DAgger (u = {self.u:.1f}).")
+            share = ("every perturbation" if rate == 1.0 else
+                     f"at least {rate:.0%} of the perturbations of each kind and length")
+            return (f"The expert recovers from {share} of k <= {TEACHER_STEPS} steps "
+                    f"(threshold {self.threshold:.0%}): it can teach DAgger "
+                    f"(u = {self.u:.1f}).")
         return (f"The expert recovers from only {rate:.0%} of the perturbations of some kind "
                 f"and length k <= {TEACHER_STEPS} (threshold {self.threshold:.0%}): it is NOT "
                 f"a DAgger teacher, so DAgger's u T epsilon bound does not apply.")

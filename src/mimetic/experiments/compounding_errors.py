@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import multiprocessing
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
@@ -46,6 +47,7 @@ from mimetic.collection.rollouts import rollout
 from mimetic.core.configs import check_choices
 from mimetic.core.seeding import derive, env_seeds, numpy_generator, seed_sequence, stream
 from mimetic.core.statistics import crossed_bootstrap_interval, difference_sentence
+from mimetic.envs.lane_keeping import LaneKeepingConfig
 from mimetic.envs.tasks import ImitationTask, episode_costs, imitation_task, mistakes
 from mimetic.policies.bc import BCConfig, BCPolicy
 from mimetic.reporting.plots import line_plot
@@ -84,6 +86,8 @@ class CompoundingErrorsConfig:
     """Episodes of the expert check that measures u and the recovery rate."""
     mistake_tolerance: float = 0.0
     """An action is a mistake when off the expert's by more than this (0: the task's)."""
+    lane: LaneKeepingConfig = field(default_factory=LaneKeepingConfig)
+    """The lane-keeping physics, lane and disturbances (env=lane-keeping only)."""
     learner: LearnerConfig = field(default_factory=lambda: LearnerConfig(
         BCConfig(head="deterministic", hidden=(64, 64), features=64),
         TrainerConfig(steps=1000, batch_size=64, checkpoint_every=0)))
@@ -249,6 +253,21 @@ def _index(observations: Any, step: int) -> Any:
     return observations[step]
 
 
+def task_of(config: CompoundingErrorsConfig) -> ImitationTask:
+    """The configured task (lane keeping with ``config.lane``'s physics)."""
+    task = imitation_task(config.env)
+    if config.env == "lane-keeping":
+        task = replace(task, make_env=partial(lane_env, lane=config.lane))
+    return task
+
+
+def lane_env(horizon: int, lane: LaneKeepingConfig, **kwargs: Any) -> Any:
+    """A lane-keeping environment of ``horizon`` steps with the physics ``lane``."""
+    from mimetic.envs.lane_keeping import LaneKeepingEnv
+
+    return LaneKeepingEnv(lane, max_episode_steps=horizon, **kwargs)
+
+
 def growth_exponent(horizons: np.ndarray, costs: np.ndarray) -> float:
     """Least-squares slope of ``log cost`` on ``log T`` (costs must be positive)."""
     return float(np.polyfit(np.log(horizons), np.log(costs), 1)[0])
@@ -270,7 +289,7 @@ def fitted_exponent(horizons: np.ndarray, regrets: np.ndarray, epsilon: float
 def run(config: CompoundingErrorsConfig) -> Path:
     """Run the study; returns the run directory."""
     config = config.effective()
-    task = imitation_task(config.env)
+    task = task_of(config)
     run_dir = RunDirectory.create("compounding-errors", config.out_root)
     run_dir.write_config(config)
     root = seed_sequence(config.seed)
