@@ -55,3 +55,23 @@ def test_rollout_with_dict_observations_and_expert_labels() -> None:
 class _Expert:
     def label(self, observation: Any, env: Any = None) -> np.ndarray:
         return np.array([0.5])
+
+
+def test_score_task_in_workers_matches_one_process() -> None:
+    from mimetic.collection.rollouts import score_task
+    from mimetic.envs.tasks import lane_keeping_task
+
+    task = lane_keeping_task()
+    seeds = [11, 12, 13, 14, 15]
+
+    def weak(observation: np.ndarray) -> np.ndarray:
+        return np.array([0.3], np.float32)  # drifts off: absorbing ends
+
+    one = score_task(task, task.expert, seeds, 120, workers=1)
+    two = score_task(task, task.expert, seeds, 120, workers=2)
+    np.testing.assert_array_equal(one.returns, two.returns)
+    np.testing.assert_array_equal(one.costs, two.costs)
+    assert one.costs.shape == (5, 120) and one.success.all()
+    drifting = score_task(task, weak, seeds, 120)
+    assert not drifting.success.any()
+    np.testing.assert_allclose(drifting.costs.sum(axis=1), -drifting.returns)
