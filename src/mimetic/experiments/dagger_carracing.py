@@ -64,7 +64,7 @@ TRAINING_SEEDS = 12
 
 def _default_dagger() -> DAggerConfig:
     return DAggerConfig(
-        iterations=8, episodes_per_iteration=1, horizon=400, validation_episodes=5,
+        iterations=6, episodes_per_iteration=1, horizon=400, validation_episodes=5,
         learner=LearnerConfig(
             policy=BCConfig(head="deterministic", hidden=(128,), features=128, keypoints=16,
                             conv_strides=(2, 2, 1)),
@@ -81,7 +81,7 @@ class DaggerCarRacingConfig:
     the expert drives round 1 only; exponential: beta_i = beta^(i-1)), validation episodes,
     learner (a small keypoint CNN on the frame, fused with the dashboard) and seed. BC is
     trained at the same label counts with the same learner settings and steps per label."""
-    compare_rounds: tuple[int, ...] = (1, 2, 4, 8)
+    compare_rounds: tuple[int, ...] = (1, 3, 6)
     """Rounds at which BC and DAgger are both scored on the test tracks (labels = round *
     episodes_per_iteration * horizon); rounds past dagger.iterations are ignored."""
     training_seeds: int = 3
