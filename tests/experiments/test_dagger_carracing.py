@@ -29,7 +29,8 @@ def test_run_compares_bc_and_dagger_at_equal_labels(tmp_path: Path) -> None:
         dagger=DAggerConfig(iterations=2, episodes_per_iteration=1, horizon=25,
                             validation_episodes=1, schedule="exponential", beta=0.5,
                             learner=tiny(4)),
-        training_seeds=2, evaluation_episodes=3, check_episodes=0, workers=2,
+        compare_rounds=(1, 2), training_seeds=2, evaluation_episodes=3, check_episodes=0,
+        workers=2,
         out_root=str(tmp_path), progress=False)
     path = run(config)
     summary = json.loads((path / "summary.json").read_text())
@@ -42,6 +43,8 @@ def test_run_compares_bc_and_dagger_at_equal_labels(tmp_path: Path) -> None:
     assert len(rows[0]["bc_per_seed"]) == 2 and len(summary["test_seeds"]) == 3
     assert summary["expert_return"] > summary["random_return"]
     assert 0.0 <= rows[1]["dagger_success"] <= 1.0
+    per_round = summary["label_disagreement_per_round"]
+    assert len(per_round) == 2 and all(len(r) == 3 for r in per_round)
     for relative in summary["plots"] + summary["videos"]:
         assert (path / relative).stat().st_size > 0
     assert len(summary["videos"]) == 3
@@ -71,7 +74,8 @@ def test_a_person_at_the_keyboard_can_be_the_expert(tmp_path: Path,
     config = DaggerCarRacingConfig(
         dagger=DAggerConfig(iterations=2, episodes_per_iteration=1, horizon=10,
                             validation_episodes=1, learner=tiny(2, 4, keypoints=2)),
-        evaluation_episodes=1, expert="keyboard", workers=1, out_root=str(tmp_path),
+        compare_rounds=(1, 2), evaluation_episodes=1, expert="keyboard", workers=1,
+        out_root=str(tmp_path),
         progress=False)
     summary = json.loads((run(config) / "summary.json").read_text())
     assert [Path(v).stem for v in summary["videos"]] == ["bc", "dagger"]

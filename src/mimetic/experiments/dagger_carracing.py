@@ -41,7 +41,12 @@ from tqdm.auto import tqdm
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.dagger import DAggerConfig, DAggerSeeds, dagger, training_steps
-from mimetic.collection.expert_check import ExpertCheckConfig, check_expert, report_lines
+from mimetic.collection.expert_check import (
+    ExpertCheckConfig,
+    check_expert,
+    label_disagreement,
+    report_lines,
+)
 from mimetic.collection.rollouts import PolicyActions, rollout, score_task
 from mimetic.core.configs import check_choices
 from mimetic.core.seeding import derive, env_seeds, numpy_generator, seed_sequence, stream
@@ -56,7 +61,7 @@ from mimetic.reporting.plots import line_plot
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import TrainerConfig
 
-TEST, RANDOM_POLICY, CHECK, BOOTSTRAP = 8, 9, 10, 11
+TEST, RANDOM_POLICY, CHECK, BOOTSTRAP, NEIGHBOURS = 8, 9, 10, 11, 13
 """Children of the experiment's seed stream used here (0-7 are DAgger's own, for training
 seed 0; training seed ``r`` runs DAgger on the stream ``(12, r)``)."""
 TRAINING_SEEDS = 12
@@ -194,6 +199,7 @@ def run(config: DaggerCarRacingConfig) -> Path:
     successes: dict[tuple[str, int], list[np.ndarray]] = {}
     labels: dict[tuple[str, int], int] = {}
     validation_rows: list[list[float]] = []
+    predictability: list[list[float]] = []
     last: dict[str, Any] = {}
     for index, seeds in enumerate(tqdm(runs, desc="training seeds",
                                        disable=not config.progress)):
@@ -202,6 +208,10 @@ def run(config: DaggerCarRacingConfig) -> Path:
             result = dagger(env, task.expert, settings, run_dir=run_dir if index == 0 else None,
                             progress=config.progress, seed=stream(root, TRAINING_SEEDS, index))
             validation_rows.append([v["return_mean"] for v in result.validation])
+            if index == 0:
+                predictability = round_predictability(task, result.dataset,
+                                                      settings.episodes_per_iteration,
+                                                      numpy_generator(stream(root, NEIGHBOURS)))
             demos: list[Trajectory] = []
             for iteration in range(1, settings.iterations + 1):
                 for episode in range(settings.episodes_per_iteration):
@@ -267,6 +277,7 @@ def run(config: DaggerCarRacingConfig) -> Path:
                            else float("nan")),
         "random_return": float(random_scores.returns.mean()), "rows": rows,
         "dagger_validation_returns": validation_rows,
+        "label_disagreement_per_round": predictability,
         "test_seeds": test_seeds,
         "expert_check": report.to_json() if report is not None else None,
     }
@@ -277,6 +288,38 @@ def run(config: DaggerCarRacingConfig) -> Path:
     print("\n".join(_console(summary, report)))
     print(f"  run directory: {run_dir.path}")
     return run_dir.path
+
+
+def round_predictability(task: ImitationTask, dataset: list[Trajectory], per_round: int,
+                         generator: np.random.Generator, points: int = 1000
+                         ) -> list[list[float]]:
+    """Per DAgger round, per action dimension: the nearest-neighbour label disagreement of
+    that round's labelled observations against those of every other episode (over random
+    pairs; see :func:`mimetic.collection.expert_check.label_disagreement`). A rising ratio
+    means the expert's labels on the learner's states are less a function of what the
+    learner sees."""
+    features, labels, groups, rounds = [], [], [], []
+    for episode, trajectory in enumerate(dataset):
+        observations = trajectory.observations
+        for step in range(len(trajectory)):
+            observation: Any = (
+                {key: value[step] for key, value in observations.items()}
+                if isinstance(observations, dict) else np.asarray(observations)[step])
+            features.append(task.features(observation))
+            labels.append(np.asarray(trajectory.actions[step], dtype=np.float64).reshape(-1))
+            groups.append(episode)
+            rounds.append(episode // per_round)
+    if len(set(groups)) < 2:
+        return []
+    feature_array, label_array = np.array(features), np.array(labels)
+    group_array, round_array = np.array(groups), np.array(rounds)
+    out = []
+    for index in range(int(round_array.max()) + 1):
+        candidates = np.flatnonzero(round_array == index)
+        queries = generator.choice(candidates, size=min(points, len(candidates)), replace=False)
+        out.append(label_disagreement(feature_array, label_array, group_array, queries,
+                                      generator).tolist())
+    return out
 
 
 class ExpertPolicy:
@@ -381,6 +424,12 @@ def _markdown(summary: dict[str, Any], report: Any) -> list[str]:
             f"{r['difference_high']:+.1f}]{' *' if r['significant'] else ''} |")
     lines += ["", "(* the interval excludes 0.)", ""]
     lines += [r["sentence"] for r in summary["rows"]]
+    if summary["label_disagreement_per_round"]:
+        lines += ["", "Label disagreement of each DAgger round's observations with their nearest "
+                  "neighbour from another episode (training seed 0; over random pairs; steer, "
+                  "gas, brake):", ""]
+        lines += [f"- round {i + 1}: " + ", ".join(f"{v:.2f}" for v in ratios)
+                  for i, ratios in enumerate(summary["label_disagreement_per_round"])]
     lines += ["", f"![return]({summary['plots'][0]})", ""]
     lines += [f"- [{Path(v).stem}]({v})" for v in summary["videos"]]
     return lines
