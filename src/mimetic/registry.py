@@ -48,9 +48,9 @@ EXPERIMENTS: dict[str, Entry] = {
     "compounding-errors": Entry(
         "mimetic.experiments.compounding_errors:CompoundingErrorsConfig",
         "mimetic.experiments.compounding_errors:run",
-        "BC vs DAgger on Reacher-v5: on-policy cost against the horizon, growth exponents "
-        "beside the T^2 and T bounds of Ross & Bagnell 2010 and Ross et al. 2011 (needs the "
-        "'mujoco' extra)."),
+        "BC vs DAgger regret against the horizon at a fixed label budget (lane keeping; "
+        "--env reacher or carracing), with epsilon, u and the T^2 / u T epsilon bounds of "
+        "Ross & Bagnell 2010 and Ross et al. 2011; 3 seeds x 50 paired episodes."),
     "dmp-lasa": Entry("mimetic.experiments.dmp_lasa:DmpLasaConfig",
                       "mimetic.experiments.dmp_lasa:run",
                       "DMPs on the 30 LASA handwriting shapes: reproduction error and a "
@@ -58,8 +58,9 @@ EXPERIMENTS: dict[str, Entry] = {
     "dagger-carracing": Entry(
         "mimetic.experiments.dagger_carracing:DaggerCarRacingConfig",
         "mimetic.experiments.dagger_carracing:run",
-        "BC vs DAgger from 96x96 pixels on CarRacing-v3 with a privileged track-following "
-        "expert: return vs expert labels, videos (needs the 'box2d' extra)."),
+        "BC vs DAgger on CarRacing-v3 from frame and dashboard, with a privileged teacher "
+        "checked first: return and success vs labels over 3 seeds x 50 paired tracks, "
+        "significance, videos (needs the 'box2d' extra; hours; --quick for a smoke run)."),
     "bc-metaworld": Entry(
         "mimetic.experiments.bc_metaworld:BcMetaWorldConfig",
         "mimetic.experiments.bc_metaworld:run",
