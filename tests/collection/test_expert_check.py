@@ -54,6 +54,13 @@ def test_an_expert_that_cannot_recover_is_not_a_teacher() -> None:
     assert report.extra_cost["lock"][5] > 10
 
 
+def test_a_horizon_too_short_to_recover_in_says_so() -> None:
+    report = check_expert(lane_keeping_task(), ExpertCheckConfig(
+        episodes=2, horizon=20, perturbation_steps=(1,), progress=False))
+    assert not report.perturbations and not report.is_teacher
+    assert "not measured" in report.verdict()
+
+
 def test_run_writes_a_summary_and_a_plot(tmp_path: Path) -> None:
     path = run(ExpertCheckConfig(quick=True, horizon=150, out_root=str(tmp_path),
                                  progress=False))

@@ -169,6 +169,10 @@ class ExpertReport:
     def verdict(self) -> str:
         """One sentence for a summary."""
         rate = self.teacher_recovery
+        if not self.perturbations:
+            return (f"Recovery was not measured: episodes of {self.horizon} steps leave no room "
+                    f"for a perturbation and a recovery window (raise the horizon), so the "
+                    f"expert is not confirmed as a DAgger teacher.")
         if self.is_teacher:
             share = ("every perturbation" if rate == 1.0 else
                      f"at least {rate:.0%} of the perturbations of each kind and length")
