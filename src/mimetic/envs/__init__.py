@@ -14,6 +14,9 @@ no environment module; ``gymnasium.make("mimetic/ObjectWorld-v0", size=8)`` does
 * ``mimetic/LaneKeeping-v0`` -- :class:`mimetic.envs.lane_keeping.LaneKeepingEnv`; keyword
   arguments ``max_episode_steps`` (the horizon), ``render_mode`` and any
   ``LaneKeepingConfig`` field.
+* ``mimetic/PointMass-v0`` -- :class:`mimetic.envs.point_mass.PointMassEnv`, a point mass
+  with two ways past an obstacle; keyword arguments ``config``, ``max_episode_steps``,
+  ``render_mode``.
 
 The environments truncate episodes at the MDP's own horizon, so no ``max_episode_steps``.
 """
@@ -27,6 +30,7 @@ ENTRY_POINTS = {
     "mimetic/ObjectWorld-v0": "mimetic.envs.tabular:make_objectworld_env",
     "mimetic/MetaWorld-v0": "mimetic.envs.metaworld:MetaWorldEnv",
     "mimetic/LaneKeeping-v0": "mimetic.envs.lane_keeping:LaneKeepingEnv",
+    "mimetic/PointMass-v0": "mimetic.envs.point_mass:PointMassEnv",
 }
 
 
