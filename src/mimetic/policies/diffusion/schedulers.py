@@ -1,0 +1,105 @@
+"""Noise schedules and denoising steps for Diffusion Policy (Chi et al. 2023), as pure
+functions on tensors.
+
+Symbols (Ho et al. 2020, "Denoising diffusion probabilistic models"; Song et al. 2021,
+"Denoising diffusion implicit models"), with ``K`` training steps indexed ``k = 0 .. K-1``:
+
+* ``beta_k`` -- the noise added at step ``k`` (:func:`squared_cosine_betas`: the schedule of
+  Nichol & Dhariwal 2021 that Diffusion Policy uses);
+* ``alpha_bar_k = prod_{j <= k} (1 - beta_j)`` (:func:`cumulative_alphas`);
+* forward process: ``x_k = sqrt(alpha_bar_k) x_0 + sqrt(1 - alpha_bar_k) eps``
+  (:func:`add_noise`);
+* the network predicts ``eps``; ``x_0_hat = (x_k - sqrt(1 - alpha_bar_k) eps_hat) /
+  sqrt(alpha_bar_k)``, clipped to ``[-1, 1]`` (actions are normalised to that range);
+* DDPM step (Ho et al. eq. 6-7): ``x_{k-1} = c_0 x_0_hat + c_k x_k + sigma_k z`` with
+  ``c_0 = sqrt(alpha_bar_{k-1}) beta_k / (1 - alpha_bar_k)``,
+  ``c_k = sqrt(alpha_k) (1 - alpha_bar_{k-1}) / (1 - alpha_bar_k)`` and
+  ``sigma_k^2 = beta_k (1 - alpha_bar_{k-1}) / (1 - alpha_bar_k)`` (:func:`ddpm_step`);
+* DDIM step, deterministic (Song et al. eq. 12 with ``eta = 0``): ``x_prev =
+  sqrt(alpha_bar_prev) x_0_hat + sqrt(1 - alpha_bar_prev) eps_hat`` (:func:`ddim_step`),
+  on the timesteps of :func:`ddim_timesteps`.
+
+Tested against diffusers 0.43.0's ``DDPMScheduler`` and ``DDIMScheduler``
+(``tests/policies/test_diffusion_schedulers.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+
+def squared_cosine_betas(steps: int, max_beta: float = 0.999) -> torch.Tensor:
+    """``(K,)`` betas with ``alpha_bar(t) = cos^2((t + s) / (1 + s) * pi / 2)``, ``s = 0.008``
+    (Nichol & Dhariwal 2021), each capped at ``max_beta``; float32."""
+    if steps < 1:
+        raise ValueError(f"steps: expected >= 1, got {steps}")
+
+    def alpha_bar(fraction: float) -> float:
+        return math.cos((fraction + 0.008) / 1.008 * math.pi / 2) ** 2
+
+    betas = [min(1 - alpha_bar((k + 1) / steps) / alpha_bar(k / steps), max_beta)
+             for k in range(steps)]
+    return torch.tensor(betas, dtype=torch.float32)
+
+
+def cumulative_alphas(betas: torch.Tensor) -> torch.Tensor:
+    """``alpha_bar_k = prod_{j <= k} (1 - beta_j)``."""
+    return torch.cumprod(1.0 - betas, dim=0)
+
+
+def add_noise(x0: torch.Tensor, noise: torch.Tensor, steps: torch.Tensor,
+              alpha_bar: torch.Tensor) -> torch.Tensor:
+    """``x_k`` for clean samples ``x0`` ``(B, ...)``, noise of the same shape and one step
+    index per sample ``(B,)``."""
+    scale = alpha_bar.to(x0.device)[steps].to(x0.dtype)
+    shape = (-1,) + (1,) * (x0.dim() - 1)
+    return scale.sqrt().reshape(shape) * x0 + (1 - scale).sqrt().reshape(shape) * noise
+
+
+def predicted_x0(sample: torch.Tensor, epsilon: torch.Tensor, alpha_bar_k: torch.Tensor,
+                 clip: float | None = 1.0) -> torch.Tensor:
+    """``x_0_hat`` from ``x_k`` and the predicted noise, clipped to ``[-clip, clip]``."""
+    x0 = (sample - (1 - alpha_bar_k).sqrt() * epsilon) / alpha_bar_k.sqrt()
+    return x0.clamp(-clip, clip) if clip is not None else x0
+
+
+def ddpm_step(epsilon: torch.Tensor, step: int, sample: torch.Tensor, alpha_bar: torch.Tensor,
+              noise: torch.Tensor | None, previous: int | None = None,
+              clip: float | None = 1.0) -> torch.Tensor:
+    """One ancestral DDPM step from ``x_k`` (``k = step``) to ``x_{previous}`` (default
+    ``k - 1``); ``noise`` is ``z`` (ignored, and may be None, at ``k = 0``)."""
+    previous = step - 1 if previous is None else previous
+    alpha_bar_k = alpha_bar[step]
+    alpha_bar_prev = alpha_bar[previous] if previous >= 0 else torch.ones((), dtype=alpha_bar.dtype)
+    alpha_k = alpha_bar_k / alpha_bar_prev
+    beta_k = 1 - alpha_k
+    x0 = predicted_x0(sample, epsilon, alpha_bar_k, clip)
+    mean = ((alpha_bar_prev.sqrt() * beta_k / (1 - alpha_bar_k)) * x0
+            + (alpha_k.sqrt() * (1 - alpha_bar_prev) / (1 - alpha_bar_k)) * sample)
+    if step == 0:
+        return mean
+    if noise is None:
+        raise ValueError("noise: DDPM steps above 0 need the noise z")
+    variance = torch.clamp(beta_k * (1 - alpha_bar_prev) / (1 - alpha_bar_k), min=1e-20)
+    return mean + variance.sqrt() * noise
+
+
+def ddim_timesteps(train_steps: int, inference_steps: int) -> list[int]:
+    """Descending steps ``k`` visited by DDIM with ``inference_steps`` steps, evenly spaced
+    from 0 (the "leading" spacing): ``[(n - 1) r, ..., r, 0]`` with ``r = K // n``."""
+    if not 1 <= inference_steps <= train_steps:
+        raise ValueError(f"inference_steps: expected 1 .. {train_steps}, got {inference_steps}")
+    ratio = train_steps // inference_steps
+    return [index * ratio for index in reversed(range(inference_steps))]
+
+
+def ddim_step(epsilon: torch.Tensor, step: int, previous: int, sample: torch.Tensor,
+              alpha_bar: torch.Tensor, clip: float | None = 1.0) -> torch.Tensor:
+    """One deterministic DDIM step from ``x_step`` to ``x_previous`` (``previous < 0``: to
+    the clean sample, ``alpha_bar = 1``)."""
+    alpha_bar_k = alpha_bar[step]
+    alpha_bar_prev = alpha_bar[previous] if previous >= 0 else torch.ones((), dtype=alpha_bar.dtype)
+    x0 = predicted_x0(sample, epsilon, alpha_bar_k, clip)
+    return alpha_bar_prev.sqrt() * x0 + (1 - alpha_bar_prev).sqrt() * epsilon
