@@ -12,8 +12,8 @@ from mimetic.envs.lane_keeping import (
     LaneKeepingConfig,
     LaneKeepingEnv,
     LaneKeepingExpert,
-    step_costs,
 )
+from mimetic.envs.tasks import episode_costs
 
 
 def drive(env: LaneKeepingEnv, act, seed: int) -> tuple[np.ndarray, bool]:  # type: ignore[no-untyped-def]
@@ -66,11 +66,11 @@ def test_leaving_the_road_is_absorbing_and_costs_every_step_left() -> None:
     env = LaneKeepingEnv(max_episode_steps=200)
     rewards, terminated = drive(env, lambda o: np.array([1.0], np.float32), seed=0)
     assert terminated and len(rewards) < 200
-    costs = step_costs(rewards, terminated, 200)
+    costs = episode_costs((rewards < 0).astype(float), terminated, 1.0, 200)
     assert costs.sum() == pytest.approx(-rewards.sum())
     assert costs[len(rewards):].min() == 1.0
     with pytest.raises(ValueError, match="cannot be scored"):
-        step_costs(np.zeros(5), False, 10)
+        episode_costs(np.zeros(5), False, 1.0, 10)
 
 
 def test_expert_keeps_its_lane_where_a_random_policy_does_not() -> None:

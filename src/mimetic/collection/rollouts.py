@@ -168,10 +168,20 @@ class TaskScores:
     horizon, a costless last state (on course)."""
 
 
-def _score_chunk(arguments: tuple[Any, ActionFunction, list[int], int]
-                 ) -> list[tuple[float, np.ndarray, bool]]:
+def task_costs(task: Any, env: Any, episode: Episode, horizon: int) -> np.ndarray:
+    """``(horizon,)`` cost per step of an episode rolled out with ``probe=task.state_cost``
+    in ``env`` (just after it ended), the absorbing cost filled in after a termination."""
     from mimetic.envs.tasks import episode_costs
 
+    if episode.probes is None:
+        raise ValueError("episode: roll it out with probe=task.state_cost to score it")
+    terminated = episode.trajectory.terminated
+    absorbing = task.absorbing_cost(env) if terminated else 0.0
+    return episode_costs(episode.probes, terminated, absorbing, horizon)
+
+
+def _score_chunk(arguments: tuple[Any, ActionFunction, list[int], int]
+                 ) -> list[tuple[float, np.ndarray, bool]]:
     task, act, seeds, horizon = arguments
     try:
         import torch
@@ -190,11 +200,11 @@ def _score_chunk(arguments: tuple[Any, ActionFunction, list[int], int]
             if callable(reset):
                 reset()
             episode = rollout(env, act, horizon, seed, probe=task.state_cost)
-            terminated = episode.trajectory.terminated
-            absorbing = task.absorbing_cost(env) if terminated else 0.0
-            assert episode.probes is not None
-            costs = episode_costs(episode.probes, terminated, absorbing, horizon)
-            success = (absorbing == 0.0) if terminated else bool(costs[-1] == 0.0)
+            costs = task_costs(task, env, episode, horizon)
+            if episode.trajectory.terminated:
+                success = task.absorbing_cost(env) == 0.0
+            else:
+                success = bool(costs[-1] == 0.0)
             out.append((episode.episode_return, costs, bool(success)))
     finally:
         env.close()
@@ -219,11 +229,8 @@ def score_task(task: Any, act: ActionFunction, seeds: Sequence[int], horizon: in
     else:
         with multiprocessing.get_context("fork").Pool(len(chunks)) as pool:
             results = pool.map(_score_chunk, [(task, act, chunk, horizon) for chunk in chunks])
-    by_seed: dict[int, tuple[float, np.ndarray, bool]] = {}
-    for chunk, outcome in zip(chunks, results, strict=True):
-        for seed, value in zip(chunk, outcome, strict=True):
-            by_seed[seed] = value
-    ordered = [by_seed[seed] for seed in seeds]
+    ordered = [results[index % len(chunks)][index // len(chunks)]
+               for index in range(len(seeds))]
     return TaskScores(returns=np.array([o[0] for o in ordered]),
                       costs=np.stack([o[1] for o in ordered]),
                       success=np.array([o[2] for o in ordered]))

@@ -120,6 +120,12 @@ class Trajectory:
         """Number of actions ``T``."""
         return int(self.actions.shape[0])
 
+    def observation(self, step: int) -> Any:
+        """The observation at ``step`` (``0 .. T``): an array, or a dict of arrays."""
+        if isinstance(self.observations, Mapping):
+            return {key: value[step] for key, value in self.observations.items()}
+        return self.observations[step]
+
     @property
     def observation_keys(self) -> tuple[str, ...] | None:
         """Keys of dict observations, or ``None`` for array observations."""

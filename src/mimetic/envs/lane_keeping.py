@@ -23,8 +23,8 @@ Cost (reward = -cost): 1 for every step the car is outside its lane (``|y| > lan
 0 inside. Leaving by more than two lane widths (``|y| > 2 * lane_width``) is absorbing: the
 car is off the road, the episode terminates, and the step's reward is minus the steps left to
 the horizon, so an episode's return is always minus the number of costly steps out of
-``max_episode_steps`` (:func:`prefix_costs` turns a trajectory into costs at shorter
-horizons).
+``max_episode_steps`` (:func:`mimetic.envs.tasks.episode_costs` turns the per-step costs
+of an episode into costs at any horizon).
 
 Road and wind are drawn at ``reset(seed=...)`` for the whole episode, before any action, so
 two policies reset with the same seed meet the same road and the same gusts (paired
@@ -38,7 +38,7 @@ of what a learner sees.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import gymnasium
@@ -144,10 +144,7 @@ class LaneKeepingEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     def __init__(self, config: LaneKeepingConfig | None = None, max_episode_steps: int = 1000,
                  render_mode: str | None = None, **overrides: Any) -> None:
-        if overrides:
-            config = LaneKeepingConfig(**{**(config or LaneKeepingConfig()).__dict__,
-                                          **overrides})
-        self.config = config or LaneKeepingConfig()
+        self.config = replace(config or LaneKeepingConfig(), **overrides)
         if max_episode_steps < 1:
             raise ValueError(f"max_episode_steps: expected >= 1, got {max_episode_steps}")
         if render_mode not in (None, *self.metadata["render_modes"]):
@@ -282,16 +279,3 @@ def lane_keeping_action(observation: np.ndarray, expert: LaneKeepingExpert) -> f
     approach = -expert.max_approach * np.tanh(offset / expert.offset_scale)
     command = (curvature + expert.heading_gain * (approach - heading)) / expert.max_curvature
     return float(np.clip(command, -1.0, 1.0))
-
-
-def step_costs(rewards: np.ndarray, terminated: bool, horizon: int) -> np.ndarray:
-    """``(horizon,)`` 0-1 cost per step of an episode of :class:`LaneKeepingEnv` from its
-    rewards: 1 outside the lane, and 1 for every step after leaving the road (absorbing)."""
-    rewards = np.asarray(rewards, dtype=np.float64)
-    costs = np.ones(horizon)
-    steps = min(len(rewards), horizon)
-    costs[:steps] = (rewards[:steps] < 0).astype(np.float64)
-    if not terminated and len(rewards) < horizon:
-        raise ValueError(f"rewards: an episode of {len(rewards)} steps that did not leave the "
-                         f"road cannot be scored to horizon {horizon}")
-    return costs

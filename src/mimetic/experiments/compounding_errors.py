@@ -43,12 +43,12 @@ from tqdm.auto import tqdm
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.dagger import DAggerConfig, DAggerSeeds, dagger, training_steps
 from mimetic.collection.expert_check import ExpertCheckConfig, check_expert, report_lines
-from mimetic.collection.rollouts import rollout
+from mimetic.collection.rollouts import rollout, task_costs
 from mimetic.core.configs import check_choices
 from mimetic.core.seeding import derive, env_seeds, numpy_generator, seed_sequence, stream
 from mimetic.core.statistics import crossed_bootstrap_interval, difference_sentence
 from mimetic.envs.lane_keeping import LaneKeepingConfig
-from mimetic.envs.tasks import ImitationTask, episode_costs, imitation_task, mistakes
+from mimetic.envs.tasks import ImitationTask, imitation_task, mistakes
 from mimetic.policies.bc import BCConfig, BCPolicy
 from mimetic.reporting.plots import line_plot
 from mimetic.reporting.runs import RunDirectory
@@ -200,24 +200,12 @@ def _seed_outcome(arguments: tuple[CompoundingErrorsConfig, ImitationTask, int, 
             steps_per_label=config.steps_per_label), seed=stream(cell, DAGGER), progress=False)
         policies["dagger"] = result.policies[-1]  # the learner trained on every label
 
-        def probe(world: Any) -> float:
-            return task.state_cost(world)
-
-        def costs_of(episode: Any) -> np.ndarray:
-            trajectory = episode.trajectory
-            absorbing = task.absorbing_cost(env) if trajectory.terminated else 0.0
-            return episode_costs(episode.probes, trajectory.terminated, absorbing, horizon)
-
-        expert_costs, expert_states, expert_labels = [], [], []
+        expert_costs, expert_episodes = [], []
         for seed in test_seeds:
             episode = rollout(env, lambda o: task.expert.label(o, env), horizon, seed,
-                              probe=probe)
-            expert_costs.append(costs_of(episode))
-            observations = episode.trajectory.observations
-            steps = len(episode.trajectory)
-            expert_states.append(observations if not isinstance(observations, dict) else
-                                 {key: value for key, value in observations.items()})
-            expert_labels.append((steps, episode.trajectory.actions))
+                              probe=task.state_cost)
+            expert_costs.append(task_costs(task, env, episode, horizon))
+            expert_episodes.append(episode.trajectory)
         costs: dict[str, np.ndarray] = {}
         epsilon_expert: dict[str, float] = {}
         epsilon_own: dict[str, float] = {}
@@ -226,18 +214,19 @@ def _seed_outcome(arguments: tuple[CompoundingErrorsConfig, ImitationTask, int, 
             for seed in test_seeds:
                 policy.reset()
                 episode = rollout(env, policy.act, horizon, seed, expert=task.expert,
-                                  probe=probe)
-                rows.append(costs_of(episode))
+                                  probe=task.state_cost)
+                rows.append(task_costs(task, env, episode, horizon))
                 assert episode.expert_actions is not None
                 own.append(mistakes(episode.trajectory.actions, episode.expert_actions,
                                     tolerance))
             costs[name] = np.array(rows)
             epsilon_own[name] = float(np.concatenate(own).mean())
             on_expert = []
-            for states, (steps, labels) in zip(expert_states, expert_labels, strict=True):
+            for trajectory in expert_episodes:
                 policy.reset()
-                actions = np.array([policy.act(_index(states, t)) for t in range(steps)])
-                on_expert.append(mistakes(actions, labels, tolerance))
+                actions = np.array([policy.act(trajectory.observation(t))
+                                    for t in range(len(trajectory))])
+                on_expert.append(mistakes(actions, trajectory.actions, tolerance))
             epsilon_expert[name] = float(np.concatenate(on_expert).mean())
         return SeedOutcome(expert_costs=np.array(expert_costs), costs=costs,
                            epsilon_expert=epsilon_expert, epsilon_own=epsilon_own,
@@ -245,12 +234,6 @@ def _seed_outcome(arguments: tuple[CompoundingErrorsConfig, ImitationTask, int, 
     finally:
         train_env.close()
         env.close()
-
-
-def _index(observations: Any, step: int) -> Any:
-    if isinstance(observations, dict):
-        return {key: value[step] for key, value in observations.items()}
-    return observations[step]
 
 
 def task_of(config: CompoundingErrorsConfig) -> ImitationTask:

@@ -300,12 +300,8 @@ def round_predictability(task: ImitationTask, dataset: list[Trajectory], per_rou
     learner sees."""
     features, labels, groups, rounds = [], [], [], []
     for episode, trajectory in enumerate(dataset):
-        observations = trajectory.observations
         for step in range(len(trajectory)):
-            observation: Any = (
-                {key: value[step] for key, value in observations.items()}
-                if isinstance(observations, dict) else np.asarray(observations)[step])
-            features.append(task.features(observation))
+            features.append(task.features(trajectory.observation(step)))
             labels.append(np.asarray(trajectory.actions[step], dtype=np.float64).reshape(-1))
             groups.append(episode)
             rounds.append(episode // per_round)
