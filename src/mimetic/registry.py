@@ -61,6 +61,12 @@ EXPERIMENTS: dict[str, Entry] = {
         "BC vs DAgger on CarRacing-v3 from frame and dashboard, with a privileged teacher "
         "checked first: return and success vs labels over 3 seeds x 50 paired tracks, "
         "significance, videos (needs the 'box2d' extra; hours; --quick for a smoke run)."),
+    "diffusion-multimodal": Entry(
+        "mimetic.experiments.diffusion_multimodal:DiffusionMultimodalConfig",
+        "mimetic.experiments.diffusion_multimodal:run",
+        "BC (MSE, GMM) vs Diffusion Policy (DDPM, DDIM, DPM-Solver++) where demonstrators "
+        "pass an obstacle on either side: success, mode coverage, sampled chunks, videos; "
+        "3 seeds x 50 paired episodes (about 10 minutes; --quick for a smoke run)."),
     "bc-metaworld": Entry(
         "mimetic.experiments.bc_metaworld:BcMetaWorldConfig",
         "mimetic.experiments.bc_metaworld:run",
@@ -88,6 +94,10 @@ TRAINERS: dict[str, Entry] = {
     "bc": Entry("mimetic.algorithms.bc:TrainBCConfig", "mimetic.algorithms.bc:run",
                 "Behaviour cloning from a demonstration store (--data FILE.hdf5), on one "
                 "process or under torchrun."),
+    "diffusion": Entry("mimetic.algorithms.diffusion:TrainDiffusionConfig",
+                       "mimetic.algorithms.diffusion:run",
+                       "Diffusion Policy (Chi et al. 2023) from a demonstration store "
+                       "(--data FILE.hdf5), on one process or under torchrun."),
     "maxent-irl": Entry(f"{_GRID}:TrainMaxEntConfig", f"{_GRID}:train",
                         "Maximum Entropy IRL (Ziebart et al. 2008) on a tabular world."),
     "apprenticeship": Entry(f"{_GRID}:TrainApprenticeshipConfig", f"{_GRID}:train",
@@ -111,5 +121,6 @@ BENCHMARKS: dict[str, Entry] = {
 
 POLICIES: dict[str, str] = {
     "bc": "mimetic.policies.bc:BCPolicy",
+    "diffusion": "mimetic.policies.diffusion:DiffusionPolicy",
 }
 """Registered neural policies: the ``policy`` name a checkpoint records -> its class."""

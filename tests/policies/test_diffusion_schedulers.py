@@ -11,10 +11,14 @@ from mimetic.policies.diffusion.schedulers import (
     ddim_step,
     ddim_timesteps,
     ddpm_step,
+    denoise,
+    dpm_solver_timesteps,
     squared_cosine_betas,
 )
 
 diffusers = pytest.importorskip("diffusers")
+# diffusers' own use of numpy 2 warns
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning:diffusers")
 
 STEPS = 100
 
@@ -73,3 +77,49 @@ def test_ddim_timesteps_and_steps_match_a_whole_10_step_chain() -> None:
     torch.testing.assert_close(ours_sample, theirs)
     with pytest.raises(ValueError, match="inference_steps"):
         ddim_timesteps(STEPS, 0)
+
+
+def _network(sample: torch.Tensor, step: int) -> torch.Tensor:
+    """Any deterministic "noise prediction" that depends on the sample and the step."""
+    return torch.sin(3 * sample) * 0.5 + 0.01 * step
+
+
+def test_dpm_solver_matches_a_whole_chain() -> None:
+    scheduler = diffusers.DPMSolverMultistepScheduler(
+        num_train_timesteps=STEPS, beta_schedule="squaredcos_cap_v2",
+        prediction_type="epsilon", algorithm_type="dpmsolver++", solver_order=2)
+    for count in (10, 5, 2):
+        scheduler.set_timesteps(count)
+        assert dpm_solver_timesteps(STEPS, count) == scheduler.timesteps.tolist()
+        theirs = torch.randn(2, 16, 2, generator=torch.Generator().manual_seed(count))
+        start = theirs.clone()
+        for step in scheduler.timesteps:
+            theirs = scheduler.step(_network(theirs, int(step)), step, theirs).prev_sample
+        alpha_bar = cumulative_alphas(squared_cosine_betas(STEPS))
+        ours = denoise(_network, start, alpha_bar, "dpm-solver++", count, clip=None)
+        torch.testing.assert_close(ours, theirs, rtol=1e-4, atol=1e-4)
+
+
+def test_denoise_runs_ddpm_and_ddim_chains_like_diffusers() -> None:
+    alpha_bar = cumulative_alphas(squared_cosine_betas(STEPS))
+    start = torch.randn(2, 16, 2, generator=torch.Generator().manual_seed(11))
+    scheduler = reference("ddim")
+    scheduler.set_timesteps(10)
+    theirs = start.clone()
+    for step in scheduler.timesteps:
+        theirs = scheduler.step(_network(theirs, int(step)), step, theirs).prev_sample
+    torch.testing.assert_close(denoise(_network, start, alpha_bar, "ddim", 10), theirs)
+    # DDPM: the same z draws in the same order give the same chain
+    ddpm = reference("ddpm")
+    ddpm.set_timesteps(STEPS)
+    theirs, generator = start.clone(), torch.Generator().manual_seed(5)
+    for step in ddpm.timesteps:
+        theirs = ddpm.step(_network(theirs, int(step)), step, theirs,
+                           generator=generator).prev_sample
+    ours = denoise(_network, start, alpha_bar, "ddpm", STEPS,
+                   torch.Generator().manual_seed(5))
+    torch.testing.assert_close(ours, theirs, rtol=1e-4, atol=1e-4)
+    with pytest.raises(ValueError, match="DDPM samples with all"):
+        denoise(_network, start, alpha_bar, "ddpm", 10)
+    with pytest.raises(ValueError, match="sampler"):
+        denoise(_network, start, alpha_bar, "euler", 10)  # type: ignore[arg-type]

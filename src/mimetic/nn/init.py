@@ -33,7 +33,7 @@ def initialize(module: nn.Module, generator: torch.Generator) -> nn.Module:
         own = list(child.parameters(recurse=False))
         if not own:
             continue
-        if isinstance(child, (nn.Linear, nn.Conv1d, nn.Conv2d, nn.Conv3d)):
+        if isinstance(child, (nn.Linear, nn.Conv1d, nn.Conv2d, nn.Conv3d, nn.ConvTranspose1d)):
             nn.init.kaiming_uniform_(child.weight, a=math.sqrt(5), generator=generator)
             if child.bias is not None:
                 fan_in, _ = nn.init._calculate_fan_in_and_fan_out(child.weight)

@@ -1,0 +1,279 @@
+"""Diffusion Policy (Chi et al. 2023, "Diffusion Policy: visuomotor policy learning via action
+diffusion", RSS; IJRR 2024): a conditional denoising model of action chunks.
+
+Symbols -> code:
+
+* ``O_t = (o_{t-T_o+1} .. o_t)`` -> ``batch.observations`` (key -> ``(B, T_o, ...)``), encoded
+  to the condition ``c`` ``(B, C)`` by :meth:`DiffusionPolicy.condition` (vectors scaled to
+  ``[-1, 1]``, cameras through :class:`~mimetic.nn.encoders.KeypointEncoder`, all ``T_o``
+  frames concatenated);
+* ``A_t^0 = (a_t .. a_{t+T_p-1})`` -> ``batch.actions`` ``(B, T_p, A)``, scaled to ``[-1, 1]``
+  with the training data's min/max (saved in the checkpoint);
+* ``k`` ~ U{0 .. K-1}, ``eps`` ~ N(0, I), ``A_t^k = sqrt(alpha_bar_k) A_t^0 +
+  sqrt(1 - alpha_bar_k) eps`` (:func:`~mimetic.policies.diffusion.schedulers.add_noise`);
+* the loss (the paper's eq. 5): ``L = MSE(eps, eps_theta(O_t, A_t^k, k))``;
+* sampling: ``A_t^K ~ N(0, I)`` denoised by DDPM, DDIM or DPM-Solver++
+  (:func:`~mimetic.policies.diffusion.schedulers.denoise`).
+
+Receding horizon, with the queue inside the policy::
+
+    step:        t    t+1  ...  t+T_a-1 | t+T_a ...
+    observe:  O_t (T_o frames)          | O_{t+T_a}
+    predict:  a_t  a_{t+1} ... a_{t+T_p-1}
+    execute:  a_t  ...  a_{t+T_a-1}      | replan
+
+Differences from the paper's code, on purpose: a chunk starts at the current step (the paper
+also predicts, and discards, the ``T_o - 1`` past actions); windows past an episode's end
+repeat its last action (as the paper's) and the loss covers them (as the paper's).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from mimetic.data.normalization import NormalizationStats
+from mimetic.data.windows import WindowBatch, WindowSpec
+from mimetic.nn.encoders import KeypointEncoder
+from mimetic.nn.init import initialize, untouched_global_generator
+from mimetic.policies.base import PolicySpec
+from mimetic.policies.diffusion.configuration import DiffusionConfig
+from mimetic.policies.diffusion.networks import ConditionalUnet1D, MLPDenoiser
+from mimetic.policies.diffusion.schedulers import (
+    Sampler,
+    add_noise,
+    cumulative_alphas,
+    denoise,
+    squared_cosine_betas,
+)
+
+
+class RangeScaler(nn.Module):
+    """``x -> 2 (x - min) / (max - min) - 1`` and back, with the statistics as buffers; a
+    dimension whose range is below ``eps`` maps to 0 (a constant input carries nothing)."""
+
+    low: torch.Tensor
+    span: torch.Tensor
+
+    def __init__(self, low: np.ndarray, high: np.ndarray, eps: float = 1e-6) -> None:
+        super().__init__()
+        low = np.asarray(low, dtype=np.float64).reshape(-1)
+        span = np.asarray(high, dtype=np.float64).reshape(-1) - low
+        constant = span < eps
+        low = np.where(constant, low - 1.0, low)  # maps the constant value to 0
+        span = np.where(constant, 2.0, span)
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32), persistent=False)
+        self.register_buffer("span", torch.as_tensor(span, dtype=torch.float32),
+                             persistent=False)
+
+    def forward(self, values: torch.Tensor) -> torch.Tensor:
+        return 2.0 * (values.float() - self.low) / self.span - 1.0
+
+    def inverse(self, values: torch.Tensor) -> torch.Tensor:
+        return (values + 1.0) / 2.0 * self.span + self.low
+
+
+def diffusion_loss(denoiser: nn.Module, actions: torch.Tensor, condition: torch.Tensor,
+                   alpha_bar: torch.Tensor, generator: torch.Generator | None
+                   ) -> torch.Tensor:
+    """``E_{k, eps} ||eps - eps_theta(A^k, k, c)||^2`` (mean over elements) for normalised
+    chunks ``actions`` ``(B, T_p, A)`` and conditions ``(B, C)``; ``k`` and ``eps`` are
+    drawn from ``generator``."""
+    batch = actions.shape[0]
+    steps = torch.randint(0, int(alpha_bar.shape[0]), (batch,), generator=generator,
+                          device=actions.device)
+    noise = torch.randn(actions.shape, generator=generator, device=actions.device)
+    noisy = add_noise(actions, noise, steps, alpha_bar)
+    return nn.functional.mse_loss(denoiser(noisy, steps, condition), noise)
+
+
+class DiffusionPolicy(nn.Module):
+    """Observation encoder + noise-prediction network + schedule; the policy interface.
+
+    Args:
+        config: horizons, network, schedule and sampler.
+        spec: observation keys and shapes, the (continuous) action shape.
+        stats: normalisation statistics of the training data (min/max of every vector key and
+            of the actions).
+    """
+
+    name = "diffusion"
+    config_type = DiffusionConfig
+
+    alpha_bar: torch.Tensor
+
+    def __init__(self, config: DiffusionConfig, spec: PolicySpec,
+                 stats: NormalizationStats) -> None:
+        super().__init__()
+        if spec.action_kind != "continuous":
+            raise ValueError("action_kind: Diffusion Policy denoises continuous actions; use "
+                             "BC with a categorical head for action ids")
+        self.config, self.spec, self.stats = config, spec, stats
+        self.shapes = dict(spec.observation_shapes)
+        self.image_keys = spec.image_keys()
+        self.vector_keys = sorted(k for k in self.shapes if k not in self.image_keys)
+        self.scalers = nn.ModuleDict({
+            key: RangeScaler(stats.stats_of(key)["min"], stats.stats_of(key)["max"])
+            for key in self.vector_keys})
+        self.action_scaler = RangeScaler(stats.stats_of("actions")["min"],
+                                         stats.stats_of("actions")["max"])
+        self.action_dim = int(np.prod(spec.action_shape, dtype=int))
+        self.register_buffer("alpha_bar", cumulative_alphas(squared_cosine_betas(
+            config.train_steps)), persistent=False)
+        with untouched_global_generator():
+            self.cameras = nn.ModuleDict({
+                key: KeypointEncoder(self.shapes[key], config.keypoints, config.conv_strides)
+                for key in self.image_keys})
+            frame = sum(int(self.shapes[k][0]) for k in self.vector_keys) + sum(
+                2 * config.keypoints for _ in self.image_keys)
+            width = frame * config.observation_horizon
+            self.denoiser: nn.Module = (
+                ConditionalUnet1D(self.action_dim, width, config.down_dims, config.kernel_size,
+                                  config.groups, config.step_embedding)
+                if config.denoiser == "unet" else
+                MLPDenoiser(self.action_dim, config.prediction_horizon, width,
+                            config.mlp_hidden, config.step_embedding))
+        self.sampler: Sampler = config.sampler
+        self.inference_steps = config.inference_steps
+        self._generator = torch.Generator()
+        self._history: deque[dict[str, np.ndarray]] = deque(maxlen=config.observation_horizon)
+        self._queue: deque[np.ndarray] = deque()
+
+    @property
+    def window(self) -> WindowSpec:
+        """The windows it trains on: ``T_o`` observations, ``T_p`` actions."""
+        return WindowSpec(self.config.observation_horizon, self.config.prediction_horizon)
+
+    @property
+    def action_shape(self) -> tuple[int, ...]:
+        return self.spec.action_shape
+
+    def initialize(self, generator: torch.Generator) -> DiffusionPolicy:
+        """Draw fresh weights from ``generator``."""
+        initialize(self.cameras, generator)
+        initialize(self.denoiser, generator)
+        return self
+
+    def set_sampler(self, sampler: Sampler, steps: int | None = None) -> DiffusionPolicy:
+        """Sample chunks with ``sampler`` and ``steps`` denoising steps from now on (the same
+        trained network serves DDPM, DDIM and DPM-Solver++); DDPM always takes K steps."""
+        steps = self.config.train_steps if sampler == "ddpm" else (steps or
+                                                                  self.inference_steps)
+        if sampler not in ("ddpm", "ddim", "dpm-solver++"):
+            raise ValueError(f"sampler: expected 'ddpm', 'ddim' or 'dpm-solver++', got "
+                             f"{sampler!r}")
+        if not 1 <= steps <= self.config.train_steps:
+            raise ValueError(f"steps: expected 1 .. {self.config.train_steps}, got {steps}")
+        self.sampler, self.inference_steps = sampler, steps
+        self._queue.clear()
+        return self
+
+    # --------------------------------------------------------------------------- network
+    def condition(self, observations: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """``c`` ``(B, C)`` from raw observations, key -> ``(B, T_o, ...)`` (images uint8,
+        vectors in data units)."""
+        parts = []
+        for key in self.image_keys:
+            images = observations[key]
+            batch, frames = images.shape[:2]
+            parts.append(self.cameras[key](images.reshape(batch * frames, *images.shape[2:]))
+                         .reshape(batch, frames, -1))
+        for key in self.vector_keys:
+            parts.append(self.scalers[key](observations[key]))
+        return torch.cat(parts, dim=-1).flatten(1)
+
+    def loss(self, batch: WindowBatch, generator: torch.Generator | None = None
+             ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """The denoising loss on a batch of windows (tensors, :meth:`WindowBatch.to_torch`);
+        the steps ``k`` and the noise are drawn from ``generator``."""
+        try:
+            observations = {key: batch.observations[key] for key in self.shapes}
+        except KeyError as error:
+            raise KeyError(f"batch: missing observation key {error}; the policy is built for "
+                           f"{sorted(self.shapes)}") from None
+        horizon = self.config.observation_horizon
+        if observations[next(iter(self.shapes))].shape[1] != horizon or \
+                batch.actions.shape[1] != self.config.prediction_horizon:
+            raise ValueError(f"batch: expected windows of {horizon} observations and "
+                             f"{self.config.prediction_horizon} actions (policy.window), got "
+                             f"{observations[next(iter(self.shapes))].shape[1]} and "
+                             f"{batch.actions.shape[1]}")
+        actions = batch.actions.reshape(*batch.actions.shape[:2], self.action_dim)
+        loss = diffusion_loss(self.denoiser, self.action_scaler(actions),
+                              self.condition(observations), self.alpha_bar, generator)
+        return loss, {"loss": loss.detach()}
+
+    @torch.no_grad()
+    def sample_chunks(self, observations: Mapping[str, torch.Tensor],
+                      generator: torch.Generator | None = None) -> torch.Tensor:
+        """Action chunks ``(B, T_p, *action_shape)`` in data units for raw observation
+        histories (key -> ``(B, T_o, ...)`` tensors), denoised from ``x_K`` drawn from
+        ``generator`` by the current sampler."""
+        condition = self.condition(observations)
+        batch = condition.shape[0]
+        noise = torch.randn((batch, self.config.prediction_horizon, self.action_dim),
+                            generator=generator, device=condition.device)
+
+        def predict(sample: torch.Tensor, step: int) -> torch.Tensor:
+            steps = torch.full((batch,), step, dtype=torch.long, device=condition.device)
+            return self.denoiser(sample, steps, condition)
+
+        clip = self.config.clip_sample or None
+        chunks = denoise(predict, noise, self.alpha_bar, self.sampler,
+                         self.config.train_steps if self.sampler == "ddpm"
+                         else self.inference_steps, generator, clip)
+        chunks = self.action_scaler.inverse(chunks)
+        return chunks.reshape(batch, self.config.prediction_horizon, *self.spec.action_shape)
+
+    # ------------------------------------------------------------------------- interface
+    def _check(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        checked = {}
+        for key, shape in self.shapes.items():
+            if key not in observation:
+                raise KeyError(f"observation: missing key {key!r}; the policy was trained on "
+                               f"{sorted(self.shapes)}")
+            value = np.asarray(observation[key])
+            if value.shape != shape:
+                raise ValueError(f"observation[{key!r}]: expected per-sample shape {shape}, "
+                                 f"got {value.shape}")
+            if key in self.image_keys:
+                if value.dtype != np.uint8:
+                    raise ValueError(f"observation[{key!r}]: expected a uint8 image (0-255), "
+                                     f"got {value.dtype}")
+            elif not np.all(np.isfinite(value)):
+                raise ValueError(f"observation[{key!r}]: contains NaN or infinite values")
+            checked[key] = value
+        return checked
+
+    @torch.no_grad()
+    def act(self, observation: Mapping[str, np.ndarray] | np.ndarray) -> np.ndarray:
+        """The next action of the current chunk; a new chunk is sampled (from the policy's
+        own generator, see :meth:`reset`) every ``T_a`` steps. The first observation of an
+        episode stands in for the ``T_o - 1`` before it (as the training windows do)."""
+        obs = observation if isinstance(observation, Mapping) else {"obs": observation}
+        checked = self._check(obs)
+        if not self._history:
+            self._history.extend([checked] * self.config.observation_horizon)
+        else:
+            self._history.append(checked)
+        if not self._queue:
+            device = self.alpha_bar.device
+            inputs = {key: torch.from_numpy(np.stack([h[key] for h in self._history])[None]
+                                            ).to(device) for key in self.shapes}
+            generator = self._generator if device.type == "cpu" else None
+            chunk = self.sample_chunks(inputs, generator)[0].cpu().numpy().astype(np.float64)
+            self._queue.extend(chunk[: self.config.action_horizon])
+        return self._queue.popleft()
+
+    def reset(self, *, seed: int | None = None) -> None:
+        """A new episode: the action queue and the observation history are cleared; ``seed``
+        re-seeds the policy's own sampling generator."""
+        self._queue.clear()
+        self._history.clear()
+        if seed is not None:
+            self._generator.manual_seed(int(seed))
