@@ -6,14 +6,10 @@ from __future__ import annotations
 import gymnasium
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
 
-pytest.importorskip("pymunk")
-pytest.importorskip("shapely")
-
-from gymnasium.utils.env_checker import check_env  # noqa: E402
-
-import mimetic.envs  # noqa: E402,F401  (registers the environments)
-from mimetic.envs.push_t import (  # noqa: E402
+import mimetic.envs  # noqa: F401  (registers the environments)
+from mimetic.envs.push_t import (
     TEE_COG,
     PushTConfig,
     PushTEnv,
