@@ -119,6 +119,11 @@ BENCHMARKS: dict[str, Entry] = {
                  "beside movement_primitives and pydmps."),
 }
 
+BENCHMARKS["pusht"] = Entry(
+    "mimetic.bench.pusht:PushTBenchConfig", "mimetic.bench.pusht:run",
+    "mimetic's Push-T (pymunk 7) vs gym-pusht 0.1.8 on the same actions: one-step and "
+    "open-loop agreement, seconds per step (--reference-python: a venv with gym-pusht).")
+
 POLICIES: dict[str, str] = {
     "bc": "mimetic.policies.bc:BCPolicy",
     "diffusion": "mimetic.policies.diffusion:DiffusionPolicy",

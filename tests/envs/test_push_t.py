@@ -149,3 +149,21 @@ def test_the_scripted_expert_succeeds_from_either_side() -> None:
     assert np.mean(successes) >= 0.8  # 0.95 on 100 held-out seeds (docs/diffusion.md)
     assert 0.2 < np.mean(np.array(sides) > 0) < 0.8
     assert np.mean(covered) > 0.85
+
+
+def test_keypoint_observations_give_the_pose_back() -> None:
+    from mimetic.envs.push_t import state_of
+
+    env = PushTEnv(obs_type="environment_state_agent_pos")
+    observation, _ = env.reset(seed=4)
+    assert observation["environment_state"].shape == (16,)
+    state = env.get_state()
+    recovered = state_of(observation)
+    np.testing.assert_allclose(recovered[:4], state[:4], atol=1e-9)
+    assert np.cos(recovered[4] - state[4]) == pytest.approx(1.0)
+    with pytest.raises(KeyError, match="environment_state"):
+        state_of({"agent_pos": np.zeros(2)})
+    # the expert acts the same from either observation
+    first, second = PushTExpert(seed=1, noise=0.0), PushTExpert(seed=1, noise=0.0)
+    np.testing.assert_allclose(first(observation), second(np.r_[state[:4], state[4] % 6.2832]),
+                               atol=1e-3)

@@ -10,8 +10,10 @@ moves only while pushed (space damping 0: every body's velocity is removed each 
 quasi-static push). ``docs/diffusion.md`` reports how close the two are on the same actions.
 
 Observations: ``"state"`` gives ``(x_agent, y_agent, x_block, y_block, theta_block mod 2pi)``
-(float64, pixels); ``"pixels_agent_pos"`` gives ``{"pixels": (96, 96, 3) uint8, "agent_pos":
-(2,)}``. Actions: the pusher's target position in ``[0, 512]^2``. Reward (Chi et al.):
+(float64, pixels); ``"environment_state_agent_pos"`` gives ``{"environment_state": (16,)
+the block's 8 box corners, "agent_pos": (2,)}`` (the low-dimensional observation of Chi et
+al., free of the angle's wrap-around); ``"pixels_agent_pos"`` gives ``{"pixels": (96, 96, 3)
+uint8, "agent_pos": (2,)}``. Actions: the pusher's target position in ``[0, 512]^2``. Reward (Chi et al.):
 ``clip(coverage / 0.95, 0, 1)`` with ``coverage`` the fraction of the target T covered by
 the block; the episode terminates with ``info["success"]`` once ``coverage > 0.95``, and
 truncates after ``max_episode_steps`` (300, as the reference registers it).
@@ -28,6 +30,8 @@ import numpy as np
 from gymnasium import spaces
 
 ARENA = 512.0
+ObsType = Literal["state", "environment_state_agent_pos", "pixels_agent_pos"]
+OBS_TYPES = ("state", "environment_state_agent_pos", "pixels_agent_pos")
 
 
 def _pymunk() -> Any:
@@ -120,13 +124,12 @@ class PushTEnv(gymnasium.Env[Any, np.ndarray]):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012 (gymnasium API)
 
     def __init__(self, config: PushTConfig | None = None,
-                 obs_type: Literal["state", "pixels_agent_pos"] = "state",
+                 obs_type: ObsType = "state",
                  max_episode_steps: int = 300, render_mode: str | None = None,
                  render_size: int = 384) -> None:
         self.config = config or PushTConfig()
-        if obs_type not in ("state", "pixels_agent_pos"):
-            raise ValueError(f"obs_type: expected 'state' or 'pixels_agent_pos', got "
-                             f"{obs_type!r}")
+        if obs_type not in OBS_TYPES:
+            raise ValueError(f"obs_type: expected one of {list(OBS_TYPES)}, got {obs_type!r}")
         if max_episode_steps < 1:
             raise ValueError(f"max_episode_steps: expected >= 1, got {max_episode_steps}")
         if render_mode not in (None, *self.metadata["render_modes"]):
@@ -138,12 +141,20 @@ class PushTEnv(gymnasium.Env[Any, np.ndarray]):
         state = spaces.Box(low=np.zeros(5), high=np.array([ARENA, ARENA, ARENA, ARENA,
                                                            2 * np.pi]), dtype=np.float64)
         size = self.config.image_size
-        self.observation_space: spaces.Space[Any] = state if obs_type == "state" else \
-            spaces.Dict({"pixels": spaces.Box(0, 255, (size, size, 3), dtype=np.uint8),
-                         "agent_pos": spaces.Box(0.0, ARENA, (2,), dtype=np.float64)})
+        agent_pos = spaces.Box(0.0, ARENA, (2,), dtype=np.float64)
+        self.observation_space: spaces.Space[Any] = {
+            "state": state,
+            "environment_state_agent_pos": spaces.Dict({
+                "environment_state": spaces.Box(-ARENA, 2 * ARENA, (16,), dtype=np.float64),
+                "agent_pos": agent_pos}),
+            "pixels_agent_pos": spaces.Dict({
+                "pixels": spaces.Box(0, 255, (size, size, 3), dtype=np.uint8),
+                "agent_pos": agent_pos})}[obs_type]
         self._goal = tee_world(np.array(self.config.goal_pose))
         self._t = 0
         self._contacts = 0
+        self.contacts = 0
+        """Contact points between bodies per substep in the last step (the reference's)."""
         self._last_action: np.ndarray | None = None
         self._build()
 
@@ -195,9 +206,10 @@ class PushTEnv(gymnasium.Env[Any, np.ndarray]):
         self.space.step(self.config.dt)
 
     def block_parts(self) -> list[np.ndarray]:
-        """The block's boxes in the world, ``(4, 2)`` each."""
-        return [np.array([tuple(self.block.local_to_world(v)) for v in shape.get_vertices()])
-                for shape in self._shapes]
+        """The block's boxes in the world, ``(4, 2)`` each, corners in the order of
+        :func:`tee_parts`."""
+        return [np.array([tuple(self.block.local_to_world(tuple(v))) for v in part])
+                for part in tee_parts()]
 
     def coverage(self) -> float:
         return coverage(self.block_parts(), self._goal)
@@ -207,6 +219,9 @@ class PushTEnv(gymnasium.Env[Any, np.ndarray]):
             state = self.get_state()
             state[4] = state[4] % (2 * np.pi)
             return state
+        if self.obs_type == "environment_state_agent_pos":
+            return {"environment_state": np.concatenate(self.block_parts()).reshape(-1),
+                    "agent_pos": np.array(tuple(self.agent.position), dtype=np.float64)}
         return {"pixels": self._draw(self.config.image_size),
                 "agent_pos": np.array(tuple(self.agent.position), dtype=np.float64)}
 
@@ -215,7 +230,7 @@ class PushTEnv(gymnasium.Env[Any, np.ndarray]):
                 "coverage": coverage_now, "pos_agent": np.array(tuple(self.agent.position)),
                 "block_pose": np.array([*self.block.position, self.block.angle]),
                 "goal_pose": np.array(self.config.goal_pose),
-                "n_contacts": int(np.ceil(self._contacts / self.config.substeps))}
+                "n_contacts": self.contacts}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[Any, dict[str, Any]]:
@@ -232,7 +247,7 @@ class PushTEnv(gymnasium.Env[Any, np.ndarray]):
                               rng.integers(100, 400), rng.integers(100, 400),
                               rng.uniform(-np.pi, np.pi)], dtype=np.float64)
         self.set_state(state)
-        self._t, self._contacts, self._last_action = 0, 0, None
+        self._t, self._contacts, self._last_action, self.contacts = 0, 0, None, 0
         return self._observation(), self._info(self.coverage())
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -252,6 +267,7 @@ class PushTEnv(gymnasium.Env[Any, np.ndarray]):
             self.agent.velocity = tuple(velocity + acceleration * config.dt)
             self.space.step(config.dt)
         self._t += 1
+        self.contacts = int(np.ceil(self._contacts / config.substeps))
         coverage_now = self.coverage()
         reward = float(np.clip(coverage_now / config.success_threshold, 0.0, 1.0))
         info = self._info(coverage_now)
@@ -355,6 +371,29 @@ def push_twist(offset: np.ndarray, direction: np.ndarray, mass: float = 1.0,
     return impulse[:, None] * direction / mass, impulse * cross / inertia
 
 
+def state_of(observation: Any) -> np.ndarray:
+    """``(x_agent, y_agent, x, y, theta)`` of the block's body origin from a ``"state"`` or an
+    ``"environment_state_agent_pos"`` observation (the origin is the middle of the bar's
+    far edge: corners 2 and 3)."""
+    if isinstance(observation, dict):
+        if "environment_state" not in observation or "agent_pos" not in observation:
+            raise KeyError(f"observation: expected keys 'environment_state' and 'agent_pos' "
+                           f"(or the (5,) state), got {sorted(observation)}")
+        corners = np.asarray(observation["environment_state"], dtype=np.float64).reshape(-1, 2)
+        if corners.shape != (8, 2):
+            raise ValueError(f"observation['environment_state']: expected 16 values, got "
+                             f"{corners.size}")
+        edge = corners[2] - corners[3]
+        origin = (corners[2] + corners[3]) / 2
+        theta = float(np.arctan2(edge[1], edge[0]))
+        return np.array([*np.asarray(observation["agent_pos"], dtype=np.float64), *origin,
+                         theta])
+    state = np.asarray(observation, dtype=np.float64).reshape(-1)
+    if state.shape != (5,):
+        raise ValueError(f"observation: expected Push-T's (5,) state, got {state.shape}")
+    return state
+
+
 class PushTExpert:
     """A scripted Push-T demonstrator that reads the state observation (privileged: the
     block's pose) and pushes the T onto its target pose.
@@ -415,9 +454,7 @@ class PushTExpert:
 
     def label(self, observation: Any, env: Any = None) -> np.ndarray:
         del env
-        state = np.asarray(observation, dtype=np.float64).reshape(-1)
-        if state.shape != (5,):
-            raise ValueError(f"observation: expected Push-T's (5,) state, got {state.shape}")
+        state = state_of(observation)
         if self.last is not None and self.generator.random() < self.pause:
             return self.last.copy()
         target = self._target(state[:2], state[2:])
