@@ -117,12 +117,16 @@ BENCHMARKS: dict[str, Entry] = {
     "dmp": Entry("mimetic.bench.dmp:DmpBenchConfig", "mimetic.bench.dmp:run",
                  "Fit and roll out all 210 LASA demonstrations, and one DMP to many goals, "
                  "beside movement_primitives and pydmps."),
+    "diffusion": Entry(
+        "mimetic.bench.diffusion:DiffusionBenchConfig", "mimetic.bench.diffusion:run",
+        "Diffusion Policy: milliseconds to one action chunk (DDPM-100, DDIM-10, DPM-Solver++) "
+        "and training samples/s, beside lerobot 0.3.2's U-Net with diffusers' schedulers "
+        "(--reference-python)."),
+    "pusht": Entry(
+        "mimetic.bench.pusht:PushTBenchConfig", "mimetic.bench.pusht:run",
+        "mimetic's Push-T (pymunk 7) vs gym-pusht 0.1.8 on the same actions: one-step and "
+        "open-loop agreement, seconds per step (--reference-python: a venv with gym-pusht)."),
 }
-
-BENCHMARKS["pusht"] = Entry(
-    "mimetic.bench.pusht:PushTBenchConfig", "mimetic.bench.pusht:run",
-    "mimetic's Push-T (pymunk 7) vs gym-pusht 0.1.8 on the same actions: one-step and "
-    "open-loop agreement, seconds per step (--reference-python: a venv with gym-pusht).")
 
 POLICIES: dict[str, str] = {
     "bc": "mimetic.policies.bc:BCPolicy",

@@ -1,5 +1,5 @@
-"""The multimodal comparison: paired test episodes disjoint from the demonstrations, mode
-coverage, the passing side, and an end-to-end run on tiny budgets."""
+"""The multimodal comparison: paired test episodes disjoint from the demonstrations, the
+modes of each task, and end-to-end runs on tiny budgets."""
 
 from __future__ import annotations
 
@@ -15,27 +15,37 @@ from mimetic.algorithms.diffusion import DiffusionLearnerConfig
 from mimetic.core.types import Trajectory
 from mimetic.experiments.diffusion_multimodal import (
     DiffusionMultimodalConfig,
+    MethodsConfig,
+    PointMassStudy,
+    PushTStudy,
     demonstrations,
     passing_side,
+    pusht_coverages,
     run,
+    sweep_side,
 )
 from mimetic.policies.bc import BCConfig
 from mimetic.policies.diffusion import DiffusionConfig
 from mimetic.training.config import TrainerConfig
 
+TINY = MethodsConfig(
+    bc_mse=LearnerConfig(BCConfig(head="deterministic", hidden=(8,), features=8),
+                         TrainerConfig(steps=5, batch_size=16, checkpoint_every=0)),
+    bc_gmm=LearnerConfig(BCConfig(head="gmm", hidden=(8,), features=8, gmm_modes=2),
+                         TrainerConfig(steps=5, batch_size=16, checkpoint_every=0)),
+    diffusion=DiffusionLearnerConfig(DiffusionConfig(
+        prediction_horizon=8, action_horizon=4, down_dims=(8, 16), step_embedding=8),
+        TrainerConfig(steps=5, batch_size=16, checkpoint_every=0)),
+    ddim_steps=3, fast_steps=2)
 
-def _tiny(workers: int = 1) -> DiffusionMultimodalConfig:
-    trainer = TrainerConfig(steps=5, batch_size=16, checkpoint_every=0)
+
+def _tiny(workers: int = 1, tasks: tuple[str, ...] = ("point-mass",)
+          ) -> DiffusionMultimodalConfig:
     return DiffusionMultimodalConfig(
-        demonstrations=4, training_seeds=2, evaluation_episodes=3, horizon=50, videos=1,
-        workers=workers, progress=False,
-        bc_mse=LearnerConfig(BCConfig(head="deterministic", hidden=(8,), features=8), trainer),
-        bc_gmm=LearnerConfig(BCConfig(head="gmm", hidden=(8,), features=8, gmm_modes=2),
-                             trainer),
-        diffusion=DiffusionLearnerConfig(DiffusionConfig(
-            prediction_horizon=8, action_horizon=4, down_dims=(8, 16), step_embedding=8),
-            trainer),
-        ddim_steps=3, fast_steps=2)
+        tasks=tasks,  # type: ignore[arg-type]
+        point_mass=PointMassStudy(demonstrations=4, horizon=50, methods=TINY),
+        push_t=PushTStudy(demonstrations=2, horizon=250, methods=TINY),
+        training_seeds=2, evaluation_episodes=3, videos=1, workers=workers, progress=False)
 
 
 def test_passing_side_is_the_sign_of_x_when_level_with_the_obstacle() -> None:
@@ -45,12 +55,32 @@ def test_passing_side_is_the_sign_of_x_when_level_with_the_obstacle() -> None:
     assert passing_side(Trajectory(observations=path[:2], actions=np.zeros((1, 2)))) == 0
 
 
+def test_sweep_side_follows_the_pusher_around_the_block() -> None:
+    from mimetic.envs.push_t import centre_of_gravity, tee_world
+
+    pose = np.array([256.0, 256.0, 0.0])
+    centre = centre_of_gravity(pose)
+    corners = np.concatenate(tee_world(pose)).reshape(-1)
+    angles = np.linspace(0.0, 1.5, 6)  # increasing atan2 angle in image coordinates
+    agent = centre + 120.0 * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    observations = {"environment_state": np.tile(corners, (6, 1)), "agent_pos": agent}
+    trajectory = Trajectory(observations=observations, actions=np.zeros((5, 2)))
+    assert sweep_side(trajectory, np.array([0, 0, 0, 0, 1])) == 1
+    reverse = Trajectory(observations={**observations, "agent_pos": agent[::-1]},
+                         actions=np.zeros((5, 2)))
+    assert sweep_side(reverse, np.array([0, 0, 0, 0, 1])) == -1
+    assert sweep_side(trajectory, np.array([1, 0, 0, 0, 0])) == 0  # touched at once
+    assert sweep_side(trajectory, np.zeros(5)) == 0  # never touched
+    covered = pusht_coverages(observations, PushTStudy().world)
+    assert covered.shape == (6,) and np.all(covered < 1.0)
+
+
 def test_demonstrations_hold_both_modes_and_differ_between_training_seeds() -> None:
-    config = replace(_tiny(), demonstrations=40)
-    first, seeds = demonstrations(config, 0)
-    second, other = demonstrations(config, 1)
+    config = replace(_tiny(), point_mass=replace(_tiny().point_mass, demonstrations=40))
+    first, seeds, failed = demonstrations(config, "point-mass", 0)
+    second, other, _ = demonstrations(config, "point-mass", 1)
     sides = np.array([passing_side(t) for t in first])
-    assert 0.25 < np.mean(sides > 0) < 0.75 and np.all(sides != 0)
+    assert 0.25 < np.mean(sides > 0) < 0.75 and np.all(sides != 0) and failed == 0
     assert not set(seeds) & set(other)
     assert not np.array_equal(first[0].actions, second[0].actions)
 
@@ -58,39 +88,58 @@ def test_demonstrations_hold_both_modes_and_differ_between_training_seeds() -> N
 def test_run_scores_every_method_on_the_same_episodes(tmp_path: Path) -> None:
     path = run(replace(_tiny(), out_root=str(tmp_path)))
     summary = json.loads((path / "summary.json").read_text())
-    methods = [row["method"] for row in summary["rows"]]
+    result = summary["tasks"]["point-mass"]
+    methods = [row["method"] for row in result["rows"]]
     assert methods == ["expert", "bc-mse", "bc-gmm", "diffusion-ddpm", "diffusion-ddim",
                        "diffusion-dpm-solver++"]
-    expert = summary["rows"][0]
-    assert expert["success"] == 1.0 and expert["left"] + expert["right"] == 1.0
-    for row in summary["rows"][1:]:
-        assert row["success_low"] <= row["success"] <= row["success_high"]
-        assert len(row["per_seed"]) == 2 and row["seconds_per_chunk"] >= 0
-    ddpm = next(r for r in summary["rows"] if r["method"] == "diffusion-ddpm")
-    ddim = next(r for r in summary["rows"] if r["method"] == "diffusion-ddim")
-    assert ddpm["seconds_per_chunk"] > ddim["seconds_per_chunk"]  # 100 steps vs 3
-    assert len(summary["differences"]) == 7
-    assert all("significant" in d["sentence"] for d in summary["differences"])
-    for name in summary["plots"] + summary["videos"]:
+    expert = result["rows"][0]
+    assert expert["success"]["mean"] == 1.0
+    assert expert["mode_minus"] + expert["mode_plus"] == 1.0
+    for row in result["rows"][1:]:
+        assert row["success"]["low"] <= row["success"]["mean"] <= row["success"]["high"]
+        assert len(row["per_seed_success"]) == 2 and row["seconds_per_chunk"] >= 0
+    seconds = {r["method"]: r["seconds_per_chunk"] for r in result["rows"][1:]}
+    assert seconds["diffusion-ddpm"] > seconds["diffusion-ddim"]  # 100 steps vs 3
+    assert len(result["differences"]) == 7
+    assert all("significant" in d["sentence"] for d in result["differences"])
+    for name in result["plots"] + result["videos"]:
         assert (path / name).stat().st_size > 0
-    assert len(summary["videos"]) == 3
+    assert len(result["videos"]) == 3
     assert "| BC (MSE) |" in (path / "summary.md").read_text()
+
+
+def test_push_t_runs_from_keypoints_with_coverage_and_modes(tmp_path: Path) -> None:
+    config = replace(_tiny(tasks=("push-t",)), training_seeds=1, evaluation_episodes=2)
+    path = run(replace(config, out_root=str(tmp_path)))
+    result = json.loads((path / "summary.json").read_text())["tasks"]["push-t"]
+    expert = result["rows"][0]
+    assert expert["final_coverage"]["mean"] > 0.5
+    for row in result["rows"][1:]:
+        assert 0.0 <= row["final_coverage"]["mean"] <= row["max_coverage"]["mean"] <= 1.0
+        assert row["mode_minus"] + row["mode_plus"] + row["mode_none"] == pytest.approx(1.0)
+    assert "clockwise / anticlockwise / direct" in (path / "summary.md").read_text()
+    for name in result["plots"] + result["videos"]:
+        assert (path / name).stat().st_size > 0
 
 
 def test_parallel_training_seeds_give_the_same_figures(tmp_path: Path) -> None:
     one = json.loads((run(replace(_tiny(1), videos=0, out_root=str(tmp_path / "a")))
-                      / "summary.json").read_text())
+                      / "summary.json").read_text())["tasks"]["point-mass"]
     two = json.loads((run(replace(_tiny(2), videos=0, out_root=str(tmp_path / "b")))
-                      / "summary.json").read_text())
-    for a, b in zip(one["rows"], two["rows"], strict=False):
-        assert a["success"] == b["success"] and a.get("per_seed") == b.get("per_seed")
+                      / "summary.json").read_text())["tasks"]["point-mass"]
+    for a, b in zip(one["rows"], two["rows"], strict=True):
+        assert a["success"] == b["success"] and a.get("per_seed_success") == b.get(
+            "per_seed_success")
 
 
 def test_config_is_checked_and_quick_shrinks_the_run() -> None:
     with pytest.raises(ValueError, match="bc_mse policy head must be deterministic"):
-        DiffusionMultimodalConfig(bc_mse=LearnerConfig(BCConfig(head="gmm")))
-    with pytest.raises(ValueError, match="ddim_steps and fast_steps: expected"):
-        DiffusionMultimodalConfig(ddim_steps=500)
+        MethodsConfig(bc_mse=LearnerConfig(BCConfig(head="gmm")))
+    with pytest.raises(ValueError, match="ddim_steps and fast_steps: expected 1"):
+        MethodsConfig(ddim_steps=500)
+    with pytest.raises(ValueError, match="tasks: expected distinct"):
+        DiffusionMultimodalConfig(tasks=("push-t", "push-t"))
     quick = DiffusionMultimodalConfig(quick=True).effective()
     assert quick.training_seeds == 1 and quick.evaluation_episodes == 10
-    assert quick.diffusion.trainer.steps == 300
+    assert quick.push_t.methods.diffusion.trainer.steps == 300
+    assert quick.point_mass.methods.bc_mse.trainer.steps == 300

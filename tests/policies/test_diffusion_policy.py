@@ -217,3 +217,30 @@ def test_mimetic_train_diffusion_trains_from_a_store_and_its_checkpoint_loads(
     policy = load_policy(run / "checkpoints" / "final.safetensors")
     assert isinstance(policy, DiffusionPolicy) and policy.config.prediction_horizon == 4
     assert policy.act(np.zeros(1)).shape == (1,)
+
+
+def test_traced_sampling_gives_the_eager_numbers_and_follows_weight_changes() -> None:
+    policy = _untrained().eval()
+    eager = _untrained(replace(SMALL, trace_sampling=False)).eval()
+    eager.load_state_dict(policy.state_dict())
+    observations = {"obs": torch.zeros(3, 1, 1)}
+
+    def sample(p: DiffusionPolicy) -> torch.Tensor:
+        return p.sample_chunks(observations, torch.Generator().manual_seed(2))
+
+    torch.testing.assert_close(sample(policy), sample(eager), rtol=0, atol=0)
+    assert policy.__dict__["_traced"] is not None
+    shifted = {k: v + 0.01 for k, v in policy.state_dict().items()}
+    policy.load_state_dict(shifted)
+    eager.load_state_dict(shifted)
+    torch.testing.assert_close(sample(policy), sample(eager), rtol=0, atol=0)
+    policy.train()
+    assert policy.__dict__["_traced"] is None  # training drops the trace
+    import copy
+    import pickle
+
+    policy.eval()
+    sample(policy)
+    clone = pickle.loads(pickle.dumps(policy))
+    torch.testing.assert_close(sample(clone), sample(policy), rtol=0, atol=0)
+    assert copy.deepcopy(policy).__dict__["_traced"] is None

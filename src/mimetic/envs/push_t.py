@@ -13,7 +13,8 @@ Observations: ``"state"`` gives ``(x_agent, y_agent, x_block, y_block, theta_blo
 (float64, pixels); ``"environment_state_agent_pos"`` gives ``{"environment_state": (16,)
 the block's 8 box corners, "agent_pos": (2,)}`` (the low-dimensional observation of Chi et
 al., free of the angle's wrap-around); ``"pixels_agent_pos"`` gives ``{"pixels": (96, 96, 3)
-uint8, "agent_pos": (2,)}``. Actions: the pusher's target position in ``[0, 512]^2``. Reward (Chi et al.):
+uint8, "agent_pos": (2,)}``. Actions: the pusher's target position in ``[0, 512]^2``.
+Reward (Chi et al.):
 ``clip(coverage / 0.95, 0, 1)`` with ``coverage`` the fraction of the target T covered by
 the block; the episode terminates with ``info["success"]`` once ``coverage > 0.95``, and
 truncates after ``max_episode_steps`` (300, as the reference registers it).

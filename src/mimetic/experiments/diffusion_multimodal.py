@@ -1,31 +1,40 @@
 """Experiment ``diffusion-multimodal``: behaviour cloning vs Diffusion Policy where the
-demonstrators succeed in two ways (Chi et al. 2023, "Diffusion Policy", Sec. IV-A).
+demonstrators succeed in more than one way (Chi et al. 2023, "Diffusion Policy", Sec. V).
 
-Task (``point-mass``, :mod:`mimetic.envs.point_mass`): a point mass must pass a central
-obstacle to reach a goal; :class:`~mimetic.envs.point_mass.TwoWayExpert` goes left or right
-with probability 1/2. At equal demonstrations the run trains, per training seed:
+Tasks (``--tasks``):
 
-* BC (MSE): a deterministic regressor, ``min E ||pi(s) - a||^2`` -- the mean of the modes;
-* BC (GMM): a mixture of Gaussians by maximum likelihood (sampled at test time);
-* Diffusion Policy with the temporal U-Net, evaluated with three samplers on the same
-  network: DDPM (all ``K`` steps), DDIM and DPM-Solver++ (few steps).
+* ``point-mass`` (:mod:`mimetic.envs.point_mass`): pass a central obstacle to reach a goal;
+  :class:`~mimetic.envs.point_mass.TwoWayExpert` goes left or right with probability 1/2.
+  Mode = the side of the obstacle the mass passes.
+* ``push-t`` (:mod:`mimetic.envs.push_t`, extra ``pusht``): push a T onto its target from
+  the low-dimensional observation (pusher position and the T's 8 corners);
+  :class:`~mimetic.envs.push_t.PushTExpert` goes around the block clockwise or anticlockwise
+  (probability 1/2 per episode). Mode = the sense in which the pusher sweeps around the
+  block before its first contact.
 
-Per method it reports the success rate (mean over ``training_seeds`` x
-``evaluation_episodes`` paired test episodes, with a two-way bootstrap interval over seeds
-and episodes), collisions, mode coverage (the share of rollouts passing left and right), the
-paired difference of each Diffusion sampler against each BC variant with a sentence on its
-significance, the expert's own success on the same episodes, seconds per chunk, pictures of
-the rollouts and of the chunks sampled at the start, and videos.
+At equal demonstrations the run trains, per task and training seed: BC (MSE), a
+deterministic regressor -- the mean of the modes; BC (GMM), a Gaussian mixture by maximum
+likelihood (sampled at test time); and Diffusion Policy with the temporal U-Net, evaluated
+with three samplers on the same network: DDPM (all ``K`` steps), DDIM and DPM-Solver++.
 
-Seeds: test episodes ``stream(seed, 0)``; training seed ``r`` draws its demonstrations from
-``stream(seed, 1, r, 0)`` (distinct, and disjoint from the test episodes, checked) and its
-learners' initialisation and batches from ``stream(seed, 1, r, 1 + m)``.
+Per method: success rate (mean over ``training_seeds`` x ``evaluation_episodes`` paired
+test episodes, with a two-way bootstrap interval over seeds and episodes), final and maximum
+coverage (Push-T; Chi et al. report the maximum), collisions (point mass), mode coverage,
+CPU seconds per chunk, the paired difference of each Diffusion sampler against each BC
+variant with a sentence on its significance, the expert's own figures on the same episodes,
+pictures of rollouts and of chunks sampled at a start state, and videos.
+
+Seeds: task ``i`` (its position in :data:`TASKS`) uses ``stream(seed, i)``; its test
+episodes ``stream(., 0)``; training seed ``r`` draws its demonstrations from
+``stream(., 1, r, 0)`` (distinct from, and checked disjoint with, the test episodes) and its
+learners' initialisation and batches from ``stream(., 1, r, 1 + m)``.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -36,19 +45,22 @@ from tqdm.auto import tqdm
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.diffusion import DiffusionLearnerConfig, train_diffusion
-from mimetic.collection.rollouts import rollout
+from mimetic.collection.rollouts import Episode, rollout
 from mimetic.core.configs import check_choices
 from mimetic.core.seeding import env_seeds, numpy_generator, seed_sequence, stream
 from mimetic.core.statistics import crossed_bootstrap_interval, difference_sentence
 from mimetic.core.types import Trajectory
 from mimetic.envs.point_mass import PointMassConfig, PointMassEnv, TwoWayExpert
+from mimetic.envs.push_t import PushTConfig
 from mimetic.policies.bc import BCConfig
 from mimetic.policies.diffusion import DiffusionConfig
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import OptimizerConfig, TrainerConfig
 
+TASKS = ("point-mass", "push-t")
+Task = Literal["point-mass", "push-t"]
 TEST, LEARNERS, BOOTSTRAP = 0, 1, 2
-"""Children of the experiment's seed (learners: ``(1, r)`` for training seed ``r``)."""
+"""Children of a task's stream (learners: ``(1, r)`` for training seed ``r``)."""
 DEMOS = 0
 """Child of a training seed's stream; learner ``m`` takes child ``1 + m``."""
 BC_METHODS = ("bc-mse", "bc-gmm")
@@ -57,90 +69,43 @@ LABELS = {"expert": "expert", "bc-mse": "BC (MSE)", "bc-gmm": "BC (GMM)",
           "diffusion-dpm-solver++": "Diffusion, DPM-Solver++"}
 
 
-def _bc_learner(head: Literal["deterministic", "gmm"]) -> LearnerConfig:
+def _bc_learner(head: Literal["deterministic", "gmm"], steps: int) -> LearnerConfig:
     return LearnerConfig(BCConfig(head=head, hidden=(256, 256), features=256),
-                         TrainerConfig(steps=2000, batch_size=256, checkpoint_every=0,
+                         TrainerConfig(steps=steps, batch_size=256, checkpoint_every=0,
                                        optim=OptimizerConfig(learning_rate=1e-3)))
 
 
-def _diffusion_learner() -> DiffusionLearnerConfig:
+def _diffusion_learner(steps: int) -> DiffusionLearnerConfig:
     return DiffusionLearnerConfig(
         DiffusionConfig(down_dims=(32, 64, 128), step_embedding=64),
-        TrainerConfig(steps=2000, batch_size=64, checkpoint_every=0,
+        TrainerConfig(steps=steps, batch_size=64, checkpoint_every=0,
                       optim=OptimizerConfig(learning_rate=1e-3, ema_decay=0.995)))
 
 
 @dataclass(frozen=True)
-class DiffusionMultimodalConfig:
-    """BC (MSE, GMM) vs Diffusion Policy (DDPM, DDIM, DPM-Solver++) on a two-mode task."""
+class MethodsConfig:
+    """The learners compared on a task, and the samplers of Diffusion Policy."""
 
-    task: Literal["point-mass"] = "point-mass"
-    """The task with two ways to succeed."""
-    point_mass: PointMassConfig = field(default_factory=PointMassConfig)
-    """Geometry of the point-mass task."""
-    demonstrations: int = 100
-    """Expert episodes per training seed (every method trains on the same ones)."""
-    expert_noise: float = 0.05
-    """Std of the Gaussian noise on the expert's commands (a person's hand)."""
-    horizon: int = 100
-    """Steps per episode."""
-    training_seeds: int = 3
-    """Learners trained per method."""
-    evaluation_episodes: int = 50
-    """Paired test episodes per learner."""
-    bc_mse: LearnerConfig = field(default_factory=lambda: _bc_learner("deterministic"))
-    """BC with a squared loss."""
-    bc_gmm: LearnerConfig = field(default_factory=lambda: _bc_learner("gmm"))
+    bc_mse: LearnerConfig = field(default_factory=lambda: _bc_learner("deterministic", 2000))
+    """BC with a squared loss (head deterministic)."""
+    bc_gmm: LearnerConfig = field(default_factory=lambda: _bc_learner("gmm", 2000))
     """BC with a Gaussian-mixture head."""
-    diffusion: DiffusionLearnerConfig = field(default_factory=_diffusion_learner)
+    diffusion: DiffusionLearnerConfig = field(default_factory=lambda: _diffusion_learner(2000))
     """Diffusion Policy (its sampler setting is replaced by the three below)."""
     ddim_steps: int = 10
     """Denoising steps of DDIM."""
     fast_steps: int = 5
     """Denoising steps of DPM-Solver++."""
-    videos: int = 2
-    """Test episodes recorded per method (first training seed)."""
-    workers: int = 2
-    """Processes training and scoring seeds in parallel (one torch thread each)."""
-    seed: int = 0
-    """Root seed."""
-    quick: bool = False
-    """Smoke run: 1 training seed, 10 episodes, 300 training steps."""
-    out_root: str | None = None
-    """Folder that receives the run directory."""
-    progress: bool = True
-    """Show progress bars."""
 
     def __post_init__(self) -> None:
-        check_choices(self)
-        for name in ("demonstrations", "horizon", "training_seeds", "evaluation_episodes",
-                     "ddim_steps", "fast_steps", "workers"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
-        if self.expert_noise < 0 or self.videos < 0:
-            raise ValueError(f"expert_noise and videos: expected >= 0, got "
-                             f"{self.expert_noise} and {self.videos}")
         if self.bc_mse.policy.head != "deterministic" or self.bc_gmm.policy.head != "gmm":
             raise ValueError("bc_mse policy head must be deterministic and bc_gmm policy head "
                              "gmm (they are the two BC baselines)")
         limit = self.diffusion.policy.train_steps
-        if max(self.ddim_steps, self.fast_steps) > limit:
-            raise ValueError(f"ddim_steps and fast_steps: expected <= the diffusion schedule's "
-                             f"{limit} steps, got {self.ddim_steps} and {self.fast_steps}")
-
-    def effective(self) -> DiffusionMultimodalConfig:
-        """The settings actually run (``quick`` shrinks them)."""
-        if not self.quick:
-            return self
-
-        def short(trainer: TrainerConfig) -> TrainerConfig:
-            return replace(trainer, steps=min(trainer.steps, 300))
-
-        return replace(self, training_seeds=1, evaluation_episodes=10, videos=1,
-                       demonstrations=min(self.demonstrations, 30),
-                       bc_mse=replace(self.bc_mse, trainer=short(self.bc_mse.trainer)),
-                       bc_gmm=replace(self.bc_gmm, trainer=short(self.bc_gmm.trainer)),
-                       diffusion=replace(self.diffusion, trainer=short(self.diffusion.trainer)))
+        if not 1 <= min(self.ddim_steps, self.fast_steps) <= max(self.ddim_steps,
+                                                                 self.fast_steps) <= limit:
+            raise ValueError(f"ddim_steps and fast_steps: expected 1 .. {limit} (the diffusion "
+                             f"schedule's steps), got {self.ddim_steps} and {self.fast_steps}")
 
     def samplers(self) -> dict[str, tuple[Any, int]]:
         """Diffusion method name -> (sampler, steps)."""
@@ -148,17 +113,150 @@ class DiffusionMultimodalConfig:
                 "diffusion-ddim": ("ddim", self.ddim_steps),
                 "diffusion-dpm-solver++": ("dpm-solver++", self.fast_steps)}
 
-    def methods(self) -> list[str]:
+    def names(self) -> list[str]:
         return [*BC_METHODS, *self.samplers()]
 
+    def shortened(self, steps: int) -> MethodsConfig:
+        def short(trainer: TrainerConfig) -> TrainerConfig:
+            return replace(trainer, steps=min(trainer.steps, steps))
 
-# --------------------------------------------------------------------------- episodes
+        return replace(self, bc_mse=replace(self.bc_mse, trainer=short(self.bc_mse.trainer)),
+                       bc_gmm=replace(self.bc_gmm, trainer=short(self.bc_gmm.trainer)),
+                       diffusion=replace(self.diffusion,
+                                         trainer=short(self.diffusion.trainer)))
+
+
+@dataclass(frozen=True)
+class PointMassStudy:
+    """The two-way point mass."""
+
+    world: PointMassConfig = field(default_factory=PointMassConfig)
+    """Geometry of the task."""
+    demonstrations: int = 100
+    """Expert episodes per training seed (every method trains on the same ones)."""
+    expert_noise: float = 0.05
+    """Std of the Gaussian noise on the expert's commands."""
+    horizon: int = 100
+    """Steps per episode."""
+    methods: MethodsConfig = field(default_factory=MethodsConfig)
+    """The learners."""
+
+
+@dataclass(frozen=True)
+class PushTStudy:
+    """Push-T from the low-dimensional observation."""
+
+    world: PushTConfig = field(default_factory=PushTConfig)
+    """Control and success of the task."""
+    demonstrations: int = 100
+    """Successful expert episodes per training seed (failed ones are discarded, counted)."""
+    expert_noise: float = 2.0
+    """Std of the expert's target jitter, pixels."""
+    expert_pause: float = 0.02
+    """The expert's chance per step of holding its last target."""
+    horizon: int = 300
+    """Steps per episode (the reference's limit)."""
+    methods: MethodsConfig = field(default_factory=lambda: MethodsConfig(
+        bc_mse=_bc_learner("deterministic", 5000), bc_gmm=_bc_learner("gmm", 5000),
+        diffusion=_diffusion_learner(20000)))
+    """The learners (trained longer than on the point mass)."""
+
+
+@dataclass(frozen=True)
+class DiffusionMultimodalConfig:
+    """BC (MSE, GMM) vs Diffusion Policy (DDPM, DDIM, DPM-Solver++) on multimodal tasks."""
+
+    tasks: tuple[Task, ...] = ("point-mass", "push-t")
+    """Tasks to run (push-t needs the 'pusht' extra and about an hour on 2 cores)."""
+    point_mass: PointMassStudy = field(default_factory=PointMassStudy)
+    """The point-mass study."""
+    push_t: PushTStudy = field(default_factory=PushTStudy)
+    """The Push-T study."""
+    training_seeds: int = 3
+    """Learners trained per method and task."""
+    evaluation_episodes: int = 50
+    """Paired test episodes per learner."""
+    videos: int = 2
+    """Test episodes recorded per method (first training seed)."""
+    workers: int = 2
+    """Processes training and scoring seeds in parallel (one torch thread each)."""
+    seed: int = 0
+    """Root seed."""
+    quick: bool = False
+    """Smoke run: 1 training seed, 10 episodes, at most 300 training steps, 30 demos."""
+    out_root: str | None = None
+    """Folder that receives the run directory."""
+    progress: bool = True
+    """Show progress bars."""
+
+    def __post_init__(self) -> None:
+        check_choices(self)
+        if not self.tasks or len(set(self.tasks)) != len(self.tasks):
+            raise ValueError(f"tasks: expected distinct tasks from {list(TASKS)}, got "
+                             f"{self.tasks}")
+        for name in ("training_seeds", "evaluation_episodes", "workers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
+        for study in (self.point_mass, self.push_t):
+            if study.demonstrations < 1 or study.horizon < 1 or study.expert_noise < 0:
+                raise ValueError(f"demonstrations and horizon >= 1, expert_noise >= 0 "
+                                 f"expected, got {study}")
+        if self.videos < 0:
+            raise ValueError(f"videos: expected >= 0, got {self.videos}")
+
+    def effective(self) -> DiffusionMultimodalConfig:
+        """The settings actually run (``quick`` shrinks them)."""
+        if not self.quick:
+            return self
+        point_mass = replace(self.point_mass, demonstrations=min(
+            self.point_mass.demonstrations, 30), methods=self.point_mass.methods.shortened(300))
+        push_t = replace(self.push_t, demonstrations=min(self.push_t.demonstrations, 10),
+                         horizon=min(self.push_t.horizon, 150),
+                         methods=self.push_t.methods.shortened(300))
+        return replace(self, training_seeds=1, evaluation_episodes=min(
+            self.evaluation_episodes, 10), videos=min(self.videos, 1), point_mass=point_mass,
+            push_t=push_t)
+
+    def study(self, task: str) -> Any:
+        return self.point_mass if task == "point-mass" else self.push_t
+
+
+# ----------------------------------------------------------------------------- tasks
 def passing_side(trajectory: Trajectory) -> int:
-    """-1 (left), +1 (right) or 0 (never level with the obstacle): the sign of ``x`` at the
-    first step with ``y >= 0``."""
+    """Point mass: -1 (left), +1 (right) or 0 (never level with the obstacle), the sign of
+    ``x`` at the first step with ``y >= 0``."""
     positions = np.asarray(trajectory.observations)
     level = np.flatnonzero(positions[:, 1] >= 0.0)
     return 0 if level.size == 0 else int(np.sign(positions[level[0], 0]) or 1)
+
+
+def sweep_side(trajectory: Trajectory, contacts: np.ndarray, least: float = 0.3) -> int:
+    """Push-T: the sense in which the pusher sweeps around the block's centre of gravity
+    before its first contact, +1 anticlockwise and -1 clockwise in the image (y down), 0 if
+    it sweeps less than ``least`` radians (a direct approach) or never touches the block."""
+    from mimetic.envs.push_t import centre_of_gravity, state_of
+
+    touched = np.flatnonzero(np.asarray(contacts) > 0)
+    if touched.size == 0:
+        return 0
+    observations = trajectory.observations
+    if not isinstance(observations, dict):
+        raise ValueError("trajectory: expected Push-T's keypoint observations (a dict)")
+    states = np.stack([state_of({k: np.asarray(v)[t] for k, v in observations.items()})
+                       for t in range(int(touched[0]) + 1)])
+    relative = states[:, :2] - np.stack([centre_of_gravity(s[2:]) for s in states])
+    angles = np.unwrap(np.arctan2(relative[:, 1], relative[:, 0]))
+    swept = float(angles[-1] - angles[0])
+    return 0 if abs(swept) < least else int(np.sign(swept))
+
+
+def pusht_coverages(observations: Any, world: PushTConfig) -> np.ndarray:
+    """Push-T: the target's coverage at every step, from the block corners observed."""
+    from mimetic.envs.push_t import coverage, tee_world
+
+    goal = tee_world(np.array(world.goal_pose))
+    corners = np.asarray(observations["environment_state"]).reshape(-1, 2, 4, 2)
+    return np.array([coverage(list(parts), goal) for parts in corners])
 
 
 @dataclass(frozen=True)
@@ -166,66 +264,135 @@ class Scores:
     """One method's episodes on the test seeds."""
 
     success: np.ndarray
-    collision: np.ndarray
     side: np.ndarray
     paths: list[np.ndarray]
+    """Per episode, the pusher's (or mass's) positions."""
+    collision: np.ndarray | None = None
+    final_coverage: np.ndarray | None = None
+    max_coverage: np.ndarray | None = None
     seconds_per_chunk: float = 0.0
 
 
-def _score(env: PointMassEnv, act: Any, reset: Any, seeds: list[int], horizon: int
-           ) -> Scores:
-    success, collision, side, paths = [], [], [], []
+def make_env(config: DiffusionMultimodalConfig, task: str, render_mode: str | None = None
+             ) -> Any:
+    study = config.study(task)
+    if task == "point-mass":
+        return PointMassEnv(study.world, study.horizon, render_mode=render_mode)
+    from mimetic.envs.push_t import PushTEnv
+
+    return PushTEnv(study.world, "environment_state_agent_pos", study.horizon,
+                    render_mode=render_mode, render_size=192)
+
+
+def make_expert(config: DiffusionMultimodalConfig, task: str, seed: int | None) -> Any:
+    study = config.study(task)
+    if task == "point-mass":
+        return TwoWayExpert(study.world, noise=study.expert_noise, seed=seed)
+    from mimetic.envs.push_t import PushTExpert
+
+    return PushTExpert(study.world, noise=study.expert_noise, pause=study.expert_pause,
+                       seed=seed)
+
+
+def _episode(env: Any, task: str, act: Callable[[Any], Any], horizon: int, seed: int
+             ) -> tuple[Episode, int]:
+    """One rollout and its mode."""
+    if task == "point-mass":
+        episode = rollout(env, act, horizon, seed)
+        return episode, passing_side(episode.trajectory)
+    episode = rollout(env, act, horizon, seed, probe=lambda e: float(e.contacts))
+    assert episode.probes is not None
+    return episode, sweep_side(episode.trajectory, episode.probes)
+
+
+def _score(config: DiffusionMultimodalConfig, task: str, act: Callable[[Any], Any],
+           reset: Callable[[int], None], seeds: list[int]) -> Scores:
+    env = make_env(config, task)
+    horizon = config.study(task).horizon
+    success, side, paths, collision, final, best = [], [], [], [], [], []
     for seed in seeds:
         reset(seed)
-        episode = rollout(env, act, horizon, seed)
-        terminal = len(episode.trajectory) < horizon and not episode.success
+        episode, mode = _episode(env, task, act, horizon, seed)
         success.append(episode.success)
-        collision.append(terminal)
-        side.append(passing_side(episode.trajectory))
-        paths.append(np.asarray(episode.trajectory.observations))
-    return Scores(np.array(success), np.array(collision), np.array(side), paths)
+        side.append(mode)
+        observations = episode.trajectory.observations
+        if task == "point-mass":
+            paths.append(np.asarray(observations))
+            collision.append(len(episode.trajectory) < horizon and not episode.success)
+        else:
+            paths.append(np.asarray(observations["agent_pos"]))
+            covered = pusht_coverages(observations, config.push_t.world)
+            final.append(float(covered[-1]))
+            best.append(float(covered.max()))
+    if task == "point-mass":
+        return Scores(np.array(success), np.array(side), paths, collision=np.array(collision))
+    return Scores(np.array(success), np.array(side), paths, final_coverage=np.array(final),
+                  max_coverage=np.array(best))
 
 
-def demonstrations(config: DiffusionMultimodalConfig, index: int) -> tuple[list[Trajectory],
-                                                                            list[int]]:
-    """Training seed ``index``'s expert episodes and their environment seeds."""
-    source = stream(seed_sequence(config.seed), LEARNERS, index, DEMOS)
-    seeds = env_seeds(source, config.demonstrations)
-    env = PointMassEnv(config.point_mass, config.horizon)
-    episodes = []
-    for number, seed in enumerate(seeds):
-        expert = TwoWayExpert(config.point_mass, noise=config.expert_noise,
-                              seed=int(seeds[number]))
-        episodes.append(rollout(env, expert, config.horizon, seed).trajectory)
-    return episodes, seeds
+def demonstrations(config: DiffusionMultimodalConfig, task: str, index: int
+                   ) -> tuple[list[Trajectory], list[int], int]:
+    """Training seed ``index``'s successful expert episodes, the seeds of every episode it
+    ran, and how many failed (discarded)."""
+    study = config.study(task)
+    source = stream(seed_sequence(config.seed), TASKS.index(task), LEARNERS, index, DEMOS)
+    env = make_env(config, task)
+    episodes: list[Trajectory] = []
+    seeds: list[int] = []
+    failed = 0
+    batch = 0
+    while len(episodes) < study.demonstrations:
+        fresh = env_seeds(stream(source, batch), study.demonstrations)
+        batch += 1
+        for seed in fresh:
+            if len(episodes) == study.demonstrations:
+                break
+            seeds.append(seed)
+            episode = rollout(env, make_expert(config, task, seed), study.horizon, seed)
+            if episode.success:
+                episodes.append(episode.trajectory)
+            else:
+                failed += 1
+        if batch > 10:
+            raise RuntimeError(f"{task}: the expert failed {failed} of {len(seeds)} "
+                               "demonstrations; check it with a smaller horizon or more noise")
+    return episodes, seeds, failed
 
 
-def _seed_outcome(job: tuple[DiffusionMultimodalConfig, int, list[int]]
+def _bc_actor(policy: Any, deterministic: bool) -> Callable[[Any], Any]:
+    """BC's action function: the mean (MSE) or a sample of the mixture (GMM)."""
+    return lambda observation: policy.act(observation, deterministic)
+
+
+def _seeded_reset(policy: Any) -> Callable[[int], None]:
+    return lambda seed: policy.reset(seed=seed)
+
+
+def _seed_outcome(job: tuple[DiffusionMultimodalConfig, str, int, list[int]]
                   ) -> dict[str, Any]:
     """Train every method on training seed ``index``'s demonstrations; score each on the
     test seeds."""
-    config, index, test_seeds = job
+    config, task, index, test_seeds = job
     torch.set_num_threads(1)
-    demos, _ = demonstrations(config, index)
-    learners = stream(seed_sequence(config.seed), LEARNERS, index)
-    env = PointMassEnv(config.point_mass, config.horizon)
-    out: dict[str, Any] = {}
+    methods = config.study(task).methods
+    demos, _, failed = demonstrations(config, task, index)
+    learners = stream(seed_sequence(config.seed), TASKS.index(task), LEARNERS, index)
+    out: dict[str, Any] = {"_failed": failed}
     policies: dict[str, Any] = {}
-    for number, (name, learner) in enumerate((("bc-mse", config.bc_mse),
-                                              ("bc-gmm", config.bc_gmm))):
+    for number, (name, learner) in enumerate((("bc-mse", methods.bc_mse),
+                                              ("bc-gmm", methods.bc_gmm))):
         policy = train_bc(demos, learner, seed=stream(learners, 1 + number), progress=False)
         deterministic = name == "bc-mse"
         policies[name] = (policy, deterministic)
-        out[name] = _score(env, lambda o, p=policy, d=deterministic: p.act(o, d),
-                           lambda s, p=policy: p.reset(seed=s), test_seeds, config.horizon)
-    diffusion = train_diffusion(demos, config.diffusion, seed=stream(learners, 3),
+        out[name] = _score(config, task, _bc_actor(policy, deterministic),
+                           _seeded_reset(policy), test_seeds)
+    diffusion = train_diffusion(demos, methods.diffusion, seed=stream(learners, 3),
                                 progress=False)
-    for name, (sampler, steps) in config.samplers().items():
+    for name, (sampler, steps) in methods.samplers().items():
         diffusion.set_sampler(sampler, steps)
         began = time.process_time()
-        scores = _score(env, diffusion.act, lambda s: diffusion.reset(seed=s), test_seeds,
-                        config.horizon)
-        chunks = sum(int(np.ceil((len(p) - 1) / config.diffusion.policy.action_horizon))
+        scores = _score(config, task, diffusion.act, _seeded_reset(diffusion), test_seeds)
+        chunks = sum(int(np.ceil((len(p) - 1) / methods.diffusion.policy.action_horizon))
                      for p in scores.paths)
         out[name] = replace(scores, seconds_per_chunk=(time.process_time() - began) / chunks)
     if index == 0:  # for the pictures and videos
@@ -234,20 +401,40 @@ def _seed_outcome(job: tuple[DiffusionMultimodalConfig, int, list[int]]
 
 
 def run(config: DiffusionMultimodalConfig) -> Path:
-    """Run the comparison; returns the run directory."""
+    """Run the comparison on every task; returns the run directory."""
     config = config.effective()
     run_dir = RunDirectory.create("diffusion-multimodal", config.out_root)
     run_dir.write_config(config)
-    root = seed_sequence(config.seed)
+    summary: dict[str, Any] = {"tasks": {}, "quick": config.quick,
+                               "training_seeds": config.training_seeds,
+                               "evaluation_episodes": config.evaluation_episodes}
+    lines: list[str] = []
+    for task in config.tasks:
+        result = _run_task(config, task, run_dir)
+        summary["tasks"][task] = result
+        lines += _report(task, result, config)
+    run_dir.write_summary(summary)
+    run_dir.write_markdown("# diffusion-multimodal\n\n" + "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    run_dir.close()
+    return run_dir.path
+
+
+def _run_task(config: DiffusionMultimodalConfig, task: str, run_dir: RunDirectory
+              ) -> dict[str, Any]:
+    root = stream(seed_sequence(config.seed), TASKS.index(task))
     seen = [s for index in range(config.training_seeds)
-            for s in demonstrations(config, index)[1]]
+            for s in demonstrations(config, task, index)[1]]
     test_seeds = env_seeds(stream(root, TEST), config.evaluation_episodes, exclude=seen)
-    env = PointMassEnv(config.point_mass, config.horizon)
-    expert = TwoWayExpert(config.point_mass, noise=config.expert_noise)
-    expert_scores = _score(env, expert, lambda s: expert.reset(seed=s), test_seeds,
-                           config.horizon)
-    jobs = [(config, index, test_seeds) for index in range(config.training_seeds)]
-    bar = tqdm(total=len(jobs), desc="training seeds", disable=not config.progress)
+    holder: dict[str, Any] = {}
+
+    def expert_reset(seed: int) -> None:
+        holder["expert"] = make_expert(config, task, seed)
+
+    expert_scores = _score(config, task, lambda o: holder["expert"](o), expert_reset,
+                           test_seeds)
+    jobs = [(config, task, index, test_seeds) for index in range(config.training_seeds)]
+    bar = tqdm(total=len(jobs), desc=f"{task}: training seeds", disable=not config.progress)
     outcomes: list[dict[str, Any]] = []
     if config.workers > 1 and len(jobs) > 1:
         with multiprocessing.get_context("fork").Pool(min(config.workers, len(jobs))) as pool:
@@ -260,185 +447,236 @@ def run(config: DiffusionMultimodalConfig) -> Path:
             bar.update()
     bar.close()
     demos, policies = outcomes[0].pop("_policies")
-    diffusion = policies["diffusion"]
-    summary = summarise(config, expert_scores, outcomes, numpy_generator(stream(root,
-                                                                              BOOTSTRAP)))
-    plots = [_plot_paths(run_dir, config, expert_scores, outcomes[0]),
-             _plot_chunks(run_dir, config, demos, diffusion)]
-    summary["plots"] = [str(p.relative_to(run_dir.path)) for p in plots]
-    summary["videos"] = _videos(run_dir, config, policies, test_seeds)
-    run_dir.write_summary(summary)
-    lines = _report(summary)
-    run_dir.write_markdown("# diffusion-multimodal\n\n" + "\n".join(lines) + "\n")
-    print("\n".join(lines))
-    run_dir.close()
-    return run_dir.path
+    failed = [int(o.pop("_failed")) for o in outcomes]
+    result = summarise(config, task, expert_scores, outcomes,
+                       numpy_generator(stream(root, BOOTSTRAP)))
+    result["expert_failed_demonstrations"] = failed
+    plots = [_plot_rollouts(run_dir, config, task, expert_scores, outcomes[0]),
+             _plot_chunks(run_dir, config, task, demos, policies["diffusion"])]
+    result["plots"] = [str(p.relative_to(run_dir.path)) for p in plots]
+    result["videos"] = _videos(run_dir, config, task, policies, test_seeds)
+    return result
 
 
-def summarise(config: DiffusionMultimodalConfig, expert: Scores,
-              outcomes: list[dict[str, Scores]], generator: np.random.Generator
+def _interval(values: np.ndarray, generator: np.random.Generator) -> dict[str, float]:
+    mean, low, high = crossed_bootstrap_interval(values, generator)
+    return {"mean": mean, "low": low, "high": high}
+
+
+def summarise(config: DiffusionMultimodalConfig, task: str, expert: Scores,
+              outcomes: list[dict[str, Any]], generator: np.random.Generator
               ) -> dict[str, Any]:
     """Rows per method with intervals, and the paired differences."""
-    rows = [{"method": "expert", "label": LABELS["expert"],
-             "success": float(expert.success.mean()),
-             "collision": float(expert.collision.mean()),
-             "left": float(np.mean(expert.side < 0)), "right": float(np.mean(expert.side > 0))}]
+    methods = config.study(task).methods
+
+    def modes(side: np.ndarray) -> dict[str, float]:
+        return {"mode_minus": float(np.mean(side < 0)), "mode_plus": float(np.mean(side > 0)),
+                "mode_none": float(np.mean(side == 0))}
+
+    rows: list[dict[str, Any]] = [{"method": "expert", "label": LABELS["expert"],
+                                   "success": {"mean": float(expert.success.mean())},
+                                   **modes(expert.side)}]
+    if expert.final_coverage is not None and expert.max_coverage is not None:
+        rows[0]["final_coverage"] = {"mean": float(expert.final_coverage.mean())}
+        rows[0]["max_coverage"] = {"mean": float(expert.max_coverage.mean())}
+    if expert.collision is not None:
+        rows[0]["collision"] = float(expert.collision.mean())
     success = {}
-    for method in config.methods():
-        values = np.stack([o[method].success for o in outcomes]).astype(float)
-        success[method] = values
-        mean, low, high = crossed_bootstrap_interval(values, generator)
-        sides = np.concatenate([o[method].side for o in outcomes])
-        rows.append({"method": method, "label": LABELS[method], "success": mean,
-                     "success_low": low, "success_high": high,
-                     "collision": float(np.mean([o[method].collision.mean()
-                                                 for o in outcomes])),
-                     "left": float(np.mean(sides < 0)), "right": float(np.mean(sides > 0)),
-                     "per_seed": values.mean(axis=1).tolist(),
-                     "seconds_per_chunk": float(np.mean([o[method].seconds_per_chunk
-                                                         for o in outcomes]))})
+    for method in methods.names():
+        scores = [o[method] for o in outcomes]
+        success[method] = np.stack([s.success for s in scores]).astype(float)
+        row: dict[str, Any] = {"method": method, "label": LABELS[method],
+                               "success": _interval(success[method], generator),
+                               **modes(np.concatenate([s.side for s in scores])),
+                               "per_seed_success": success[method].mean(axis=1).tolist(),
+                               "seconds_per_chunk": float(np.mean([s.seconds_per_chunk
+                                                                   for s in scores]))}
+        if task == "point-mass":
+            row["collision"] = float(np.mean([s.collision.mean() for s in scores]))
+        else:
+            for name in ("final_coverage", "max_coverage"):
+                row[name] = _interval(np.stack([getattr(s, name) for s in scores]), generator)
+        rows.append(row)
+    pairs = [(m, b) for m in methods.samplers() for b in BC_METHODS]
+    pairs.append(("diffusion-dpm-solver++", "diffusion-ddpm"))
     differences = []
-    for method in config.samplers():
-        for baseline in BC_METHODS:
-            mean, low, high = crossed_bootstrap_interval(success[method] - success[baseline],
-                                                         generator)
-            differences.append({"a": method, "b": baseline, "mean": mean, "low": low,
-                                "high": high, "sentence": difference_sentence(
-                                    LABELS[method], LABELS[baseline], mean, low, high,
-                                    what="success rate")})
-    fast = "diffusion-dpm-solver++"
-    mean, low, high = crossed_bootstrap_interval(success[fast] - success["diffusion-ddpm"],
-                                                 generator)
-    differences.append({"a": fast, "b": "diffusion-ddpm", "mean": mean, "low": low,
-                        "high": high, "sentence": difference_sentence(
-                            LABELS[fast], LABELS["diffusion-ddpm"], mean, low, high,
-                            what="success rate")})
-    return {"task": config.task, "demonstrations": config.demonstrations,
-            "training_seeds": config.training_seeds,
-            "evaluation_episodes": config.evaluation_episodes, "rows": rows,
-            "differences": differences, "quick": config.quick}
+    for a, b in pairs:
+        interval = _interval(success[a] - success[b], generator)
+        differences.append({"a": a, "b": b, **interval, "sentence": difference_sentence(
+            LABELS[a], LABELS[b], interval["mean"], interval["low"], interval["high"],
+            what="success rate")})
+    study = config.study(task)
+    return {"demonstrations": study.demonstrations, "horizon": study.horizon, "rows": rows,
+            "differences": differences}
 
 
-def _report(summary: dict[str, Any]) -> list[str]:
-    lines = [f"Task {summary['task']}: {summary['demonstrations']} demonstrations per seed, "
-             f"{summary['training_seeds']} training seeds x {summary['evaluation_episodes']} "
-             "paired test episodes per method (95% two-way bootstrap intervals).", "",
-             "| method | success | 95% interval | collisions | left / right | s per chunk |",
-             "|---|---|---|---|---|---|"]
-    for row in summary["rows"]:
-        interval = (f"[{row['success_low']:.2f}, {row['success_high']:.2f}]"
-                    if "success_low" in row else "(reference)")
+def _report(task: str, result: dict[str, Any], config: DiffusionMultimodalConfig
+            ) -> list[str]:
+    mode_names = ("left / right" if task == "point-mass" else
+                  "clockwise / anticlockwise / direct")
+    extra = "collisions" if task == "point-mass" else "final coverage | max coverage"
+    lines = [f"## {task}", "",
+             f"{result['demonstrations']} demonstrations per seed, {config.training_seeds} "
+             f"training seeds x {config.evaluation_episodes} paired test episodes per method "
+             f"(horizon {result['horizon']}; 95% two-way bootstrap intervals over seeds and "
+             "episodes).", "",
+             f"| method | success | 95% interval | {extra} | {mode_names} | CPU s per chunk |",
+             "|---|---|---|---|---|---|" + ("---|" if task != "point-mass" else "")]
+    for row in result["rows"]:
+        success = row["success"]
+        interval = (f"[{success['low']:.2f}, {success['high']:.2f}]" if "low" in success
+                    else "(reference)")
+        if task == "point-mass":
+            figures = f"{row['collision']:.2f}"
+            sides = f"{row['mode_minus']:.2f} / {row['mode_plus']:.2f}"
+        else:
+            figures = " | ".join(
+                f"{row[k]['mean']:.3f}" + (f" [{row[k]['low']:.3f}, {row[k]['high']:.3f}]"
+                                           if "low" in row[k] else "")
+                for k in ("final_coverage", "max_coverage"))
+            sides = (f"{row['mode_minus']:.2f} / {row['mode_plus']:.2f} / "
+                     f"{row['mode_none']:.2f}")
         seconds = f"{row['seconds_per_chunk']:.4f}" if "seconds_per_chunk" in row else ""
-        lines.append(f"| {row['label']} | {row['success']:.2f} | {interval} | "
-                     f"{row['collision']:.2f} | {row['left']:.2f} / {row['right']:.2f} | "
-                     f"{seconds} |")
-    lines += ["", *[d["sentence"] for d in summary["differences"]]]
-    if summary["quick"]:
+        lines.append(f"| {row['label']} | {success['mean']:.2f} | {interval} | {figures} | "
+                     f"{sides} | {seconds} |")
+    lines += ["", *[d["sentence"] for d in result["differences"]]]
+    failed = result.get("expert_failed_demonstrations", [])
+    if any(failed):
+        lines += ["", f"Failed expert demonstrations discarded per training seed: {failed}."]
+    if config.quick:
         lines += ["", "A --quick smoke run: too few seeds and episodes for conclusions."]
-    return lines
+    return [*lines, ""]
 
 
 # ------------------------------------------------------------------------ pictures
-def _scene(axis: Any, config: PointMassConfig) -> None:
+def _scene(axis: Any, config: DiffusionMultimodalConfig, task: str,
+           start: Any = None) -> None:
     import matplotlib.patches as patches
 
-    axis.add_patch(patches.Circle((0, 0), config.obstacle_radius, color="0.4"))
-    axis.add_patch(patches.Circle(config.goal, config.goal_radius, color="tab:green"))
-    axis.set_xlim(-1.1, 1.1)
-    axis.set_ylim(-1.1, 1.1)
+    if task == "point-mass":
+        world = config.point_mass.world
+        axis.add_patch(patches.Circle((0, 0), world.obstacle_radius, color="0.4"))
+        axis.add_patch(patches.Circle(world.goal, world.goal_radius, color="tab:green"))
+        axis.set_xlim(-1.1, 1.1)
+        axis.set_ylim(-1.1, 1.1)
+    else:
+        from mimetic.envs.push_t import ARENA, state_of, tee_world
+
+        for part in tee_world(np.array(config.push_t.world.goal_pose)):
+            axis.add_patch(patches.Polygon(part, color="lightgreen"))
+        if start is not None:
+            for part in tee_world(state_of(start)[2:]):
+                axis.add_patch(patches.Polygon(part, color="slategray", alpha=0.7))
+        axis.set_xlim(0, ARENA)
+        axis.set_ylim(ARENA, 0)  # image rows are world y
     axis.set_aspect("equal")
     axis.set_xticks([])
     axis.set_yticks([])
 
 
-def _plot_paths(run_dir: RunDirectory, config: DiffusionMultimodalConfig, expert: Scores,
-                outcome: dict[str, Scores]) -> Path:
+def _plot_rollouts(run_dir: RunDirectory, config: DiffusionMultimodalConfig, task: str,
+                   expert: Scores, outcome: dict[str, Any]) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    methods = ["expert", *config.methods()]
+    methods = ["expert", *config.study(task).methods.names()]
     figure, axes = plt.subplots(1, len(methods), figsize=(2.6 * len(methods), 2.9))
     for axis, method in zip(axes, methods, strict=True):
         scores = expert if method == "expert" else outcome[method]
-        _scene(axis, config.point_mass)
+        _scene(axis, config, task)
         for line, ok in zip(scores.paths, scores.success, strict=True):
             axis.plot(line[:, 0], line[:, 1], color="tab:blue" if ok else "tab:red",
                       alpha=0.35, linewidth=0.8)
         axis.set_title(f"{LABELS[method]}\nsuccess {scores.success.mean():.2f}", fontsize=8)
-    figure.suptitle("Test rollouts (first training seed; red: failed)", fontsize=9)
+    what = "mass" if task == "point-mass" else "pusher"
+    figure.suptitle(f"{task}: the {what}'s test paths (first training seed; red: failed)",
+                    fontsize=9)
     figure.tight_layout()
-    output = run_dir.plot_path("rollouts")
+    output = run_dir.plot_path(f"{task}_rollouts")
     figure.savefig(output, dpi=120)
     plt.close(figure)
     return output
 
 
-def _plot_chunks(run_dir: RunDirectory, config: DiffusionMultimodalConfig,
+def _plot_chunks(run_dir: RunDirectory, config: DiffusionMultimodalConfig, task: str,
                  demos: list[Trajectory], diffusion: Any) -> Path:
-    """Chunks sampled at the mean start by each sampler, drawn as the positions they lead to
-    (``p + dt v_max cumsum(a)``), beside the demonstrations' first ``T_p`` steps."""
+    """Chunks sampled at one start by each sampler: on the point mass drawn as the
+    positions they lead to (``p + dt v_max cumsum(a)``), on Push-T as the pusher targets
+    they command."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    world = config.point_mass
-    start = np.array(world.start, dtype=np.float32)
+    methods = config.study(task).methods
     horizon = diffusion.config.observation_horizon
     count = 64
-    panels: list[tuple[str, np.ndarray]] = [("demonstrations", np.stack([
-        np.asarray(d.observations)[: diffusion.config.prediction_horizon + 1] for d in demos
-        if len(d) >= diffusion.config.prediction_horizon]))]
-    observations = {"obs": torch.from_numpy(np.tile(start, (count, horizon, 1)))}
-    for method, (sampler, steps) in config.samplers().items():
+    first = demos[0].observations
+    if task == "point-mass":
+        world = config.point_mass.world
+        start: Any = np.array(world.start, dtype=np.float32)
+        observations = {"obs": torch.from_numpy(np.tile(start, (count, horizon, 1)))}
+        shown: Any = None
+    else:
+        shown = {k: np.asarray(v)[0] for k, v in first.items()}  # type: ignore[union-attr]
+        observations = {k: torch.from_numpy(np.tile(v.astype(np.float32), (count, horizon, 1)))
+                        for k, v in shown.items()}
+    panels = []
+    for method, (sampler, steps) in methods.samplers().items():
         diffusion.set_sampler(sampler, steps)
-        chunks = diffusion.sample_chunks(observations, torch.Generator().manual_seed(0))
-        moves = world.dt * world.max_speed * np.clip(chunks.numpy(), -1, 1)
-        panels.append((LABELS[method], np.concatenate([np.tile(start, (count, 1, 1)),
-                                                      start + np.cumsum(moves, axis=1)], 1)))
+        chunks = diffusion.sample_chunks(observations, torch.Generator().manual_seed(0)).numpy()
+        if task == "point-mass":
+            moves = world.dt * world.max_speed * np.clip(chunks, -1, 1)
+            chunks = np.concatenate([np.tile(start, (count, 1, 1)),
+                                     start + np.cumsum(moves, axis=1)], axis=1)
+        panels.append((LABELS[method], chunks))
     figure, axes = plt.subplots(1, len(panels), figsize=(2.8 * len(panels), 3.0))
     for axis, (title, lines) in zip(axes, panels, strict=True):
-        _scene(axis, world)
+        _scene(axis, config, task, shown)
+        if shown is not None:
+            axis.plot(*shown["agent_pos"], "o", color="royalblue")
         for line in lines:
             axis.plot(line[:, 0], line[:, 1], alpha=0.4, linewidth=0.8)
         axis.set_title(title, fontsize=8)
-    figure.suptitle(f"{count} action chunks (T_p = {diffusion.config.prediction_horizon}) "
-                    "sampled at the start", fontsize=9)
+    figure.suptitle(f"{task}: {count} action chunks (T_p = "
+                    f"{diffusion.config.prediction_horizon}) sampled at one start", fontsize=9)
     figure.tight_layout()
-    path = run_dir.plot_path("sampled_chunks")
-    figure.savefig(path, dpi=120)
+    output = run_dir.plot_path(f"{task}_sampled_chunks")
+    figure.savefig(output, dpi=120)
     plt.close(figure)
-    return path
+    return output
 
 
-def _videos(run_dir: RunDirectory, config: DiffusionMultimodalConfig,
+def _videos(run_dir: RunDirectory, config: DiffusionMultimodalConfig, task: str,
             policies: dict[str, Any], test_seeds: list[int]) -> list[str]:
-    """The first ``videos`` test episodes of BC (MSE), BC (GMM) and Diffusion (DDIM), frames
-    scaled 4x."""
+    """The first ``videos`` test episodes of BC (MSE), BC (GMM) and Diffusion (DDIM)."""
     from mimetic.evaluation.video import write_video
 
-    written = []
-    env = PointMassEnv(config.point_mass, config.horizon, render_mode="rgb_array")
+    written: list[str] = []
+    if not config.videos:
+        return written
+    env = make_env(config, task, render_mode="rgb_array")
     diffusion = policies["diffusion"]
-    diffusion.set_sampler(*config.samplers()["diffusion-ddim"])
-    actors = {name: (lambda o, p=policy, d=deterministic: p.act(o, d))
-              for name, (policy, deterministic) in ((n, policies[n]) for n in BC_METHODS)}
-    actors["diffusion-ddim"] = diffusion.act
-    resets = {name: policies[name][0].reset for name in BC_METHODS}
-    resets["diffusion-ddim"] = diffusion.reset
-    for name, act in actors.items():
+    diffusion.set_sampler(*config.study(task).methods.samplers()["diffusion-ddim"])
+    actors: dict[str, tuple[Callable[[Any], Any], Callable[..., None]]] = {
+        name: (_bc_actor(*policies[name]), policies[name][0].reset) for name in BC_METHODS}
+    actors["diffusion-ddim"] = (diffusion.act, diffusion.reset)
+    scale = 4 if task == "point-mass" else 1
+    for name, (act, reset) in actors.items():
         for number, seed in enumerate(test_seeds[: config.videos]):
-            resets[name](seed=seed)
+            reset(seed=seed)
             observation, _ = env.reset(seed=seed)
             frames = [env.render()]
-            for _ in range(config.horizon):
+            for _ in range(config.study(task).horizon):
                 observation, _, terminated, truncated, _ = env.step(act(observation))
                 frames.append(env.render())
                 if terminated or truncated:
                     break
-            big = [np.repeat(np.repeat(np.asarray(f), 4, axis=0), 4, axis=1) for f in frames]
-            path = write_video(big, run_dir.file(f"videos/{name}_{number}.mp4"))
+            big = [np.repeat(np.repeat(np.asarray(f), scale, axis=0), scale, axis=1)
+                   for f in frames]
+            path = write_video(big, run_dir.file(f"videos/{task}_{name}_{number}.mp4"),
+                               fps=20 if task == "point-mass" else 10)
             written.append(str(path.relative_to(run_dir.path)))
     return written

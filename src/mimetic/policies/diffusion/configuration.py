@@ -41,6 +41,9 @@ class DiffusionConfig:
     clip_sample: float = 1.0
     """x_0_hat is clipped to [-clip, clip] at every denoising step (actions live in
     [-1, 1]; 0: no clipping)."""
+    trace_sampling: bool = True
+    """Sample chunks with a TorchScript trace of the denoiser (the same numbers; about 1.5x
+    faster at batch 1 on a CPU, where Python's per-layer overhead dominates)."""
     keypoints: int = 32
     """Spatial-softmax keypoints per camera."""
     conv_strides: tuple[int, int, int] = (2, 1, 1)

@@ -141,6 +141,7 @@ class DiffusionPolicy(nn.Module):
         self.sampler: Sampler = config.sampler
         self.inference_steps = config.inference_steps
         self._generator = torch.Generator()
+        self.__dict__["_traced"] = None  # not a sub-module: never in the state dict
         self._history: deque[dict[str, np.ndarray]] = deque(maxlen=config.observation_horizon)
         self._queue: deque[np.ndarray] = deque()
 
@@ -172,6 +173,31 @@ class DiffusionPolicy(nn.Module):
         self.sampler, self.inference_steps = sampler, steps
         self._queue.clear()
         return self
+
+    def train(self, mode: bool = True) -> DiffusionPolicy:
+        self.__dict__["_traced"] = None  # rebuilt lazily for the next sampling
+        return super().train(mode)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_traced"] = None  # a TorchScript trace does not pickle; it is rebuilt
+        return state
+
+    def _sampling_denoiser(self, sample: torch.Tensor, steps: torch.Tensor,
+                           condition: torch.Tensor) -> Any:
+        """The denoiser, or (in evaluation mode, with ``trace_sampling``) its trace, which
+        shares the parameters (so EMA updates and loaded weights reach it)."""
+        if self.training or not self.config.trace_sampling:
+            return self.denoiser
+        if self.__dict__["_traced"] is None:
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                warnings.simplefilter("ignore", DeprecationWarning)  # torch 2.13 (pinned)
+                self.__dict__["_traced"] = torch.jit.trace(
+                    self.denoiser, (sample, steps, condition), check_trace=False)
+        return self.__dict__["_traced"]
 
     # --------------------------------------------------------------------------- network
     def condition(self, observations: Mapping[str, torch.Tensor]) -> torch.Tensor:
@@ -219,9 +245,12 @@ class DiffusionPolicy(nn.Module):
         noise = torch.randn((batch, self.config.prediction_horizon, self.action_dim),
                             generator=generator, device=condition.device)
 
+        first = torch.zeros(batch, dtype=torch.long, device=condition.device)
+        denoiser = self._sampling_denoiser(noise, first, condition)
+
         def predict(sample: torch.Tensor, step: int) -> torch.Tensor:
             steps = torch.full((batch,), step, dtype=torch.long, device=condition.device)
-            return self.denoiser(sample, steps, condition)
+            return denoiser(sample, steps, condition)
 
         clip = self.config.clip_sample or None
         chunks = denoise(predict, noise, self.alpha_bar, self.sampler,
