@@ -105,6 +105,43 @@ def _resumed(tmp: Path) -> dict[str, Any]:
             "trainer__checkpoint_every": 1}
 
 
+def _image_store(tmp: Path) -> str:
+    from mimetic.core.types import Trajectory
+    from mimetic.data.store import DemonstrationStore
+
+    rng = np.random.default_rng(0)
+    store = DemonstrationStore.create(tmp / "images.hdf5", "synthetic")
+    store.append([Trajectory(observations={
+        "camera": rng.integers(0, 255, (7, 16, 16, 3), dtype=np.uint8),
+        "proprio": rng.normal(size=(7, 3))}, actions=rng.normal(size=(6, 2)))
+        for _ in range(2)])
+    return str(store.path)
+
+
+def _tiny_diffusion(prefix: str, denoiser: str) -> dict[str, Any]:
+    at = f"{prefix}__" if prefix else ""
+    return {f"{at}policy__prediction_horizon": 4, f"{at}policy__action_horizon": 2,
+            f"{at}policy__denoiser": denoiser, f"{at}policy__down_dims": (8, 16),
+            f"{at}policy__groups": 4, f"{at}policy__step_embedding": 8,
+            f"{at}policy__mlp_hidden": (8,), f"{at}policy__keypoints": 2,
+            f"{at}policy__inference_steps": 2, f"{at}trainer__steps": 2,
+            f"{at}trainer__optim__warmup_steps": 0,
+            f"{at}trainer__batch_size": 4, f"{at}trainer__checkpoint_every": 1}
+
+
+def _multimodal(task: str, denoiser: str) -> dict[str, Any]:
+    study = "point_mass" if task == "point-mass" else "push_t"
+    methods = f"{study}__methods"
+    return {"tasks": (task,), f"{study}__demonstrations": 2,
+            f"{study}__horizon": 60 if task == "point-mass" else 250,
+            "training_seeds": 1, "evaluation_episodes": 1, "videos": 1, "workers": 1,
+            **_tiny_learner(f"{methods}__bc_mse"),
+            f"{methods}__bc_mse__policy__head": "deterministic",
+            **_tiny_learner(f"{methods}__bc_gmm"),
+            **_tiny_diffusion(f"{methods}__diffusion", denoiser),
+            f"{methods}__ddim_steps": 2, f"{methods}__fast_steps": 2}
+
+
 _GRID = {"world__size": 5, "world__macrocells": 1, "world__horizon": 6, "num_demos": 6}
 _IRL = {**_GRID, "demo_counts": (3, 6), "repetitions": 1, "maxent__max_iterations": 5,
         "apprenticeship__max_iterations": 3}
@@ -162,6 +199,14 @@ RUNS: dict[tuple[str, str], list[Callable[[Path], dict[str, Any]]]] = {
         "maxent__iterations": 2, "maxent__batch_trips": 10, "action__iterations": 2,
         "action__batch_trips": 10, "max_margin__iterations": 2,
         "max_margin__batch_trips": 10, "test_trips": 10, "maps": 1}],
+    ("run", "diffusion-multimodal"): [lambda tmp: _multimodal("point-mass", "unet"),
+                                      lambda tmp: _multimodal("point-mass", "mlp"),
+                                      lambda tmp: _multimodal("push-t", "mlp"),
+                                      lambda tmp: _multimodal("push-t", "unet")],
+    ("train", "diffusion"): [lambda tmp: {"data": _image_store(tmp),
+                                          **_tiny_diffusion("", "unet")},
+                             lambda tmp: {"data": _image_store(tmp),
+                                          **_tiny_diffusion("", "mlp")}],
     ("train", "bc"): [lambda tmp: {"data": _store(tmp), "keys": ("proprio",),
                                    **_tiny_learner("")},
                       _resumed],

@@ -104,6 +104,21 @@ def train_diffusion(data: Sequence[Trajectory] | WindowDataset,
 
 
 # ------------------------------------------------------------ mimetic train diffusion
+def _first_action_error(policy: DiffusionPolicy, windows: WindowDataset) -> float:
+    """A check of the trained policy as it will be used: its first action (``act``, the
+    configured sampler, seed 0) on the first demonstration's first observation, minus the
+    demonstrated action (largest absolute difference, in data units)."""
+    import numpy as np
+
+    batch = windows.batch(np.zeros(1, dtype=np.int64))
+    observation = {key: np.asarray(values)[0, -1] for key, values in
+                   batch.observations.items()}
+    policy.reset(seed=0)
+    action = policy.act(observation)
+    return float(np.max(np.abs(action - np.asarray(batch.actions)[0, 0])))
+
+
+
 @dataclass(frozen=True)
 class TrainDiffusionConfig:
     """Diffusion Policy from a demonstration store (HDF5, robomimic layout)."""
@@ -143,19 +158,23 @@ def run(config: TrainDiffusionConfig) -> Path | None:
             resume=config.resume, progress=config.progress, context=context)
         if run_dir is None:
             return None
+        first_error = _first_action_error(result.policy, windows)
         summary = {"algorithm": "diffusion", "data": config.data, "windows": len(windows),
                    "world_size": context.world_size, "backend": context.backend,
                    "steps": result.steps, "seconds": result.seconds,
                    "samples_per_second": result.samples_per_second,
                    "final_loss": result.final_metrics.get("loss"),
                    "parameters": sum(p.numel() for p in result.policy.parameters()),
+                   "first_action_error": first_error,
                    "checkpoint": "checkpoints/final.safetensors",
                    "command": " ".join(sys.argv)}
         run_dir.write_summary(summary)
         run_dir.write_markdown(
             f"# train diffusion\n\n{len(windows)} windows from `{config.data}`, "
             f"{result.steps} steps on {context.world_size} process(es): final loss "
-            f"{summary['final_loss']:.4f}, {result.samples_per_second:,.0f} samples/s.\n\n"
+            f"{summary['final_loss']:.4f}, {result.samples_per_second:,.0f} samples/s; its "
+            f"first action on the first demonstration is {first_error:.4g} from the "
+            "demonstrated one (largest component).\n\n"
             "Load the policy (EMA weights) with `mimetic.policies.checkpoint.load_policy("
             "'checkpoints/final.safetensors')`.\n")
         run_dir.close()

@@ -87,7 +87,7 @@ class BCPolicy(nn.Module):
         self.action_standardizer = (None if discrete else Standardizer(
             np.reshape(stats.stats_of("actions")["mean"], -1),
             np.reshape(stats.stats_of("actions")["std"], -1)))
-        width = config.features
+        width, modes = config.features, config.gmm_modes
         size = spec.num_actions if discrete else int(np.prod(spec.action_shape, dtype=int))
         with untouched_global_generator():  # torch's layers draw initial weights from it
             self.encoder = ObservationEncoder(self.shapes, config.hidden, config.features,
@@ -97,7 +97,7 @@ class BCPolicy(nn.Module):
             self.head: nn.Module = {
                 "deterministic": lambda: DeterministicHead(width, size),
                 "gaussian": lambda: GaussianHead(width, size),
-                "gmm": lambda: GMMHead(width, size, config.gmm_modes),
+                "gmm": lambda: GMMHead(width, size, modes),
                 "categorical": lambda: CategoricalHead(width, size),
             }[config.head]()
         self._t = 0

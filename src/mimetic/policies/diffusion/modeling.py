@@ -125,12 +125,13 @@ class DiffusionPolicy(nn.Module):
         self.action_dim = int(np.prod(spec.action_shape, dtype=int))
         self.register_buffer("alpha_bar", cumulative_alphas(squared_cosine_betas(
             config.train_steps)), persistent=False)
+        keypoints, strides = config.keypoints, config.conv_strides  # cameras only
         with untouched_global_generator():
             self.cameras = nn.ModuleDict({
-                key: KeypointEncoder(self.shapes[key], config.keypoints, config.conv_strides)
+                key: KeypointEncoder(self.shapes[key], keypoints, strides)
                 for key in self.image_keys})
             frame = sum(int(self.shapes[k][0]) for k in self.vector_keys) + sum(
-                2 * config.keypoints for _ in self.image_keys)
+                2 * keypoints for _ in self.image_keys)
             width = frame * config.observation_horizon
             self.denoiser: nn.Module = (
                 ConditionalUnet1D(self.action_dim, width, config.down_dims, config.kernel_size,
