@@ -57,5 +57,5 @@ def test_pusht_comparison_is_zero_against_itself_and_sees_a_difference() -> None
 def test_pusht_bench_names_a_missing_reference(tmp_path: Path) -> None:
     config = pusht.PushTBenchConfig(episodes=1, steps=5, one_step_states=2,
                                     reference_python=sys.executable, out_root=str(tmp_path))
-    with pytest.raises(RuntimeError, match="is gym-pusht 0.1.8 installed there"):
+    with pytest.raises(RuntimeError, match=r"is gym-pusht 0\.1\.8 installed there"):
         pusht.run(config)

@@ -104,7 +104,7 @@ def train_diffusion(data: Sequence[Trajectory] | WindowDataset,
 
 
 # ------------------------------------------------------------ mimetic train diffusion
-def _first_action_error(policy: DiffusionPolicy, windows: WindowDataset) -> float:
+def _first_action_error(policy: Any, windows: WindowDataset) -> float:
     """A check of the trained policy as it will be used: its first action (``act``, the
     configured sampler, seed 0) on the first demonstration's first observation, minus the
     demonstrated action (largest absolute difference, in data units)."""
