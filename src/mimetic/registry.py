@@ -65,8 +65,9 @@ EXPERIMENTS: dict[str, Entry] = {
         "mimetic.experiments.diffusion_multimodal:DiffusionMultimodalConfig",
         "mimetic.experiments.diffusion_multimodal:run",
         "BC (MSE, GMM) vs Diffusion Policy (DDPM, DDIM, DPM-Solver++) where demonstrators "
-        "pass an obstacle on either side: success, mode coverage, sampled chunks, videos; "
-        "3 seeds x 50 paired episodes (about 10 minutes; --quick for a smoke run)."),
+        "succeed two ways: a point mass past an obstacle and Push-T (extra 'pusht'): "
+        "success, coverage, mode coverage, sampled chunks, videos; 3 seeds x 50 paired "
+        "episodes (point mass 12 minutes, Push-T about an hour on 2 cores; --quick)."),
     "bc-metaworld": Entry(
         "mimetic.experiments.bc_metaworld:BcMetaWorldConfig",
         "mimetic.experiments.bc_metaworld:run",

@@ -39,7 +39,7 @@ class PushTBenchConfig:
 
     episodes: int = 20
     """Starts (drawn as the environments draw them) driven by the scripted expert."""
-    steps: int = 200
+    steps: int = 300
     """Actions per episode (the expert may succeed earlier: its actions stop there)."""
     one_step_states: int = 500
     """Visited states each given one action in both environments."""
