@@ -72,67 +72,70 @@ def median_ms(function: Any, repeats: int) -> float:
     return 1e3 * sorted(times)[len(times) // 2]
 
 
-def main() -> None:
+def time_size(unet_class: Any, size: dict[str, Any], request: dict[str, Any]
+              ) -> dict[str, Any]:
+    """Parameters, forward, chunk and training figures of one U-Net size."""
     from diffusers import DDIMScheduler, DDPMScheduler
+
+    action_dim, condition_dim = request["action_dim"], request["condition_dim"]
+    horizon, repeats = request["horizon"], request["repeats"]
+    config = types.SimpleNamespace(
+        diffusion_step_embed_dim=size["step_embed"], down_dims=tuple(size["down_dims"]),
+        kernel_size=5, n_groups=8, use_film_scale_modulation=True,
+        action_feature=types.SimpleNamespace(shape=(action_dim,)))
+    torch.manual_seed(0)
+    unet = unet_class(config, global_cond_dim=condition_dim).eval()
+    condition = torch.randn(1, condition_dim)
+    sample = torch.randn(1, horizon, action_dim)
+
+    def chunk(scheduler: Any, steps: int) -> torch.Tensor:
+        with torch.inference_mode():
+            scheduler.set_timesteps(steps)
+            x = torch.randn(1, horizon, action_dim)
+            for t in scheduler.timesteps:
+                x = scheduler.step(unet(x, torch.full((1,), t, dtype=torch.long),
+                                        global_cond=condition), t, x).prev_sample
+            return x
+
+    def forward() -> None:
+        with torch.inference_mode():
+            unet(sample, torch.full((1,), 50, dtype=torch.long), global_cond=condition)
+
+    row = {"down_dims": list(config.down_dims), "step_embed": config.diffusion_step_embed_dim,
+           "parameters": sum(p.numel() for p in unet.parameters()),
+           "forward_ms": median_ms(forward, repeats)}
+    for name, kind, steps in (("ddim10", DDIMScheduler, 10), ("ddpm100", DDPMScheduler, 100)):
+        scheduler = kind(num_train_timesteps=100, beta_schedule="squaredcos_cap_v2",
+                         clip_sample=True, prediction_type="epsilon")
+        row[f"{name}_ms"] = median_ms(lambda s=scheduler, n=steps: chunk(s, n),
+                                      max(3, repeats // (4 if steps > 10 else 1)))
+    unet.train()
+    optimizer = torch.optim.AdamW(unet.parameters(), lr=1e-4)
+    batch = request["train_batch"]
+    actions = torch.randn(batch, horizon, action_dim)
+    conditions = torch.randn(batch, condition_dim)
+
+    def train_step() -> None:
+        steps = torch.randint(0, 100, (batch,))
+        noise = torch.randn_like(actions)
+        loss = nn.functional.mse_loss(unet(actions + noise, steps, global_cond=conditions),
+                                      noise)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+
+    row["train_samples_per_second"] = batch / (median_ms(train_step, max(3, repeats // 4))
+                                               / 1e3)
+    return row
+
+
+def main() -> None:
+    import diffusers  # noqa: F401  (before the stand-ins: diffusers looks for torchvision)
 
     torch.set_num_threads(1)
     request = json.load(sys.stdin)
     unet_class = load_unet()
-    action_dim, condition_dim = request["action_dim"], request["condition_dim"]
-    horizon, repeats = request["horizon"], request["repeats"]
-    results = []
-    for size in request["sizes"]:
-        config = types.SimpleNamespace(
-            diffusion_step_embed_dim=size["step_embed"], down_dims=tuple(size["down_dims"]),
-            kernel_size=5, n_groups=8, use_film_scale_modulation=True,
-            action_feature=types.SimpleNamespace(shape=(action_dim,)))
-        torch.manual_seed(0)
-        unet = unet_class(config, global_cond_dim=condition_dim).eval()
-        condition = torch.randn(1, condition_dim)
-        sample = torch.randn(1, horizon, action_dim)
-        schedulers = {
-            "ddim10": (DDIMScheduler(num_train_timesteps=100, beta_schedule="squaredcos_cap_v2",
-                                     clip_sample=True, prediction_type="epsilon"), 10),
-            "ddpm100": (DDPMScheduler(num_train_timesteps=100, beta_schedule="squaredcos_cap_v2",
-                                      clip_sample=True, prediction_type="epsilon"), 100)}
-
-        def chunk(scheduler: Any, steps: int) -> torch.Tensor:
-            with torch.inference_mode():
-                scheduler.set_timesteps(steps)
-                x = torch.randn(1, horizon, action_dim)
-                for t in scheduler.timesteps:
-                    x = scheduler.step(unet(x, torch.full((1,), t, dtype=torch.long),
-                                            global_cond=condition), t, x).prev_sample
-                return x
-
-        def forward() -> None:
-            with torch.inference_mode():
-                unet(sample, torch.full((1,), 50, dtype=torch.long), global_cond=condition)
-
-        row = {"down_dims": list(config.down_dims), "step_embed": config.diffusion_step_embed_dim,
-               "parameters": sum(p.numel() for p in unet.parameters()),
-               "forward_ms": median_ms(forward, repeats)}
-        for name, (scheduler, steps) in schedulers.items():
-            row[f"{name}_ms"] = median_ms(lambda s=scheduler, n=steps: chunk(s, n),
-                                          max(3, repeats // (4 if steps > 10 else 1)))
-        unet.train()
-        optimizer = torch.optim.AdamW(unet.parameters(), lr=1e-4)
-        batch = request["train_batch"]
-        actions = torch.randn(batch, horizon, action_dim)
-        conditions = torch.randn(batch, condition_dim)
-
-        def train_step() -> None:
-            steps = torch.randint(0, 100, (batch,))
-            noise = torch.randn_like(actions)
-            loss = nn.functional.mse_loss(unet(actions + noise, steps, global_cond=conditions),
-                                          noise)
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-
-        row["train_samples_per_second"] = batch / (median_ms(train_step, max(3, repeats // 4))
-                                                   / 1e3)
-        results.append(row)
+    results = [time_size(unet_class, size, request) for size in request["sizes"]]
     print(json.dumps({"results": results, "torch": torch.__version__,
                       "threads": torch.get_num_threads()}))
 
