@@ -163,9 +163,10 @@ class DiffusionPolicy(nn.Module):
 
     def set_sampler(self, sampler: Sampler, steps: int | None = None) -> DiffusionPolicy:
         """Sample chunks with ``sampler`` and ``steps`` denoising steps from now on (the same
-        trained network serves DDPM, DDIM and DPM-Solver++); DDPM always takes K steps."""
-        steps = self.config.train_steps if sampler == "ddpm" else (steps or
-                                                                  self.inference_steps)
+        trained network serves DDPM, DDIM and DPM-Solver++); DDPM always takes K steps, and
+        the others default to the config's ``inference_steps``."""
+        steps = self.config.train_steps if sampler == "ddpm" else (
+            steps or self.config.inference_steps)
         if sampler not in ("ddpm", "ddim", "dpm-solver++"):
             raise ValueError(f"sampler: expected 'ddpm', 'ddim' or 'dpm-solver++', got "
                              f"{sampler!r}")
