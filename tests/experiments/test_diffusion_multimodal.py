@@ -100,7 +100,7 @@ def test_run_scores_every_method_on_the_same_episodes(tmp_path: Path) -> None:
         assert len(row["per_seed_success"]) == 2 and row["seconds_per_chunk"] >= 0
     seconds = {r["method"]: r["seconds_per_chunk"] for r in result["rows"][1:]}
     assert seconds["diffusion-ddpm"] > seconds["diffusion-ddim"]  # 100 steps vs 3
-    assert len(result["differences"]) == 7
+    assert len(result["differences"]) == 8
     assert all("significant" in d["sentence"] for d in result["differences"])
     for name in result["plots"] + result["videos"]:
         assert (path / name).stat().st_size > 0

@@ -498,7 +498,8 @@ def summarise(config: DiffusionMultimodalConfig, task: str, expert: Scores,
                 row[name] = _interval(np.stack([getattr(s, name) for s in scores]), generator)
         rows.append(row)
     pairs = [(m, b) for m in methods.samplers() for b in BC_METHODS]
-    pairs.append(("diffusion-dpm-solver++", "diffusion-ddpm"))
+    pairs += [("diffusion-dpm-solver++", "diffusion-ddpm"),
+              ("diffusion-dpm-solver++", "diffusion-ddim")]
     differences = []
     for a, b in pairs:
         interval = _interval(success[a] - success[b], generator)
