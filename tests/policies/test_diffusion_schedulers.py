@@ -119,7 +119,13 @@ def test_denoise_runs_ddpm_and_ddim_chains_like_diffusers() -> None:
     ours = denoise(_network, start, alpha_bar, "ddpm", STEPS,
                    torch.Generator().manual_seed(5))
     torch.testing.assert_close(ours, theirs, rtol=1e-4, atol=1e-4)
-    with pytest.raises(ValueError, match="DDPM samples with all"):
-        denoise(_network, start, alpha_bar, "ddpm", 10)
+    # DDPM strided over 10 of the 100 steps, as DDPMScheduler.set_timesteps(10)
+    ddpm.set_timesteps(10)
+    theirs, generator = start.clone(), torch.Generator().manual_seed(6)
+    for step in ddpm.timesteps:
+        theirs = ddpm.step(_network(theirs, int(step)), step, theirs,
+                           generator=generator).prev_sample
+    ours = denoise(_network, start, alpha_bar, "ddpm", 10, torch.Generator().manual_seed(6))
+    torch.testing.assert_close(ours, theirs, rtol=1e-4, atol=1e-4)
     with pytest.raises(ValueError, match="sampler"):
         denoise(_network, start, alpha_bar, "euler", 10)  # type: ignore[arg-type]

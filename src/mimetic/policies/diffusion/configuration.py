@@ -35,9 +35,10 @@ class DiffusionConfig:
     train_steps: int = 100
     """K, diffusion steps of the training schedule (squared cosine)."""
     sampler: Sampler = "ddim"
-    """How act() samples a chunk: ddpm (all K steps), ddim, or dpm-solver++."""
+    """How act() samples a chunk: ddpm (ancestral), ddim, or dpm-solver++."""
     inference_steps: int = 10
-    """Denoising steps of ddim and dpm-solver++ (ddpm always takes K)."""
+    """Denoising steps of the sampler (ddpm with train_steps is the full ancestral chain;
+    with fewer it strides over them, as diffusers' DDPMScheduler does)."""
     clip_sample: float = 1.0
     """x_0_hat is clipped to [-clip, clip] at every denoising step (actions live in
     [-1, 1]; 0: no clipping)."""

@@ -163,10 +163,9 @@ class DiffusionPolicy(nn.Module):
 
     def set_sampler(self, sampler: Sampler, steps: int | None = None) -> DiffusionPolicy:
         """Sample chunks with ``sampler`` and ``steps`` denoising steps from now on (the same
-        trained network serves DDPM, DDIM and DPM-Solver++); DDPM always takes K steps, and
-        the others default to the config's ``inference_steps``."""
-        steps = self.config.train_steps if sampler == "ddpm" else (
-            steps or self.config.inference_steps)
+        trained network serves DDPM, DDIM and DPM-Solver++); ``steps`` defaults to the
+        config's ``inference_steps`` (DDPM with ``K`` steps is the full ancestral chain)."""
+        steps = steps or self.config.inference_steps
         if sampler not in ("ddpm", "ddim", "dpm-solver++"):
             raise ValueError(f"sampler: expected 'ddpm', 'ddim' or 'dpm-solver++', got "
                              f"{sampler!r}")
@@ -255,9 +254,8 @@ class DiffusionPolicy(nn.Module):
             return denoiser(sample, steps, condition)
 
         clip = self.config.clip_sample or None
-        chunks = denoise(predict, noise, self.alpha_bar, self.sampler,
-                         self.config.train_steps if self.sampler == "ddpm"
-                         else self.inference_steps, generator, clip)
+        chunks = denoise(predict, noise, self.alpha_bar, self.sampler, self.inference_steps,
+                         generator, clip)
         chunks = self.action_scaler.inverse(chunks)
         return chunks.reshape(batch, self.config.prediction_horizon, *self.spec.action_shape)
 

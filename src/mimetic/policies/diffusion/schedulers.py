@@ -171,21 +171,22 @@ def denoise(predict: NoisePredictor, noise: torch.Tensor, alpha_bar: torch.Tenso
         predict: the noise prediction ``epsilon_theta(x_k, k)``.
         noise: ``x_K``, ``(B, ...)``, drawn by the caller.
         alpha_bar: ``(K,)`` the training schedule's cumulative alphas.
-        sampler: ``"ddpm"`` (ancestral; ``steps`` must be ``K``), ``"ddim"`` or
+        sampler: ``"ddpm"`` (ancestral; with ``steps < K`` strided over the "leading"
+            steps, as diffusers' ``DDPMScheduler.set_timesteps`` does), ``"ddim"`` or
             ``"dpm-solver++"``.
         generator: draws DDPM's noise ``z`` (the other samplers are deterministic).
         clip: ``x_0_hat`` is clipped to ``[-clip, clip]`` at every step (None: no clipping).
     """
     train_steps = int(alpha_bar.shape[0])
     sample = noise
-    if sampler == "ddpm":
-        if steps != train_steps:
-            raise ValueError(f"steps: DDPM samples with all {train_steps} training steps, got "
-                             f"{steps}; use ddim or dpm-solver++ for fewer")
-        for step in reversed(range(train_steps)):
+    if sampler == "ddpm":  # with steps < K, the ancestral chain strided over ddim_timesteps
+        visited = ddim_timesteps(train_steps, steps)
+        for index, step in enumerate(visited):
+            following = visited[index + 1] if index + 1 < len(visited) else -1
             z = (torch.randn(sample.shape, generator=generator, device=sample.device,
                              dtype=sample.dtype) if step > 0 else None)
-            sample = ddpm_step(predict(sample, step), step, sample, alpha_bar, z, clip=clip)
+            sample = ddpm_step(predict(sample, step), step, sample, alpha_bar, z,
+                               previous=following, clip=clip)
         return sample
     if sampler == "ddim":
         visited = ddim_timesteps(train_steps, steps)
