@@ -10,9 +10,7 @@ trained", the unit that DAgger and the experiments nest. :func:`run` is the
 
 from __future__ import annotations
 
-import json
 import os
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -114,41 +112,12 @@ class TrainBCConfig:
 
 def run(config: TrainBCConfig) -> Path | None:
     """Train on the store; returns the run directory (on rank 0; None on other ranks)."""
-    from mimetic.data.store import StoreWindows
-    from mimetic.training import distributed
+    from mimetic.algorithms.store_job import train_from_store
 
-    if not config.data:
-        raise ValueError("data: expected a demonstration store, e.g. --data demos.hdf5")
-    windows = StoreWindows(config.data, BCPolicy.window, config.keys or None)
-    context = distributed.setup(config.trainer.device)
-    try:
-        run_dir = None
-        if context.is_main:
-            run_dir = RunDirectory.create("train-bc", config.out_root)
-            run_dir.write_config(config)
-        result = train_bc_result(windows, LearnerConfig(config.policy, config.trainer),
-                                 run_dir=run_dir, resume=config.resume,
-                                 progress=config.progress, context=context)
-        if run_dir is None:
-            return None
-        summary = {"algorithm": "bc", "data": config.data, "windows": len(windows),
-                   "world_size": context.world_size, "backend": context.backend,
-                   "steps": result.steps, "seconds": result.seconds,
-                   "samples_per_second": result.samples_per_second,
-                   "final_loss": result.final_metrics.get("loss"),
-                   "checkpoint": "checkpoints/final.safetensors",
-                   "command": " ".join(sys.argv)}
-        run_dir.write_summary(summary)
-        run_dir.write_markdown(
-            f"# train bc\n\n{len(windows)} windows from `{config.data}`, {result.steps} steps "
-            f"on {context.world_size} process(es): final loss "
-            f"{summary['final_loss']:.4f}, {result.samples_per_second:,.0f} samples/s.\n\n"
-            "Load the policy with `mimetic.policies.checkpoint.load_policy("
-            "'checkpoints/final.safetensors')`.\n")
-        run_dir.close()
-        print(json.dumps({k: summary[k] for k in ("windows", "world_size", "final_loss",
-                                                  "samples_per_second")}))
-        return run_dir.path
-    finally:
-        windows.close()
-        distributed.teardown(context)
+    def trainer(windows: WindowDataset, run_dir: RunDirectory | None, context: Any
+                ) -> TrainingResult:
+        return train_bc_result(windows, LearnerConfig(config.policy, config.trainer),
+                               run_dir=run_dir, resume=config.resume,
+                               progress=config.progress, context=context)
+
+    return train_from_store("bc", config, BCPolicy.window, trainer)

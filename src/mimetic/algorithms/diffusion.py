@@ -10,9 +10,7 @@ dataset (its spec and ``[-1, 1]`` statistics come from the data), cuts the windo
 
 from __future__ import annotations
 
-import json
 import os
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -141,46 +139,20 @@ class TrainDiffusionConfig:
 
 def run(config: TrainDiffusionConfig) -> Path | None:
     """Train on the store; returns the run directory (on rank 0; None on other ranks)."""
-    from mimetic.data.store import StoreWindows
-    from mimetic.training import distributed
+    from mimetic.algorithms.store_job import train_from_store
 
-    if not config.data:
-        raise ValueError("data: expected a demonstration store, e.g. --data demos.hdf5")
-    windows = StoreWindows(config.data, window_spec(config.policy), config.keys or None)
-    context = distributed.setup(config.trainer.device)
-    try:
-        run_dir = None
-        if context.is_main:
-            run_dir = RunDirectory.create("train-diffusion", config.out_root)
-            run_dir.write_config(config)
-        result = train_diffusion_result(
+    def trainer(windows: WindowDataset, run_dir: RunDirectory | None, context: Any
+                ) -> TrainingResult:
+        return train_diffusion_result(
             windows, DiffusionLearnerConfig(config.policy, config.trainer), run_dir=run_dir,
             resume=config.resume, progress=config.progress, context=context)
-        if run_dir is None:
-            return None
-        first_error = _first_action_error(result.policy, windows)
-        summary = {"algorithm": "diffusion", "data": config.data, "windows": len(windows),
-                   "world_size": context.world_size, "backend": context.backend,
-                   "steps": result.steps, "seconds": result.seconds,
-                   "samples_per_second": result.samples_per_second,
-                   "final_loss": result.final_metrics.get("loss"),
-                   "parameters": sum(p.numel() for p in result.policy.parameters()),
-                   "first_action_error": first_error,
-                   "checkpoint": "checkpoints/final.safetensors",
-                   "command": " ".join(sys.argv)}
-        run_dir.write_summary(summary)
-        run_dir.write_markdown(
-            f"# train diffusion\n\n{len(windows)} windows from `{config.data}`, "
-            f"{result.steps} steps on {context.world_size} process(es): final loss "
-            f"{summary['final_loss']:.4f}, {result.samples_per_second:,.0f} samples/s; its "
-            f"first action on the first demonstration is {first_error:.4g} from the "
-            "demonstrated one (largest component).\n\n"
-            "Load the policy (EMA weights) with `mimetic.policies.checkpoint.load_policy("
-            "'checkpoints/final.safetensors')`.\n")
-        run_dir.close()
-        print(json.dumps({k: summary[k] for k in ("windows", "world_size", "final_loss",
-                                                  "samples_per_second")}))
-        return run_dir.path
-    finally:
-        windows.close()
-        distributed.teardown(context)
+
+    def report(result: TrainingResult, windows: WindowDataset) -> tuple[dict[str, Any], str]:
+        error = _first_action_error(result.policy, windows)
+        return ({"parameters": sum(p.numel() for p in result.policy.parameters()),
+                 "first_action_error": error},
+                f"; its first action on the first demonstration is {error:.4g} from the "
+                "demonstrated one (largest component)")
+
+    return train_from_store("diffusion", config, window_spec(config.policy), trainer, report,
+                            loaded=" (EMA weights)")

@@ -31,20 +31,19 @@ and dashboard, extra ``box2d``; slow).
 
 from __future__ import annotations
 
-import multiprocessing
 from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.dagger import DAggerConfig, DAggerSeeds, dagger, training_steps
 from mimetic.collection.expert_check import ExpertCheckConfig, check_expert, report_lines
 from mimetic.collection.rollouts import rollout, task_costs
 from mimetic.core.configs import check_choices
+from mimetic.core.parallel import map_jobs
 from mimetic.core.seeding import derive, env_seeds, numpy_generator, seed_sequence, stream
 from mimetic.core.statistics import crossed_bootstrap_interval, difference_sentence
 from mimetic.envs.lane_keeping import LaneKeepingConfig
@@ -284,18 +283,8 @@ def run(config: CompoundingErrorsConfig) -> Path:
             for s in _training_seeds(config, index)[0]]
     test_seeds = env_seeds(stream(root, TEST), config.evaluation_episodes, exclude=seen)
     jobs = [(config, task, index, test_seeds) for index in range(config.training_seeds)]
-    bar = tqdm(total=len(jobs), desc="training seeds", disable=not config.progress)
-    outcomes: list[SeedOutcome] = []
-    if config.workers > 1:
-        with multiprocessing.get_context("fork").Pool(min(config.workers, len(jobs))) as pool:
-            for outcome in pool.imap(_seed_outcome, jobs):
-                outcomes.append(outcome)
-                bar.update()
-    else:
-        for job in jobs:
-            outcomes.append(_seed_outcome(job))
-            bar.update()
-    bar.close()
+    outcomes: list[SeedOutcome] = map_jobs(_seed_outcome, jobs, config.workers, "training seeds",
+                                           config.progress)
     for outcome in outcomes[1:]:
         if not np.array_equal(outcome.expert_costs, outcomes[0].expert_costs):
             raise RuntimeError("the expert's test episodes differ between processes; the "

@@ -32,7 +32,6 @@ learners' initialisation and batches from ``stream(., 1, r, 1 + m)``.
 
 from __future__ import annotations
 
-import multiprocessing
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -41,12 +40,12 @@ from typing import Any, Literal
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.diffusion import DiffusionLearnerConfig, train_diffusion
 from mimetic.collection.rollouts import Episode, rollout
 from mimetic.core.configs import check_choices
+from mimetic.core.parallel import map_jobs
 from mimetic.core.seeding import env_seeds, numpy_generator, seed_sequence, stream
 from mimetic.core.statistics import crossed_bootstrap_interval, difference_sentence
 from mimetic.core.types import Trajectory
@@ -434,18 +433,8 @@ def _run_task(config: DiffusionMultimodalConfig, task: str, run_dir: RunDirector
     expert_scores = _score(config, task, lambda o: holder["expert"](o), expert_reset,
                            test_seeds)
     jobs = [(config, task, index, test_seeds) for index in range(config.training_seeds)]
-    bar = tqdm(total=len(jobs), desc=f"{task}: training seeds", disable=not config.progress)
-    outcomes: list[dict[str, Any]] = []
-    if config.workers > 1 and len(jobs) > 1:
-        with multiprocessing.get_context("fork").Pool(min(config.workers, len(jobs))) as pool:
-            for outcome in pool.imap(_seed_outcome, jobs):
-                outcomes.append(outcome)
-                bar.update()
-    else:
-        for job in jobs:
-            outcomes.append(_seed_outcome(job))
-            bar.update()
-    bar.close()
+    outcomes: list[dict[str, Any]] = map_jobs(_seed_outcome, jobs, config.workers,
+                                              f"{task}: training seeds", config.progress)
     demos, policies = outcomes[0].pop("_policies")
     failed = [int(o.pop("_failed")) for o in outcomes]
     result = summarise(config, task, expert_scores, outcomes,

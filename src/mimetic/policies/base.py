@@ -16,6 +16,7 @@ from a checkpoint.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, runtime_checkable
 
@@ -74,6 +75,28 @@ class PolicySpec:
 
     def image_keys(self) -> list[str]:
         return sorted(k for k, s in self.observation_shapes.items() if len(s) == 3)
+
+    def check_observation(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        """One unbatched observation as arrays, checked against the spec: every key present,
+        per-sample shapes, uint8 images, finite vectors (errors name the key and the fix)."""
+        checked = {}
+        for key, shape in self.observation_shapes.items():
+            if key not in observation:
+                raise KeyError(f"observation: missing key {key!r}; the policy was trained on "
+                               f"{sorted(self.observation_shapes)}")
+            value = np.asarray(observation[key])
+            if value.shape != shape:
+                raise ValueError(f"observation[{key!r}]: expected per-sample shape {shape}, "
+                                 f"got {value.shape}")
+            if len(shape) == 3:
+                if value.dtype != np.uint8:
+                    raise ValueError(f"observation[{key!r}]: expected a uint8 image (0-255), "
+                                     f"got {value.dtype}; convert with "
+                                     "(image * 255).astype(np.uint8)")
+            elif not np.all(np.isfinite(value)):
+                raise ValueError(f"observation[{key!r}]: contains NaN or infinite values")
+            checked[key] = value
+        return checked
 
     def to_json(self) -> dict[str, Any]:
         return {"observation_shapes": {k: list(v) for k, v in self.observation_shapes.items()},

@@ -16,7 +16,7 @@ Symbols: ``s`` -> ``batch.observations`` (key -> ``(B, 1, ...)``), ``a`` ->
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -152,26 +152,6 @@ class BCPolicy(nn.Module):
         return loss, {"loss": loss.detach()}
 
     # ------------------------------------------------------------------------- interface
-    def _check(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        checked = {}
-        for key, shape in self.shapes.items():
-            if key not in observation:
-                raise KeyError(f"observation: missing key {key!r}; the policy was trained on "
-                               f"{sorted(self.shapes)}")
-            value = np.asarray(observation[key])
-            if value.shape != shape:
-                raise ValueError(f"observation[{key!r}]: expected per-sample shape {shape}, "
-                                 f"got {value.shape}")
-            if key in self.image_keys:
-                if value.dtype != np.uint8:
-                    raise ValueError(f"observation[{key!r}]: expected a uint8 image (0-255), "
-                                     f"got {value.dtype}; convert with "
-                                     "(image * 255).astype(np.uint8)")
-            elif not np.all(np.isfinite(value)):
-                raise ValueError(f"observation[{key!r}]: contains NaN or infinite values")
-            checked[key] = value
-        return checked
-
     @torch.no_grad()
     def act(self, observation: Mapping[str, np.ndarray] | np.ndarray,
             deterministic: bool = True) -> np.ndarray:
@@ -179,7 +159,8 @@ class BCPolicy(nn.Module):
         ``deterministic=False`` samples from the policy's own generator (see :meth:`reset`)."""
         obs = observation if isinstance(observation, Mapping) else {"obs": observation}
         device: torch.device = self.head.linear.weight.device  # type: ignore[union-attr,assignment]
-        inputs = {k: torch.from_numpy(np.array(v)[None]) for k, v in self._check(obs).items()}
+        checked = self.spec.check_observation(obs)
+        inputs = {k: torch.from_numpy(np.array(v)[None]) for k, v in checked.items()}
         if device.type != "cpu":
             inputs = {k: v.to(device) for k, v in inputs.items()}
         steps = torch.tensor([self._t], device=device) if self.config.time_input else None

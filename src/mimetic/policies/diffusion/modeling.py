@@ -260,32 +260,13 @@ class DiffusionPolicy(nn.Module):
         return chunks.reshape(batch, self.config.prediction_horizon, *self.spec.action_shape)
 
     # ------------------------------------------------------------------------- interface
-    def _check(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        checked = {}
-        for key, shape in self.shapes.items():
-            if key not in observation:
-                raise KeyError(f"observation: missing key {key!r}; the policy was trained on "
-                               f"{sorted(self.shapes)}")
-            value = np.asarray(observation[key])
-            if value.shape != shape:
-                raise ValueError(f"observation[{key!r}]: expected per-sample shape {shape}, "
-                                 f"got {value.shape}")
-            if key in self.image_keys:
-                if value.dtype != np.uint8:
-                    raise ValueError(f"observation[{key!r}]: expected a uint8 image (0-255), "
-                                     f"got {value.dtype}")
-            elif not np.all(np.isfinite(value)):
-                raise ValueError(f"observation[{key!r}]: contains NaN or infinite values")
-            checked[key] = value
-        return checked
-
     @torch.no_grad()
     def act(self, observation: Mapping[str, np.ndarray] | np.ndarray) -> np.ndarray:
         """The next action of the current chunk; a new chunk is sampled (from the policy's
         own generator, see :meth:`reset`) every ``T_a`` steps. The first observation of an
         episode stands in for the ``T_o - 1`` before it (as the training windows do)."""
         obs = observation if isinstance(observation, Mapping) else {"obs": observation}
-        checked = self._check(obs)
+        checked = self.spec.check_observation(obs)
         if not self._history:
             self._history.extend([checked] * self.config.observation_horizon)
         else:
