@@ -11,7 +11,7 @@ import mimetic
 
 LAYERS: list[set[str]] = [
     {"core"},                                                   # data types, configs, seeds
-    {"data", "tabular", "nn", "reporting", "evaluation"},       # storage, MDPs, networks, runs
+    {"data", "tabular", "nn", "reporting", "evaluation", "control"},  # storage, MDPs, nets, control
     {"envs", "dmp", "irl", "routes", "policies"},               # worlds, experts, models
     {"collection", "training"},                                 # rollouts, the training core
     {"algorithms"},                                             # BC, DAgger (compose the above)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from mimetic import __version__
 from mimetic.registry import BENCHMARKS, EXPERIMENTS, EXPERTS, TRAINERS, Entry
@@ -93,7 +94,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     if result is not None:
-        print(f"run directory: {result}")
+        what = "store" if Path(result).suffix in (".hdf5", ".h5") else "run directory"
+        print(f"{what}: {result}")
     return 0
 
 

@@ -68,6 +68,17 @@ EXPERIMENTS: dict[str, Entry] = {
         "succeed two ways: a point mass past an obstacle and Push-T (extra 'pusht'): "
         "success, coverage, mode coverage, sampled chunks, videos; 3 seeds x 50 paired "
         "episodes (point mass 12 minutes, Push-T about an hour on 2 cores; --quick)."),
+    "hydra-robosuite": Entry(
+        "mimetic.experiments.hydra_robosuite:HydraRobosuiteConfig",
+        "mimetic.experiments.hydra_robosuite:run",
+        "BC (Gaussian, GMM; raw and relabelled) vs HYDRA (with and without relabelling) on "
+        "robosuite Lift, Stack and PickPlaceCan from scripted noisy demonstrators: success "
+        "vs demonstrations, mode sequences, videos (extra 'robosuite'; --quick)."),
+    "hydra-demos": Entry(
+        "mimetic.experiments.hydra_robosuite:HydraDemosConfig",
+        "mimetic.experiments.hydra_robosuite:run_demos",
+        "Record (s, a, w, m) demonstrations of a robosuite task into a store: the scripted "
+        "noisy demonstrator, or you at the keyboard with a key that toggles the mode."),
     "bc-metaworld": Entry(
         "mimetic.experiments.bc_metaworld:BcMetaWorldConfig",
         "mimetic.experiments.bc_metaworld:run",
@@ -99,6 +110,9 @@ TRAINERS: dict[str, Entry] = {
                        "mimetic.algorithms.diffusion:run",
                        "Diffusion Policy (Chi et al. 2023) from a demonstration store "
                        "(--data FILE.hdf5), on one process or under torchrun."),
+    "hydra": Entry("mimetic.algorithms.hydra:TrainHydraConfig", "mimetic.algorithms.hydra:run",
+                   "HYDRA (Belkhale et al. 2023) from a store with waypoint and mode labels "
+                   "(--data FILE.hdf5), on one process or under torchrun."),
     "maxent-irl": Entry(f"{_GRID}:TrainMaxEntConfig", f"{_GRID}:train",
                         "Maximum Entropy IRL (Ziebart et al. 2008) on a tabular world."),
     "apprenticeship": Entry(f"{_GRID}:TrainApprenticeshipConfig", f"{_GRID}:train",
@@ -132,5 +146,6 @@ BENCHMARKS: dict[str, Entry] = {
 POLICIES: dict[str, str] = {
     "bc": "mimetic.policies.bc:BCPolicy",
     "diffusion": "mimetic.policies.diffusion:DiffusionPolicy",
+    "hydra": "mimetic.policies.hydra:HydraPolicy",
 }
 """Registered neural policies: the ``policy`` name a checkpoint records -> its class."""

@@ -261,3 +261,20 @@ def test_select_keeps_only_some_observation_keys() -> None:
         trajectory.select(["depth"])
     with pytest.raises(TypeError, match="array observations"):
         Trajectory(observations=np.zeros((3, 2)), actions=np.zeros((2, 1))).select(["x"])
+
+
+def test_labels_survive_save_and_load(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    episodes = TrajectorySet(tuple(Trajectory(
+        observations=rng.normal(size=(n + 1, 2)), actions=rng.normal(size=(n, 7)),
+        labels={"waypoints": rng.normal(size=(n, 7)), "modes": rng.integers(0, 2, n)})
+        for n in (3, 5)))
+    loaded = TrajectorySet.load(episodes.save(tmp_path / "set.npz"))
+    for original, back in zip(episodes, loaded, strict=True):
+        assert back.labels is not None
+        for key in ("waypoints", "modes"):
+            np.testing.assert_array_equal(back.labels[key], original.labels[key])  # type: ignore[index]
+    mixed = TrajectorySet((episodes[0], Trajectory(episodes[1].observations,
+                                                   episodes[1].actions)))
+    with pytest.raises(ValueError, match="every episode of a saved set needs the same labels"):
+        mixed.save(tmp_path / "mixed.npz")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mimetic.core.rotations import quaternion_difference, rotvec_to_quaternion
 from mimetic.dmp.discrete import DMPConfig
 from mimetic.dmp.orientation import fit_orientation, fit_pose
-from mimetic.dmp.rotations import quaternion_difference, rotvec_to_quaternion
 
 TIMES = np.linspace(0.0, 1.0, 400)
 BLEND = 10 * TIMES**3 - 15 * TIMES**4 + 6 * TIMES**5

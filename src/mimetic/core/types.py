@@ -65,6 +65,8 @@ class Trajectory:
         rewards: optional array ``(T,)``.
         infos: optional sequence of ``T`` dicts (one per step).
         terminated: whether the last observation is a terminal state.
+        labels: optional per-step annotations, name -> array ``(T, ...)`` aligned with the
+            actions (HYDRA's waypoints ``w`` and modes ``m``).
     """
 
     observations: Observations
@@ -72,6 +74,7 @@ class Trajectory:
     rewards: np.ndarray | None = None
     infos: tuple[dict[str, Any], ...] | None = None
     terminated: bool = False
+    labels: Mapping[str, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         actions = _frozen_array(self.actions, "actions")
@@ -115,6 +118,16 @@ class Trajectory:
                 raise ValueError(f"infos: expected {length} entries, got {len(infos)}")
             object.__setattr__(self, "infos", infos)
         object.__setattr__(self, "terminated", bool(self.terminated))
+        if self.labels is not None:
+            labels: dict[str, np.ndarray] = {}
+            for key, value in self.labels.items():
+                array = _frozen_array(value, f"labels[{key!r}]")
+                if array.ndim == 0 or array.shape[0] != length:
+                    raise ValueError(f"labels[{key!r}]: expected leading length T = {length} "
+                                     f"(one per action), got shape {array.shape}")
+                _check_finite(array, f"labels[{key!r}]")
+                labels[key] = array
+            object.__setattr__(self, "labels", labels)
 
     def __len__(self) -> int:
         """Number of actions ``T``."""
@@ -144,7 +157,7 @@ class Trajectory:
                            f"observation keys {list(self.observations)}")
         return Trajectory(observations={key: self.observations[key] for key in keys},
                           actions=self.actions, rewards=self.rewards, infos=self.infos,
-                          terminated=self.terminated)
+                          terminated=self.terminated, labels=self.labels)
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,7 +218,8 @@ class TrajectorySet(Sequence[Trajectory]):
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write to a versioned ``.npz`` file atomically (temporary file, then rename).
 
-        Infos are not stored. Dict observations are stored key by key.
+        Infos are not stored; labels are (every episode must have the same label names).
+        Dict observations are stored key by key.
         """
         path = Path(path)
         if not self.trajectories:
@@ -225,8 +239,18 @@ class TrajectorySet(Sequence[Trajectory]):
         has_rewards = [t.rewards is not None for t in self.trajectories]
         if all(has_rewards):
             arrays["rewards"] = np.concatenate([t.rewards for t in self.trajectories])
+        label_keys = sorted(self.trajectories[0].labels or {})
+        for index, trajectory in enumerate(self.trajectories):
+            if sorted(trajectory.labels or {}) != label_keys:
+                raise ValueError(f"trajectories[{index}]: labels {sorted(trajectory.labels or {})}"
+                                 f" differ from trajectories[0]'s {label_keys}; every episode "
+                                 "of a saved set needs the same labels")
+        for key in label_keys:
+            arrays[f"labels/{key}"] = np.concatenate(
+                [t.labels[key] for t in self.trajectories])  # type: ignore[index]
         header = {"format": TRAJECTORY_FORMAT, "version": TRAJECTORY_FORMAT_VERSION,
-                  "observation_keys": list(keys) if keys is not None else None}
+                  "observation_keys": list(keys) if keys is not None else None,
+                  "label_keys": label_keys}
         arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
         buffer = io.BytesIO()
         np.savez_compressed(buffer, **arrays)  # type: ignore[arg-type]
@@ -271,6 +295,11 @@ class TrajectorySet(Sequence[Trajectory]):
             raise ValueError(f"{path}: key 'actions' has {contents['actions'].shape[0]} rows, "
                              f"expected sum(lengths) = {int(lengths.sum())}")
         rewards = contents.get("rewards")
+        labels = {key: contents.get(f"labels/{key}") for key in header.get("label_keys", [])}
+        for key, array in labels.items():
+            if array is None or array.shape[0] != int(lengths.sum()):
+                raise ValueError(f"{path}: key 'labels/{key}' is missing or does not have "
+                                 f"sum(lengths) = {int(lengths.sum())} rows")
         trajectories = []
         a0 = o0 = 0
         for index, length in enumerate(lengths.tolist()):
@@ -283,7 +312,9 @@ class TrajectorySet(Sequence[Trajectory]):
                 trajectories.append(Trajectory(
                     observations=obs, actions=contents["actions"][a0:a0 + length],
                     rewards=None if rewards is None else rewards[a0:a0 + length],
-                    terminated=bool(contents["terminated"][index])))
+                    terminated=bool(contents["terminated"][index]),
+                    labels={k: v[a0:a0 + length] for k, v in labels.items()  # type: ignore[index]
+                            } or None))
             except ValueError as error:
                 raise ValueError(f"{path}: trajectory {index}: {error}") from error
             a0 += length

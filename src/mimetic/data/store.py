@@ -12,6 +12,9 @@ observation of each episode (robomimic stores ``T`` observations, mimetic's
         actions                   (T, ...)
         rewards                   (T,)       (zeros when the episode has none)
         dones                     (T,)       dones[-1] = terminated
+        <label>                   (T, ...)   per-step labels (HYDRA: waypoints (T, 7), modes
+                                             (T,)); attr mimetic_labels lists them, and
+                                             robomimic reads them as extra dataset_keys
 
 Camera images (uint8 arrays with at least 3 dimensions per sample) are stored chunked one
 frame per chunk and gzip-compressed; reading an episode touches only that episode's data.
@@ -39,6 +42,11 @@ from mimetic.data.windows import WindowBatch, WindowSpec, compact, window_indice
 STORE_FORMAT = "mimetic.demonstrations"
 STORE_FORMAT_VERSION = 1
 ARRAY_KEY = "state"
+RESERVED = frozenset({"obs", "final_obs", "actions", "rewards", "dones", "next_obs", "states"})
+
+
+def _label_names(group: Any) -> list[str]:
+    return list(json.loads(group.attrs.get("mimetic_labels", "[]")))
 
 
 def _h5py() -> Any:
@@ -134,13 +142,18 @@ class DemonstrationStore:
         reference = self.episode(0)
         keys = reference.observation_keys
         for index, trajectory in enumerate(episodes):
-            if trajectory.observation_keys != keys:
+            if sorted(trajectory.observation_keys or ()) != sorted(keys or ()) or (
+                    (trajectory.observation_keys is None) != (keys is None)):
                 raise ValueError(f"{self.path}: new episode {index} has observation keys "
                                  f"{trajectory.observation_keys}, the store has {keys}")
             if trajectory.actions.shape[1:] != reference.actions.shape[1:]:
                 raise ValueError(f"{self.path}: new episode {index} has action shape "
                                  f"{trajectory.actions.shape[1:]}, the store has "
                                  f"{reference.actions.shape[1:]}")
+            if sorted(trajectory.labels or {}) != sorted(reference.labels or {}):
+                raise ValueError(f"{self.path}: new episode {index} has labels "
+                                 f"{sorted(trajectory.labels or {})}, the store has "
+                                 f"{sorted(reference.labels or {})}")
 
     # ------------------------------------------------------------------------------- reading
     def __len__(self) -> int:
@@ -172,9 +185,11 @@ class DemonstrationStore:
             has_rewards = bool(group.attrs.get("has_rewards", True))
             obs: Any = observations[ARRAY_KEY] if keys == [ARRAY_KEY] and bool(
                 group.attrs.get("array_observations", False)) else observations
+            labels = {key: group[key][()] for key in _label_names(group)}
             return Trajectory(observations=obs, actions=group["actions"][()],
                               rewards=rewards if has_rewards else None,
-                              terminated=bool(dones[-1]) if dones.size else False)
+                              terminated=bool(dones[-1]) if dones.size else False,
+                              labels=labels or None)
 
     def info(self) -> dict[str, Any]:
         """Episodes, transitions, observation keys with shapes and dtypes, env arguments."""
@@ -184,6 +199,7 @@ class DemonstrationStore:
             lengths = [int(data[f"demo_{i}"].attrs["num_samples"]) for i in range(total)]
             keys: dict[str, Any] = {}
             actions: Any = None
+            labels: dict[str, Any] = {}
             if total:
                 first = data["demo_0"]
                 keys = {k: {"shape": list(v.shape[1:]), "dtype": str(v.dtype),
@@ -191,10 +207,12 @@ class DemonstrationStore:
                         for k, v in first["obs"].items()}
                 actions = {"shape": list(first["actions"].shape[1:]),
                            "dtype": str(first["actions"].dtype)}
+                labels = {k: {"shape": list(first[k].shape[1:]), "dtype": str(first[k].dtype)}
+                          for k in _label_names(first) if k in first}
             return {"file": str(self.path), "format_version": int(
                 data.attrs["mimetic_format_version"]), "episodes": total,
                 "transitions": int(sum(lengths)), "lengths": lengths,
-                "observations": keys, "actions": actions,
+                "observations": keys, "actions": actions, "labels": labels,
                 "env_args": json.loads(data.attrs["env_args"])}
 
 
@@ -220,6 +238,13 @@ def _write_episode(data: Any, index: int, trajectory: Trajectory) -> None:
     if length and trajectory.terminated:
         dones[-1] = 1
     group.create_dataset("dones", data=dones)
+    labels = dict(trajectory.labels or {})
+    for key in labels:
+        if key in RESERVED or "/" in key:
+            raise ValueError(f"labels: name {key!r} clashes with the store's own datasets "
+                             f"{sorted(RESERVED)} (or contains '/'); rename it")
+        group.create_dataset(key, data=np.asarray(labels[key]))
+    group.attrs["mimetic_labels"] = json.dumps(sorted(labels))
 
 
 def _fsync(path: str) -> None:
@@ -305,7 +330,12 @@ def _episode_problems(path: Path, index: int, group: Any,
                             f"{values.dtype}")
         if np.issubdtype(values.dtype, np.floating) and not np.all(np.isfinite(values[()])):
             problems.append(f"{where}, key obs/{key}: contains NaN or infinite values")
-    for key in ("actions", "rewards", "dones"):
+    labels = _label_names(group)
+    for key in labels:
+        if key not in group:
+            problems.append(f"{where}: missing label dataset {key!r} (listed in "
+                            "attrs['mimetic_labels'])")
+    for key in ("actions", "rewards", "dones", *[k for k in labels if k in group]):
         values = group[key]
         if values.shape[0] != length:
             problems.append(f"{where}, key {key}: {values.shape[0]} samples, expected "
@@ -368,6 +398,8 @@ class StoreWindows:
             lengths: list[int] = []
             vectors: dict[str, list[np.ndarray]] = {k: [] for k in self.vector_keys}
             actions: list[np.ndarray] = []
+            label_keys = _label_names(first)
+            labels: dict[str, list[np.ndarray]] = {k: [] for k in label_keys}
             for index in range(total):
                 name = f"demo_{index}"
                 if name not in data:
@@ -402,9 +434,24 @@ class StoreWindows:
                     raise ValueError(f"{self.path}: episode {index}, key actions: contains "
                                      "NaN or infinite values")
                 actions.append(episode_actions)
+                if _label_names(group) != label_keys:
+                    raise ValueError(f"{self.path}: episode {index} has labels "
+                                     f"{_label_names(group)}, episode 0 has {label_keys}")
+                for key in label_keys:
+                    label: Any = group[key][()] if key in group else None
+                    if label is None or label.shape[0] != length:
+                        raise ValueError(f"{self.path}: episode {index}, label {key!r}: "
+                                         f"missing or not {length} samples (run `mimetic "
+                                         "data check`)")
+                    if np.issubdtype(label.dtype, np.floating) and not np.all(
+                            np.isfinite(label)):
+                        raise ValueError(f"{self.path}: episode {index}, label {key!r}: "
+                                         "contains NaN or infinite values")
+                    labels[key].append(label)
         self.lengths = np.array(lengths, dtype=np.int64)
         self.vectors = {k: compact(np.concatenate(v)) for k, v in vectors.items()}
         self.actions = compact(np.concatenate(actions))
+        self.labels = {k: compact(np.concatenate(v)) for k, v in labels.items()}
         self.episode_index = np.repeat(np.arange(self.lengths.size), self.lengths)
         self.step_index = np.concatenate([np.arange(n) for n in self.lengths])
         self._rows = window_indices(self.lengths, self.spec, self.episode_index,
@@ -439,7 +486,8 @@ class StoreWindows:
         if self.image_keys:
             observations.update(self._frames(episodes, obs_rows))
         return WindowBatch(observations=observations, actions=self.actions[act_rows],
-                           action_mask=mask, episodes=episodes, steps=steps)
+                           action_mask=mask, episodes=episodes, steps=steps,
+                           labels={k: v[act_rows] for k, v in self.labels.items()})
 
     def _frames(self, episodes: np.ndarray, obs_rows: np.ndarray) -> dict[str, np.ndarray]:
         """Camera frames at the flat observation rows, read episode by episode."""

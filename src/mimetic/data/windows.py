@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
@@ -40,6 +41,8 @@ class WindowBatch(NamedTuple):
         actions: ``(B, T_a, ...)``.
         action_mask: ``(B, T_a)`` bool, False where the action is padding.
         episodes: ``(B,)`` episode index; steps: ``(B,)`` the current step ``t``.
+        labels: name -> ``(B, T_a, ...)``: the per-step labels of the window's actions (HYDRA's
+            waypoints and modes; empty when the episodes have none).
     """
 
     observations: Mapping[str, Any]
@@ -47,10 +50,11 @@ class WindowBatch(NamedTuple):
     action_mask: Any
     episodes: Any
     steps: Any
+    labels: Mapping[str, Any] = MappingProxyType({})
 
     @property
     def size(self) -> int:
-        """``B``, the number of windows (``len`` is the tuple's, 5)."""
+        """``B``, the number of windows (``len`` is the tuple's, 6)."""
         return int(self.actions.shape[0])
 
     def to_torch(self, device: Any = "cpu") -> WindowBatch:
@@ -70,7 +74,8 @@ class WindowBatch(NamedTuple):
 
         return WindowBatch({k: tensor(v) for k, v in self.observations.items()},
                            tensor(self.actions), tensor(self.action_mask),
-                           tensor(self.episodes), tensor(self.steps))
+                           tensor(self.episodes), tensor(self.steps),
+                           {k: tensor(v) for k, v in self.labels.items()})
 
 
 @dataclass(frozen=True)
@@ -169,6 +174,14 @@ class SequenceWindows:
             np.asarray(_observation_map(t)[key]) for t in self.trajectories])) for key in keys}
         self.actions = compact(np.concatenate([np.asarray(t.actions)
                                                for t in self.trajectories]))
+        label_keys = sorted(self.trajectories[0].labels or {})
+        for index, trajectory in enumerate(self.trajectories):
+            if sorted(trajectory.labels or {}) != label_keys:
+                raise ValueError(f"trajectories[{index}]: labels {sorted(trajectory.labels or {})}"
+                                 f", expected episode 0's {label_keys}")
+        self.labels = {key: compact(np.concatenate([np.asarray(t.labels[key])  # type: ignore[index]
+                                                    for t in self.trajectories]))
+                       for key in label_keys}
         self.episode_index = np.repeat(np.arange(self.lengths.size), self.lengths)
         self.step_index = np.concatenate([np.arange(n) for n in self.lengths])
         self._rows = window_indices(self.lengths, self.spec, self.episode_index,
@@ -185,7 +198,8 @@ class SequenceWindows:
         obs_rows, act_rows, mask = (rows[indices] for rows in self._rows)
         return WindowBatch(observations={k: v[obs_rows] for k, v in self.observations.items()},
                            actions=self.actions[act_rows], action_mask=mask,
-                           episodes=self.episode_index[indices], steps=self.step_index[indices])
+                           episodes=self.episode_index[indices], steps=self.step_index[indices],
+                           labels={k: v[act_rows] for k, v in self.labels.items()})
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> WindowBatch:
         """``batch_size`` windows drawn uniformly with replacement."""

@@ -22,6 +22,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mimetic.core.rotations import (
+    check_quaternions,
+    quaternion_difference,
+    quaternion_exp,
+    quaternion_multiply,
+)
 from mimetic.dmp.discrete import (
     DMP,
     DMPConfig,
@@ -34,12 +40,6 @@ from mimetic.dmp.discrete import (
     forcing_features,
     integrate,
     regress_forcing_weights,
-)
-from mimetic.dmp.rotations import (
-    check_quaternions,
-    quaternion_difference,
-    quaternion_exp,
-    quaternion_multiply,
 )
 
 

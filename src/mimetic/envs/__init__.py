@@ -20,6 +20,10 @@ no environment module; ``gymnasium.make("mimetic/ObjectWorld-v0", size=8)`` does
 * ``mimetic/PushT-v0`` -- :class:`mimetic.envs.push_t.PushTEnv` (extra ``pusht``), Push-T on
   pymunk 7; keyword arguments ``config``, ``obs_type`` (``state`` or ``pixels_agent_pos``),
   ``max_episode_steps``, ``render_mode``, ``render_size``.
+* ``mimetic/Robosuite-v0`` -- :class:`mimetic.envs.robosuite_tasks.RobosuiteEnv` (extra
+  ``robosuite``): Lift, Stack or PickPlaceCan with the OSC_POSE delta-pose action; keyword
+  arguments ``task``, ``observation`` (``state`` or ``pixels``), ``image_size``,
+  ``max_episode_steps``, ``render_mode``.
 
 The environments truncate episodes at the MDP's own horizon, so no ``max_episode_steps``.
 """
@@ -35,6 +39,7 @@ ENTRY_POINTS = {
     "mimetic/LaneKeeping-v0": "mimetic.envs.lane_keeping:LaneKeepingEnv",
     "mimetic/PointMass-v0": "mimetic.envs.point_mass:PointMassEnv",
     "mimetic/PushT-v0": "mimetic.envs.push_t:PushTEnv",
+    "mimetic/Robosuite-v0": "mimetic.envs.robosuite_tasks:RobosuiteEnv",
 }
 
 

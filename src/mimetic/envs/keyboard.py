@@ -81,6 +81,9 @@ class KeyboardExpert:
         self.low = None if low is None else np.asarray(low, dtype=np.float32)
         self.high = None if high is None else np.asarray(high, dtype=np.float32)
         self.held: list[int] = []  # in the order pressed
+        self.names = {_key_code(name): name for name in bindings}
+        self.presses: list[str] = []
+        """Names of bound keys pressed since the caller last cleared it (toggle keys)."""
 
     def hold(self, *names: str) -> None:
         """Set the held keys by name, as if pressed in this order (for scripts and tests)."""
@@ -104,6 +107,8 @@ class KeyboardExpert:
                                         "closed)")
             if event.key not in self.codes:
                 continue
+            if event.type == pygame.KEYDOWN:
+                self.presses.append(self.names[event.key])
             if event.type == pygame.KEYDOWN and event.key not in self.held:
                 self.held.append(event.key)
             elif event.type == pygame.KEYUP and event.key in self.held:

@@ -56,6 +56,18 @@ class Standardizer(nn.Module):
         return values * self.std + self.mean
 
 
+def observation_standardizers(spec: PolicySpec, stats: NormalizationStats
+                              ) -> tuple[list[str], list[str], nn.ModuleDict]:
+    """The spec's camera keys, its vector keys, and a :class:`Standardizer` per vector key
+    from the training data's statistics (shared by the policies built on this encoder)."""
+    image_keys = spec.image_keys()
+    vector_keys = sorted(k for k in spec.observation_shapes if k not in image_keys)
+    standardizers = nn.ModuleDict({
+        key: Standardizer(stats.stats_of(key)["mean"], stats.stats_of(key)["std"])
+        for key in vector_keys})
+    return image_keys, vector_keys, standardizers
+
+
 class BCPolicy(nn.Module):
     """Encoder + head with its normalisation statistics; the mimetic policy interface.
 
@@ -79,11 +91,8 @@ class BCPolicy(nn.Module):
                              "continuous actions")
         self.config, self.spec, self.stats = config, spec, stats
         self.shapes = dict(spec.observation_shapes)
-        self.image_keys = spec.image_keys()
-        self.vector_keys = sorted(k for k in self.shapes if k not in self.image_keys)
-        self.standardizers = nn.ModuleDict({
-            key: Standardizer(stats.stats_of(key)["mean"], stats.stats_of(key)["std"])
-            for key in self.vector_keys})
+        self.image_keys, self.vector_keys, self.standardizers = observation_standardizers(
+            spec, stats)
         self.action_standardizer = (None if discrete else Standardizer(
             np.reshape(stats.stats_of("actions")["mean"], -1),
             np.reshape(stats.stats_of("actions")["std"], -1)))

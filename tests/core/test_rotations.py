@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mimetic.dmp.rotations import (
+from mimetic.core.rotations import (
     check_quaternions,
     quaternion_conjugate,
     quaternion_difference,

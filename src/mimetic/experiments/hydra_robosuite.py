@@ -1,0 +1,457 @@
+"""``mimetic run hydra-robosuite``: BC against HYDRA (Belkhale, Cui & Sadigh 2023) on robosuite
+Lift, Stack and PickPlaceCan, at equal demonstrations.
+
+Demonstrations come from the scripted, noisy waypoint demonstrators of
+:mod:`mimetic.envs.robosuite_experts` (only successful episodes are kept, and the share kept
+is reported as the demonstrator's success rate). Methods, all trained on the same episodes:
+
+* ``bc-gaussian``, ``bc-gmm``: behaviour cloning of the raw (noisy) actions;
+* ``bc-gmm-relabelled``: BC (GMM) of the relabelled actions;
+* ``hydra-raw``: HYDRA without action relabelling;
+* ``hydra``: HYDRA (relabelled actions, mode and waypoint heads, the waypoint controller).
+
+For every task, number of demonstrations, method and training seed (each seed its own
+demonstrations), the policy is evaluated on the same test episodes (paired seeds, disjoint
+from every demonstration seed). Success rates carry 95% two-way bootstrap intervals over
+seeds and episodes, and HYDRA's paired differences against each baseline say whether they are
+significant. Plots: success against demonstrations per task, and one HYDRA episode's mode
+sequence; videos of HYDRA and BC on the same test episode.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from mimetic.algorithms.bc import LearnerConfig, train_bc
+from mimetic.algorithms.hydra import HydraLearnerConfig, relabel, train_hydra
+from mimetic.core.configs import check_choices
+from mimetic.core.parallel import map_jobs
+from mimetic.core.seeding import env_seeds, numpy_generator, seed_sequence, stream
+from mimetic.core.statistics import crossed_bootstrap_interval, difference_sentence
+from mimetic.core.types import Trajectory
+from mimetic.envs.robosuite_experts import HORIZONS, ExpertConfig
+from mimetic.policies.hydra import HydraConfig
+from mimetic.reporting.runs import RunDirectory
+from mimetic.training.config import TrainerConfig
+
+Task = Literal["Lift", "Stack", "PickPlaceCan"]
+Observation = Literal["state", "pixels"]
+METHODS = ("bc-gaussian", "bc-gmm", "bc-gmm-relabelled", "hydra-raw", "hydra")
+LABELS = {"bc-gaussian": "BC (Gaussian)", "bc-gmm": "BC (GMM)",
+          "bc-gmm-relabelled": "BC (GMM), relabelled", "hydra-raw": "HYDRA, no relabelling",
+          "hydra": "HYDRA"}
+TEST, DEMOS, BOOTSTRAP = 0, 1, 2
+"""Children of a task's stream (demonstrations: ``(1, r)`` for training seed ``r``)."""
+
+
+def _trainer(steps: int, batch_size: int) -> TrainerConfig:
+    return TrainerConfig(steps=steps, batch_size=batch_size, checkpoint_every=0)
+
+
+@dataclass(frozen=True)
+class HydraRobosuiteConfig:
+    """The HYDRA vs BC comparison on robosuite (module docstring)."""
+
+    tasks: tuple[Task, ...] = ("Lift", "Stack", "PickPlaceCan")
+    """robosuite tasks, each with its own scripted demonstrator."""
+    observation: Observation = "state"
+    """What the learners see: state (proprio + object state) or pixels (agentview and
+    eye-in-hand 84 x 84 cameras + proprio)."""
+    demonstrations: tuple[int, ...] = (10, 25)
+    """Successful demonstrations per training seed (the success-vs-demonstrations axis)."""
+    methods: tuple[str, ...] = METHODS
+    """Which of the five methods to run."""
+    training_seeds: int = 3
+    """Training seeds (each with its own demonstrations)."""
+    evaluation_episodes: int = 50
+    """Paired test episodes per method and seed."""
+    steps: int = 3000
+    """Gradient steps of every learner."""
+    batch_size: int = 256
+    """Windows per gradient step (camera runs: 64 keeps a step under a second on a CPU)."""
+    hydra: HydraConfig = field(default_factory=HydraConfig)
+    """HYDRA's network, alpha and test-time controller. The BC baselines use the same
+    encoder and fusion MLP (``hydra.network``) with their own head (Gaussian or GMM)."""
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
+    """The demonstrators: controller, noise, dense phases."""
+    videos: bool = True
+    """Write one test episode of HYDRA and of BC (GMM) per task as mp4."""
+    save_demonstrations: bool = True
+    """Write training seed 0's demonstrations (with w and m) to a store in the run
+    directory (`mimetic train hydra --data` reads it)."""
+    seed: int = 0
+    """Root seed: demonstrations, test episodes, training."""
+    workers: int = 2
+    """Processes for the independent (seed, method) jobs."""
+    quick: bool = False
+    """A smoke run: Lift only, 5 demonstrations, 1 seed, 5 episodes, 200 steps."""
+    progress: bool = True
+    """Show progress bars."""
+    out_root: str | None = None
+    """Folder that receives the run directory."""
+
+    def __post_init__(self) -> None:
+        check_choices(self)
+        unknown = sorted(set(self.methods) - set(METHODS))
+        if unknown or not self.methods:
+            raise ValueError(f"methods: expected some of {METHODS}, got {self.methods}")
+        if not self.demonstrations or min(self.demonstrations) < 1:
+            raise ValueError(f"demonstrations: expected positive counts, got "
+                             f"{self.demonstrations}")
+        for name in ("training_seeds", "evaluation_episodes", "steps", "batch_size",
+                     "workers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
+        if not self.tasks:
+            raise ValueError("tasks: expected at least one task")
+
+    def effective(self) -> HydraRobosuiteConfig:
+        if not self.quick:
+            return self
+        return replace(self, tasks=("Lift",), demonstrations=(5,), training_seeds=1,
+                       evaluation_episodes=5, steps=200, quick=False)
+
+
+# ------------------------------------------------------------------------------ helpers
+def _make_env(task: str, observation: str, render: bool = False) -> Any:
+    from mimetic.envs.robosuite_tasks import RobosuiteEnv
+
+    return RobosuiteEnv(task, observation, max_episode_steps=HORIZONS[task],
+                        render_mode="rgb_array" if render else None)
+
+
+def record_demonstrations(task: str, observation: str, count: int, seeds: list[int],
+                          expert: ExpertConfig) -> tuple[list[Trajectory], int]:
+    """The first ``count`` successful demonstrations over ``seeds``, and how many episodes
+    were attempted."""
+    from mimetic.envs.robosuite_experts import record_episode
+
+    env = _make_env(task, observation)
+    demos: list[Trajectory] = []
+    attempted = 0
+    try:
+        for seed in seeds:
+            if len(demos) == count:
+                break
+            trajectory, success = record_episode(env, seed, expert)
+            attempted += 1
+            if success:
+                demos.append(trajectory)
+    finally:
+        env.close()
+    if len(demos) < count:
+        raise RuntimeError(f"{task}: the demonstrator succeeded in {len(demos)} of "
+                           f"{attempted} episodes, fewer than the {count} demonstrations "
+                           "asked for")
+    return demos, attempted
+
+
+def _learner(config: HydraRobosuiteConfig, method: str, seed_index: int) -> Any:
+    trainer = replace(_trainer(config.steps, config.batch_size), seed=seed_index)
+    if method.startswith("bc"):
+        head: Literal["gaussian", "gmm"] = "gaussian" if method == "bc-gaussian" else "gmm"
+        return LearnerConfig(replace(config.hydra.network, head=head), trainer)
+    return HydraLearnerConfig(config.hydra, trainer)
+
+
+def evaluate(policy: Any, task: str, observation: str, seeds: list[int],
+             video: Path | None = None) -> dict[str, Any]:
+    """Success, episode length and (HYDRA) the share of dense steps on each test seed; the
+    first episode's mode sequence; an mp4 of the first episode when ``video`` is given."""
+    env = _make_env(task, observation, render=video is not None)
+    success, lengths, dense = [], [], []
+    first_modes: list[int] = []
+    frames: list[np.ndarray] = []
+    try:
+        for index, seed in enumerate(seeds):
+            observation_now, info = env.reset(seed=seed)
+            policy.reset(seed=seed)
+            done, steps = False, 0
+            while not done:
+                if video is not None and index == 0:
+                    frames.append(env.render())
+                observation_now, _, terminated, truncated, info = env.step(
+                    policy.act(observation_now))
+                steps += 1
+                done = terminated or truncated
+            success.append(bool(info["success"]))
+            lengths.append(steps)
+            log = list(getattr(policy, "mode_log", []))
+            dense.append(float(np.mean(log)) if log else float("nan"))
+            if index == 0:
+                first_modes = log
+    finally:
+        env.close()
+    if video is not None and frames:
+        from mimetic.evaluation.video import write_video
+
+        write_video(frames, video)
+    return {"success": np.array(success, dtype=np.float64), "length": np.array(lengths),
+            "dense_fraction": np.array(dense), "first_modes": first_modes}
+
+
+def _job(job: tuple[Any, ...]) -> dict[str, Any]:
+    import torch
+
+    torch.set_num_threads(1)
+    config, task, count, method, seed_index, demos, test_seeds, video = job
+    data = demos[:count]
+    if method in ("bc-gmm-relabelled", "hydra"):
+        data = [relabel(t, config.hydra.controller, config.hydra.pose_key) for t in data]
+    if method.startswith("bc"):
+        data = [Trajectory(t.observations, t.actions, t.rewards, terminated=t.terminated)
+                for t in data]
+        policy: Any = train_bc(data, _learner(config, method, seed_index), progress=False)
+    else:
+        policy = train_hydra(data, _learner(config, method, seed_index), progress=False)
+    policy.eval()
+    return evaluate(policy, task, config.observation, test_seeds, video)
+
+
+def _demos_job(job: tuple[Any, ...]) -> tuple[list[Trajectory], int]:
+    task, observation, count, seeds, expert = job
+    return record_demonstrations(task, observation, count, seeds, expert)
+
+
+def _interval(values: np.ndarray, generator: np.random.Generator) -> dict[str, float]:
+    mean, low, high = crossed_bootstrap_interval(values, generator)
+    return {"mean": mean, "low": low, "high": high}
+
+
+# --------------------------------------------------------------------------------- run
+def run(config: HydraRobosuiteConfig) -> Path:
+    """The comparison on every task; returns the run directory."""
+    from mimetic.envs.robosuite_tasks import require_robosuite
+
+    require_robosuite()
+    config = config.effective()
+    run_dir = RunDirectory.create("hydra-robosuite", config.out_root)
+    run_dir.write_config(config)
+    summary: dict[str, Any] = {"tasks": {}, "observation": config.observation,
+                               "training_seeds": config.training_seeds,
+                               "evaluation_episodes": config.evaluation_episodes,
+                               "steps": config.steps, "batch_size": config.batch_size}
+    lines: list[str] = []
+    for task in config.tasks:
+        result = _run_task(config, task, run_dir)
+        summary["tasks"][task] = result
+        lines += report(task, result, config)
+    run_dir.write_summary(summary)
+    run_dir.write_markdown("# hydra-robosuite\n\n" + "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    run_dir.close()
+    return run_dir.path
+
+
+def _run_task(config: HydraRobosuiteConfig, task: str, run_dir: RunDirectory
+              ) -> dict[str, Any]:
+    root = stream(seed_sequence(config.seed), ("Lift", "Stack", "PickPlaceCan").index(task))
+    most = max(config.demonstrations)
+    demo_seeds = [env_seeds(stream(root, DEMOS, r), 3 * most + 10)
+                  for r in range(config.training_seeds)]
+    test_seeds = env_seeds(stream(root, TEST), config.evaluation_episodes,
+                           exclude=[s for seeds in demo_seeds for s in seeds])
+    recorded = map_jobs(_demos_job, [(task, config.observation, most, seeds, config.expert)
+                                     for seeds in demo_seeds], config.workers,
+                        f"{task}: demonstrations", config.progress, start_method="spawn")
+    demos = [d for d, _ in recorded]
+    attempted = sum(a for _, a in recorded)
+    if config.save_demonstrations:
+        from mimetic.data.store import DemonstrationStore
+
+        store = DemonstrationStore.create(
+            run_dir.path / f"{task.lower()}-demonstrations.hdf5", f"robosuite/{task}",
+            {"task": task, "observation": config.observation, "controller": "OSC_POSE",
+             "demonstrator": "scripted", "training_seed": 0})
+        store.append(demos[0])
+    jobs = []
+    for count in config.demonstrations:
+        for method in config.methods:
+            for r in range(config.training_seeds):
+                video = None
+                if config.videos and r == 0 and count == most and method in ("hydra", "bc-gmm"):
+                    video = run_dir.path / f"{task.lower()}-{method}.mp4"
+                jobs.append((config, task, count, method, r, demos[r], test_seeds, video))
+    outcomes = map_jobs(_job, jobs, config.workers, f"{task}: train and evaluate",
+                        config.progress, start_method="spawn")  # MuJoCo's EGL and fork
+    generator = numpy_generator(stream(root, BOOTSTRAP))
+    cells: dict[str, dict[str, Any]] = {}
+    successes: dict[tuple[int, str], np.ndarray] = {}
+    for count in config.demonstrations:
+        for method in config.methods:
+            rows = [o for j, o in zip(jobs, outcomes, strict=True)
+                    if j[2] == count and j[3] == method]
+            success = np.stack([o["success"] for o in rows])
+            successes[(count, method)] = success
+            dense = np.concatenate([o["dense_fraction"] for o in rows])
+            cell = {"success": _interval(success, generator),
+                    "length": float(np.mean([o["length"].mean() for o in rows])),
+                    "per_seed": [float(s.mean()) for s in success],
+                    "episodes": success.astype(int).tolist()}
+            if method.startswith("hydra"):
+                cell["dense_fraction"] = float(np.nanmean(dense))
+                if count == most:  # the episode of the videos: seed 0, first test episode
+                    cells[f"{method}_modes"] = {"modes": rows[0]["first_modes"]}
+            cells[f"{count}/{method}"] = cell
+    pairs = [("hydra", m) for m in config.methods if m != "hydra" and "hydra" in config.methods]
+    if {"bc-gmm", "bc-gmm-relabelled"} <= set(config.methods):
+        pairs.append(("bc-gmm-relabelled", "bc-gmm"))  # what relabelling does for BC
+    differences = []
+    for count in config.demonstrations:
+        for method, baseline in pairs:
+            diff = successes[(count, method)] - successes[(count, baseline)]
+            interval = _interval(diff, generator)
+            differences.append({"demonstrations": count, "method": method,
+                                "baseline": baseline, **interval,
+                                "sentence": difference_sentence(
+                                    LABELS[method], LABELS[baseline], interval["mean"],
+                                    interval["low"], interval["high"], what="success rate")})
+    demo_steps = [len(t) for d in demos for t in d]
+    dense_share = [float(np.mean((t.labels or {})["modes"])) for d in demos for t in d]
+    result = {"demonstrator_success": most * config.training_seeds / attempted,
+              "demonstrator_attempts": attempted, "demonstration_length": float(
+                  np.mean(demo_steps)), "demonstration_dense_share": float(np.mean(dense_share)),
+              "test_seeds": test_seeds, "cells": cells, "differences": differences}
+    result["plots"] = [str(p.relative_to(run_dir.path)) for p in
+                       _plots(run_dir, config, task, cells)]
+    result["videos"] = sorted(str(j[-1].relative_to(run_dir.path)) for j in jobs
+                              if j[-1] is not None)
+    return result
+
+
+def _plots(run_dir: RunDirectory, config: HydraRobosuiteConfig, task: str,
+           cells: dict[str, Any]) -> list[Path]:
+    from matplotlib.figure import Figure
+
+    paths = []
+    figure = Figure(figsize=(5.6, 3.8), layout="constrained")
+    axis = figure.subplots()
+    counts = list(config.demonstrations)
+    spread = 0.012 * (max(counts) - min(counts) or 10)  # side by side, so the bars show
+    for index, method in enumerate(config.methods):
+        means = [cells[f"{c}/{method}"]["success"]["mean"] for c in counts]
+        low = [m - cells[f"{c}/{method}"]["success"]["low"] for c, m in zip(counts, means,
+                                                                             strict=True)]
+        high = [cells[f"{c}/{method}"]["success"]["high"] - m for c, m in zip(counts, means,
+                                                                               strict=True)]
+        shift = (index - (len(config.methods) - 1) / 2) * spread
+        axis.errorbar([c + shift for c in counts], means, yerr=[low, high], marker="o",
+                      capsize=3, label=LABELS[method])
+    axis.set(xlabel="demonstrations per seed", ylabel="success rate", ylim=(-0.02, 1.02),
+             title=f"{task} ({config.observation}): success vs demonstrations")
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=8)
+    path = run_dir.path / f"{task.lower()}-success.png"
+    figure.savefig(path, dpi=110)
+    paths.append(path)
+    modes = cells.get("hydra_modes", {}).get("modes")
+    if modes:
+        figure = Figure(figsize=(6.4, 1.8), layout="constrained")
+        axis = figure.subplots()
+        axis.step(np.arange(len(modes)), modes, where="post")
+        axis.set(xlabel="step", yticks=[0, 1], yticklabels=["waypoint", "dense"],
+                 title=f"{task}: HYDRA's mode over one test episode")
+        path = run_dir.path / f"{task.lower()}-modes.png"
+        figure.savefig(path, dpi=110)
+        paths.append(path)
+    return paths
+
+
+def report(task: str, result: dict[str, Any], config: HydraRobosuiteConfig) -> list[str]:
+    """The markdown lines of one task."""
+    lines = [f"## {task} ({config.observation})", "",
+             f"Demonstrator: {result['demonstrator_success']:.2f} success over "
+             f"{result['demonstrator_attempts']} noisy episodes (only successes kept); "
+             f"{result['demonstration_length']:.0f} steps per demonstration, "
+             f"{result['demonstration_dense_share']:.2f} of them dense. "
+             f"{config.training_seeds} training seeds x {config.evaluation_episodes} paired "
+             f"test episodes; {config.steps} steps at batch {config.batch_size}; 95% two-way "
+             "bootstrap intervals.", "",
+             "| method | " + " | ".join(f"{c} demos" for c in config.demonstrations) + " |",
+             "|---|" + "---|" * len(config.demonstrations)]
+    for method in config.methods:
+        row = [LABELS[method]]
+        for count in config.demonstrations:
+            s = result["cells"][f"{count}/{method}"]["success"]
+            row.append(f"{s['mean']:.2f} [{s['low']:.2f}, {s['high']:.2f}]")
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    lines += [f"- {d['demonstrations']} demos: {d['sentence']}" for d in result["differences"]]
+    lines.append("")
+    return lines
+
+
+# --------------------------------------------------------------- mimetic run hydra-demos
+@dataclass(frozen=True)
+class HydraDemosConfig:
+    """Record HYDRA demonstrations ``(s, a, w, m)`` of a robosuite task into a store."""
+
+    out: str = "hydra-demos.hdf5"
+    """The demonstration store to create or extend (HDF5, robomimic layout, with the labels
+    ``waypoints`` and ``modes`` beside the actions)."""
+    task: Task = "Lift"
+    """The robosuite task."""
+    observation: Observation = "state"
+    """What is recorded: state, or pixels (two 84 x 84 cameras + proprio)."""
+    demonstrator: Literal["scripted", "keyboard"] = "scripted"
+    """The noisy scripted waypoint demonstrator, or a person at the keyboard (a pygame
+    window; `m` toggles the mode label, see docs/hydra.md)."""
+    episodes: int = 10
+    """Episodes to record (scripted: successful ones)."""
+    seed: int = 0
+    """Root of the episodes' environment seeds."""
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
+    """The scripted demonstrator's settings."""
+    max_steps: int = 0
+    """Keyboard: the longest episode in steps (0: the task's horizon)."""
+
+    def __post_init__(self) -> None:
+        check_choices(self)
+        if self.episodes < 1 or self.max_steps < 0:
+            raise ValueError(f"episodes, max_steps: expected >= 1 and >= 0, got "
+                             f"{self.episodes} and {self.max_steps}")
+        if not self.out:
+            raise ValueError("out: expected a file name, e.g. --out demos.hdf5")
+
+
+def run_demos(config: HydraDemosConfig) -> Path:
+    """Record the episodes and append them to ``config.out`` (atomically); returns it."""
+    from mimetic.data.store import DemonstrationStore
+    from mimetic.envs.robosuite_tasks import require_robosuite
+
+    require_robosuite()
+    path = Path(config.out)
+    store = (DemonstrationStore(path) if path.exists() else None)
+    seeds = env_seeds(stream(seed_sequence(config.seed), DEMOS), 3 * config.episodes + 10)
+    if config.demonstrator == "scripted":
+        demos, attempted = record_demonstrations(config.task, config.observation,
+                                                 config.episodes, seeds, config.expert)
+        print(f"{config.task}: {len(demos)} successful demonstrations in {attempted} episodes")
+    else:
+        from mimetic.envs.robosuite_tasks import RobosuiteEnv
+        from mimetic.envs.robosuite_teleop import KeyboardTeleop
+
+        env = RobosuiteEnv(config.task, config.observation,
+                           max_episode_steps=HORIZONS[config.task], render_mode="rgb_array")
+        teleop = KeyboardTeleop(env)
+        demos = []
+        try:
+            for seed in seeds[:config.episodes]:
+                trajectory, success = teleop.record(seed, config.max_steps or None)
+                demos.append(trajectory)
+                print(f"episode {len(demos)}: {len(trajectory)} steps, success {success}, "
+                      f"{float(np.mean(trajectory.labels['modes'])):.2f} of them dense")  # type: ignore[index]
+        finally:
+            teleop.close()
+            env.close()
+    if store is None:
+        store = DemonstrationStore.create(path, f"robosuite/{config.task}", {
+            "task": config.task, "observation": config.observation,
+            "controller": "OSC_POSE", "demonstrator": config.demonstrator})
+    indices = store.append(demos)
+    print(f"{path}: episodes {indices[0]}..{indices[-1]} written ({len(store)} in all)")
+    return path

@@ -1,0 +1,262 @@
+"""The HYDRA policy (Belkhale, Cui & Sadigh 2023, "HYDRA: hybrid robot actions for imitation
+learning", CoRL): one shared observation encoder and three heads,
+
+* ``pi^M(m | s)``: the mode, Bernoulli (``m = 0`` waypoint, ``m = 1`` dense);
+* ``pi^W(w | s)``: the waypoint ``w = (x, y, z, rx, ry, rz, gripper_state)``, Gaussian or GMM;
+* ``pi^A(a | s)``: the dense action ``a = (dx, dy, dz, drx, dry, drz, close_gripper)``,
+  Gaussian or GMM;
+
+trained with ``L = L_a + L_m``::
+
+    L_a = -E_(s,a,w,m)~D [(1 - alpha) log pi^A(a|s) + alpha log pi^W(w|s)]
+    L_m = -E_(s,a,w,m)~D [m log pi^M(m=1|s) + (1 - m) log pi^M(m=0|s)]
+
+``pi^W`` models the waypoint relative to the current end-effector pose (translation and
+rotation-vector errors, :func:`mimetic.control.waypoints.waypoint_errors`, scaled by
+:data:`WAYPOINT_SCALE`): the same information as the absolute ``w`` given ``s``, without the
+jump of absolute rotation vectors at ``pi`` (a gripper pointing down sits right there).
+Actions and vector observations are standardised with the training data's statistics, kept
+in the checkpoint.
+
+At test time (:meth:`HydraPolicy.act`) the mode head chooses: in dense mode ``pi^A``'s action
+is executed; in waypoint mode ``w`` is decoded and the waypoint controller
+(:func:`~mimetic.control.waypoints.waypoint_action`) drives the arm toward it until it
+is reached (position and rotation tolerances) or ``timeout`` steps pass, and the policy then
+queries the network again. ``mode_log`` records the mode of every executed step.
+
+Symbols: ``s`` -> ``batch.observations``, ``a`` -> ``batch.actions`` ``(B, 1, 7)``, ``w`` ->
+``batch.labels["waypoints"]`` ``(B, 1, 7)``, ``m`` -> ``batch.labels["modes"]`` ``(B, 1)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import ClassVar
+
+import numpy as np
+import torch
+from torch import nn
+
+from mimetic.control.waypoints import (
+    pose_to_waypoint,
+    waypoint_action,
+    waypoint_reached,
+)
+from mimetic.data.normalization import NormalizationStats
+from mimetic.data.windows import WindowBatch, WindowSpec
+from mimetic.nn.encoders import ObservationEncoder
+from mimetic.nn.heads import GaussianHead, GMMHead
+from mimetic.nn.init import initialize, untouched_global_generator
+from mimetic.policies.base import PolicySpec
+from mimetic.policies.bc.modeling import Standardizer, observation_standardizers
+from mimetic.policies.hydra.configuration import HydraConfig
+
+WAYPOINT_SCALE = (0.1, 0.1, 0.1, 0.5, 0.5, 0.5, 1.0)
+"""``pi^W``'s units: 0.1 m of translation error, 0.5 rad of rotation error, the gripper state."""
+
+
+# ----------------------------------------------------------------- quaternions in torch
+def _qmul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack([aw * bw - ax * bx - ay * by - az * bz,
+                        aw * bx + ax * bw + ay * bz - az * by,
+                        aw * by - ax * bz + ay * bw + az * bx,
+                        aw * bz + ax * by - ay * bx + az * bw], dim=-1)
+
+
+def _rotvec_to_quat(rotvec: torch.Tensor) -> torch.Tensor:
+    angle = rotvec.norm(dim=-1, keepdim=True)
+    half = 0.5 * angle
+    scale = torch.where(angle > 1e-8, torch.sin(half) / angle.clamp_min(1e-8),
+                        torch.full_like(angle, 0.5))
+    return torch.cat([torch.cos(half), rotvec * scale], dim=-1)
+
+
+def _quat_to_rotvec(q: torch.Tensor) -> torch.Tensor:
+    q = torch.where(q[..., :1] < 0, -q, q)
+    u = q[..., 1:]
+    norm = u.norm(dim=-1, keepdim=True)
+    angle = 2.0 * torch.atan2(norm, q[..., :1])
+    return u * torch.where(norm > 1e-8, angle / norm.clamp_min(1e-8), torch.full_like(norm, 2.0))
+
+
+def relative_waypoints(pose: torch.Tensor, waypoints: torch.Tensor) -> torch.Tensor:
+    """``(..., 7)`` waypoints relative to ``pose`` ``(..., 7)`` (position, ``(w, x, y, z)``):
+    ``(p_w - p, 2 log(q_w q^-1), g)`` divided by :data:`WAYPOINT_SCALE`."""
+    scale = torch.as_tensor(WAYPOINT_SCALE, dtype=waypoints.dtype, device=waypoints.device)
+    current = nn.functional.normalize(pose[..., 3:7], dim=-1)
+    rotation = _quat_to_rotvec(_qmul(_rotvec_to_quat(waypoints[..., 3:6]),
+                                     current * current.new_tensor([1.0, -1.0, -1.0, -1.0])))
+    relative = torch.cat([waypoints[..., :3] - pose[..., :3], rotation, waypoints[..., 6:7]], -1)
+    return relative / scale
+
+
+def absolute_waypoint(pose: np.ndarray, relative: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`relative_waypoints` for one pose (NumPy): the absolute ``w``."""
+    relative = np.asarray(relative, dtype=np.float64) * np.asarray(WAYPOINT_SCALE)
+    current = torch.tensor(np.array(pose[3:7], dtype=np.float64))
+    current = current / current.norm()
+    target = _qmul(_rotvec_to_quat(torch.as_tensor(relative[3:6])), current).numpy()
+    return np.asarray(pose_to_waypoint(pose[:3] + relative[:3], target,
+                                       1.0 if relative[6] > 0 else -1.0))
+
+
+class HydraPolicy(nn.Module):
+    """Encoder + mode, waypoint and dense-action heads; the mimetic policy interface.
+
+    Args:
+        config: the network, ``alpha``, the controller.
+        spec: observation keys and shapes (must include ``config.pose_key`` with at least 7
+            entries), the action shape ``(7,)``.
+        stats: normalisation statistics of the training data (vector keys and actions).
+    """
+
+    name: ClassVar[str] = "hydra"
+    config_type: ClassVar[type] = HydraConfig
+    window: ClassVar[WindowSpec] = WindowSpec(observation_horizon=1, action_horizon=1)
+
+    def __init__(self, config: HydraConfig, spec: PolicySpec, stats: NormalizationStats
+                 ) -> None:
+        super().__init__()
+        if spec.action_kind != "continuous" or spec.action_shape != (7,):
+            raise ValueError(f"spec: HYDRA acts with 7-D delta-pose + gripper actions, got "
+                             f"{spec.action_kind} actions of shape {spec.action_shape}")
+        pose_shape = spec.observation_shapes.get(config.pose_key)
+        if pose_shape is None or len(pose_shape) != 1 or pose_shape[0] < 7:
+            raise ValueError(f"pose_key: observation {config.pose_key!r} must be a vector whose "
+                             f"first 7 entries are the end-effector pose; the data has "
+                             f"{ {k: v for k, v in spec.observation_shapes.items()} }")
+        self.config, self.spec, self.stats = config, spec, stats
+        self.shapes = dict(spec.observation_shapes)
+        self.image_keys, self.vector_keys, self.standardizers = observation_standardizers(
+            spec, stats)
+        self.action_standardizer = Standardizer(
+            np.reshape(stats.stats_of("actions")["mean"], -1),
+            np.reshape(stats.stats_of("actions")["std"], -1))
+        net = config.network
+        with untouched_global_generator():
+            self.encoder = ObservationEncoder(self.shapes, net.hidden, net.features,
+                                              net.keypoints,
+                                              extra_inputs=1 if net.time_input else 0,
+                                              strides=net.conv_strides)
+
+            def head() -> nn.Module:
+                if net.head == "gmm":
+                    return GMMHead(net.features, 7, net.gmm_modes)
+                return GaussianHead(net.features, 7)
+
+            self.action_head = head()
+            self.waypoint_head = head()
+            self.mode_head = nn.Linear(net.features, 1)
+        self._generator = torch.Generator()
+        self._waypoint: np.ndarray | None = None
+        self._chase = 0
+        self._t = 0
+        self.mode_log: list[int] = []
+
+    @property
+    def action_shape(self) -> tuple[int, ...]:
+        return self.spec.action_shape
+
+    def initialize(self, generator: torch.Generator) -> HydraPolicy:
+        for module in (self.encoder, self.action_head, self.waypoint_head, self.mode_head):
+            initialize(module, generator)
+        return self
+
+    # --------------------------------------------------------------------------- network
+    def _features(self, observations: Mapping[str, torch.Tensor],
+                  steps: torch.Tensor | None = None) -> torch.Tensor:
+        inputs = {key: observations[key] for key in self.image_keys}
+        for key in self.vector_keys:
+            inputs[key] = self.standardizers[key].forward(observations[key])
+        extra = None
+        if self.config.network.time_input:  # a time-indexed policy: t / T as an input
+            if steps is None:
+                raise ValueError("steps: a time-input policy needs the step of each sample")
+            extra = steps.to(torch.float32)[:, None] / max(self.spec.horizon, 1)
+        return self.encoder(inputs, extra)
+
+    def loss_terms(self, batch: WindowBatch) -> dict[str, torch.Tensor]:
+        """``nll_action = -log pi^A(a|s)``, ``nll_waypoint = -log pi^W(w|s)``, ``nll_mode``
+        (the Bernoulli cross-entropy), batch means; and ``mode_accuracy``."""
+        try:
+            observations = {key: batch.observations[key][:, -1] for key in self.shapes}
+        except KeyError as error:
+            raise KeyError(f"batch: missing observation key {error}; the policy is built for "
+                           f"{sorted(self.shapes)}") from None
+        for key in ("waypoints", "modes"):
+            if key not in batch.labels:
+                raise KeyError(f"batch: missing label {key!r}; HYDRA trains on demonstrations "
+                               "with (w, m) labels (mimetic.envs.robosuite_experts records "
+                               "them; `mimetic data info FILE` lists a store's labels)")
+        features = self._features(observations, batch.steps)
+        actions = self.action_standardizer.forward(batch.actions[:, 0].reshape(-1, 7))
+        pose = observations[self.config.pose_key][:, :7].float()
+        waypoints = relative_waypoints(pose, batch.labels["waypoints"][:, 0].float())
+        modes = batch.labels["modes"][:, 0].float().reshape(-1)
+        logits = self.mode_head(features).reshape(-1)
+        return {"nll_action": self.action_head.loss(features, actions),  # type: ignore[operator]
+                "nll_waypoint": self.waypoint_head.loss(  # type: ignore[operator]
+                    features, waypoints),
+                "nll_mode": nn.functional.binary_cross_entropy_with_logits(logits, modes),
+                "mode_accuracy": ((logits > 0).float() == modes).float().mean()}
+
+    def loss(self, batch: WindowBatch, generator: torch.Generator | None = None
+             ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """``L_a + L_m`` (module docstring); draws no noise."""
+        del generator
+        terms = self.loss_terms(batch)
+        alpha = self.config.alpha
+        loss_action = (1 - alpha) * terms["nll_action"] + alpha * terms["nll_waypoint"]
+        loss = loss_action + terms["nll_mode"]
+        return loss, {"loss": loss.detach(), "loss_action": loss_action.detach(),
+                      **{k: v.detach() for k, v in terms.items()}}
+
+    # ------------------------------------------------------------------------- interface
+    @torch.no_grad()
+    def query(self, observation: Mapping[str, np.ndarray], deterministic: bool = True,
+              step: int | None = None) -> tuple[float, np.ndarray, np.ndarray]:
+        """One network query: ``pi^M(m = 1 | s)``, the absolute waypoint ``w`` and the dense
+        action ``a`` for one observation (at ``step`` of the episode, for time-input
+        policies; default the policy's current step)."""
+        checked = self.spec.check_observation(observation)
+        inputs = {k: torch.from_numpy(np.array(v)[None]) for k, v in checked.items()}
+        features = self._features(inputs, torch.tensor([self._t if step is None else step]))
+        dense = float(torch.sigmoid(self.mode_head(features))[0, 0])
+        generator = self._generator
+        action = self.action_standardizer.inverse(
+            self.action_head.act(features, deterministic, generator))  # type: ignore[operator]
+        relative = self.waypoint_head.act(features, deterministic,  # type: ignore[operator]
+                                          generator)[0].numpy()
+        pose = np.asarray(checked[self.config.pose_key][:7], dtype=np.float64)
+        return dense, absolute_waypoint(pose, relative), action[0].numpy().astype(np.float64)
+
+    def act(self, observation: Mapping[str, np.ndarray], deterministic: bool = True
+            ) -> np.ndarray:
+        """The action for one observation: the controller's step toward the current
+        waypoint while it is being chased, else a fresh query (module docstring)."""
+        pose = np.asarray(observation[self.config.pose_key], dtype=np.float64)[:7]
+        controller = self.config.controller
+        step, self._t = self._t, self._t + 1
+        if self._waypoint is not None and (
+                bool(waypoint_reached(pose[:3], pose[3:7], self._waypoint, controller))
+                or self._chase >= controller.timeout):
+            self._waypoint = None
+        if self._waypoint is None:
+            dense, waypoint, action = self.query(observation, deterministic, step)
+            if dense > self.config.mode_threshold:
+                self.mode_log.append(1)
+                return np.clip(action, -1.0, 1.0)
+            self._waypoint, self._chase = waypoint, 0
+        self._chase += 1
+        self.mode_log.append(0)
+        return np.asarray(waypoint_action(pose[:3], pose[3:7], self._waypoint, controller))
+
+    def reset(self, *, seed: int | None = None) -> None:
+        """A new episode: no waypoint is being chased, the mode log restarts; ``seed``
+        re-seeds the policy's own sampling generator."""
+        self._waypoint, self._chase, self._t = None, 0, 0
+        self.mode_log = []
+        if seed is not None:
+            self._generator.manual_seed(int(seed))

@@ -1,0 +1,198 @@
+"""The HYDRA policy: its losses against hand-computed values, mode switching at test time,
+waypoint chasing, and the checkpoint round trip."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from mimetic.algorithms.hydra import HydraLearnerConfig, build_hydra_policy, train_hydra
+from mimetic.control.waypoints import WaypointControllerConfig, pose_to_waypoint
+from mimetic.core.rotations import quaternion_multiply, rotvec_to_quaternion
+from mimetic.core.types import Trajectory
+from mimetic.data.windows import SequenceWindows
+from mimetic.policies.bc import BCConfig
+from mimetic.policies.checkpoint import load_policy, save_checkpoint
+from mimetic.policies.hydra import HydraConfig, HydraPolicy
+from mimetic.policies.hydra.modeling import absolute_waypoint, relative_waypoints
+from mimetic.training.config import TrainerConfig
+
+DOWN = np.array([0.0, 1.0, 0.0, 0.0])
+
+
+def episodes(count: int = 3, length: int = 20, seed: int = 0) -> list[Trajectory]:
+    """Random labelled episodes: proprio = (position, quaternion, fingers), object state."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        position = rng.normal(scale=0.1, size=(length + 1, 3))
+        turns = rotvec_to_quaternion(rng.normal(scale=0.2, size=(length + 1, 3)))
+        quaternion = quaternion_multiply(turns, DOWN)
+        proprio = np.concatenate([position, quaternion, rng.uniform(0, 0.04, (length + 1, 2))],
+                                 axis=1)
+        modes = (np.arange(length) >= length // 2).astype(np.int64)
+        w = pose_to_waypoint(position[1:] + rng.normal(scale=0.05, size=(length, 3)),
+                             quaternion[1:], np.where(modes == 1, 1.0, -1.0))
+        out.append(Trajectory(
+            observations={"proprio": proprio, "object": rng.normal(size=(length + 1, 4))},
+            actions=rng.uniform(-1, 1, (length, 7)),
+            labels={"waypoints": w, "modes": modes}))
+    return out
+
+
+def small(head: str = "gaussian", alpha: float = 0.3, **controller: float) -> HydraConfig:
+    return HydraConfig(network=BCConfig(head=head, hidden=(16,), features=8), alpha=alpha,
+                       controller=WaypointControllerConfig(**controller))  # type: ignore[arg-type]
+
+
+def gaussian_nll(head: torch.nn.Module, features: torch.Tensor, target: torch.Tensor
+                 ) -> torch.Tensor:
+    mean, raw = head.linear(features).chunk(2, dim=-1)  # type: ignore[operator]
+    std = torch.nn.functional.softplus(raw) + 1e-3
+    per = 0.5 * ((target - mean) / std) ** 2 + torch.log(std) + 0.5 * math.log(2 * math.pi)
+    return per.sum(-1).mean()
+
+
+def test_the_losses_match_hand_computed_values() -> None:
+    data = SequenceWindows(episodes(), HydraPolicy.window)
+    policy = build_hydra_policy(data, small(alpha=0.3), seed=1)
+    batch = data.batch(np.arange(len(data))).to_torch()
+    loss, metrics = policy.loss(batch)
+    observations = {k: v[:, -1] for k, v in batch.observations.items()}
+    features = policy._features(observations)
+    actions = batch.actions[:, 0]
+    standard = (actions - policy.action_standardizer.mean) / policy.action_standardizer.std
+    nll_a = gaussian_nll(policy.action_head, features, standard)
+    pose = observations["proprio"][:, :7]
+    relative = relative_waypoints(pose, batch.labels["waypoints"][:, 0])
+    nll_w = gaussian_nll(policy.waypoint_head, features, relative)
+    p = torch.sigmoid(policy.mode_head(features)[:, 0])
+    m = batch.labels["modes"][:, 0].float()
+    nll_m = -(m * torch.log(p) + (1 - m) * torch.log(1 - p)).mean()
+    torch.testing.assert_close(metrics["nll_action"], nll_a.detach(), rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(metrics["nll_waypoint"], nll_w.detach(), rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(metrics["nll_mode"], nll_m.detach(), rtol=1e-5, atol=1e-5)
+    expected = 0.7 * nll_a + 0.3 * nll_w + nll_m
+    torch.testing.assert_close(loss, expected, rtol=1e-5, atol=1e-5)
+    # alpha = 1 drops pi^A from L_a, alpha = 0 drops pi^W
+    for alpha, value in ((1.0, nll_w + nll_m), (0.0, nll_a + nll_m)):
+        other = HydraPolicy(small(alpha=alpha), policy.spec, policy.stats)
+        other.load_state_dict(policy.state_dict())
+        torch.testing.assert_close(other.loss(batch)[0], value, rtol=1e-5, atol=1e-5)
+
+
+def test_relative_waypoints_are_translation_and_rotation_errors_in_scaled_units() -> None:
+    pose = torch.tensor([[0.1, 0.2, 0.3, 1.0, 0.0, 0.0, 0.0]], dtype=torch.float64)
+    w = torch.tensor([[0.2, 0.2, 0.25, 0.0, 0.0, 0.25, 1.0]], dtype=torch.float64)
+    relative = relative_waypoints(pose, w)
+    torch.testing.assert_close(relative, torch.tensor(
+        [[1.0, 0.0, -0.5, 0.0, 0.0, 0.5, 1.0]], dtype=torch.float64))
+    # and back, for a pose pointing down (absolute rotation vectors jump at pi there)
+    down = np.concatenate([[0.0, 0.1, 0.9], DOWN])
+    target = pose_to_waypoint(np.array([0.05, 0.1, 0.8]),
+                              quaternion_multiply(rotvec_to_quaternion(np.array([0, 0, 0.4])),
+                                                  DOWN), -1.0)
+    back = absolute_waypoint(down, relative_waypoints(
+        torch.as_tensor(down)[None], torch.as_tensor(target)[None])[0].numpy())
+    np.testing.assert_allclose(back, target, atol=1e-9)
+
+
+def test_the_mode_head_switches_between_dense_actions_and_waypoint_chasing() -> None:
+    data = SequenceWindows(episodes(), HydraPolicy.window)
+    policy = build_hydra_policy(data, small(timeout=3), seed=0).eval()
+    observation = {"proprio": np.concatenate([[0.0, 0.0, 0.9], DOWN, [0.02, 0.02]]),
+                   "object": np.zeros(4)}
+    queries = []
+    original = policy.query
+
+    def counting(obs: dict[str, np.ndarray], deterministic: bool = True,
+                 step: int | None = None) -> tuple[float, np.ndarray, np.ndarray]:
+        queries.append(step)
+        return original(obs, deterministic, step)
+
+    policy.query = counting  # type: ignore[method-assign]
+    with torch.no_grad():
+        policy.mode_head.bias.fill_(20.0)  # pi^M(m = 1 | s) ~ 1: dense
+        policy.mode_head.weight.zero_()
+    policy.reset()
+    _, _, dense_action = original(observation)
+    np.testing.assert_allclose(policy.act(observation), np.clip(dense_action, -1, 1))
+    policy.act(observation)
+    assert policy.mode_log == [1, 1] and len(queries) == 2  # dense: a query every step
+
+    with torch.no_grad():
+        policy.mode_head.bias.fill_(-20.0)  # waypoint mode
+    policy.reset()
+    queries.clear()
+    _, waypoint, _ = original(observation)
+    first = policy.act(observation)
+    assert first.shape == (7,) and first[6] in (-1.0, 1.0)
+    for _ in range(4):  # the pose never moves here: chased until the timeout of 3 steps
+        policy.act(observation)
+    assert policy.mode_log == [0] * 5
+    assert queries == [0, 3]  # queried at step 0, and again after the timeout at step 3
+    np.testing.assert_allclose(policy._waypoint, waypoint)
+
+    policy.reset()
+    queries.clear()
+    policy.act(observation)
+    at_waypoint = dict(observation)  # once the arm is at w the policy asks again
+    assert policy._waypoint is not None
+    pose = policy._waypoint
+    quaternion = rotvec_to_quaternion(pose[3:6])
+    at_waypoint["proprio"] = np.concatenate([pose[:3], quaternion, [0.02, 0.02]])
+    policy.act(at_waypoint)
+    assert len(queries) == 2
+
+
+def test_training_lowers_the_loss_and_the_checkpoint_round_trips(tmp_path: Path) -> None:
+    demos = episodes(count=4)
+    config = HydraLearnerConfig(small(head="gmm"), TrainerConfig(steps=60, batch_size=32,
+                                                                 checkpoint_every=0))
+    data = SequenceWindows(demos, HydraPolicy.window)
+    fresh = build_hydra_policy(data, config.policy, seed=0)
+    batch = data.batch(np.arange(len(data))).to_torch()
+    before = float(fresh.loss(batch)[0].detach())
+    policy = train_hydra(demos, config, progress=False)
+    assert float(policy.loss(batch)[0].detach()) < before - 0.5
+    path = save_checkpoint(tmp_path / "hydra.safetensors", policy)
+    loaded = load_policy(path)
+    assert isinstance(loaded, HydraPolicy) and loaded.config == policy.config
+    observation = {"proprio": demos[0].observations["proprio"][3],  # type: ignore[index]
+                   "object": demos[0].observations["object"][3]}  # type: ignore[index]
+    policy.eval()
+    for a, b in zip(policy.query(observation), loaded.query(observation), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
+
+
+def test_bad_specs_and_batches_are_named() -> None:
+    data = SequenceWindows(episodes(), HydraPolicy.window)
+    policy = build_hydra_policy(data, small(), seed=0)
+    with pytest.raises(ValueError, match="pose_key"):
+        HydraPolicy(HydraConfig(network=BCConfig(head="gmm"), pose_key="object"),
+                    policy.spec, policy.stats)
+    unlabelled = [Trajectory(t.observations, t.actions) for t in episodes()]
+    batch = SequenceWindows(unlabelled, HydraPolicy.window).batch(np.arange(4)).to_torch()
+    with pytest.raises(KeyError, match="missing label 'waypoints'"):
+        policy.loss(batch)
+    with pytest.raises(ValueError, match=r"network\.head"):
+        HydraConfig(network=BCConfig(head="deterministic"))
+    with pytest.raises(ValueError, match="alpha"):
+        HydraConfig(alpha=1.5)
+
+
+def test_a_time_input_policy_sees_the_step() -> None:
+    data = SequenceWindows(episodes(), HydraPolicy.window)
+    config = HydraConfig(network=BCConfig(head="gaussian", hidden=(16,), features=8,
+                                          time_input=True))
+    policy = build_hydra_policy(data, config, seed=0).eval()
+    observation = {"proprio": np.concatenate([[0.0, 0.0, 0.9], DOWN, [0.02, 0.02]]),
+                   "object": np.zeros(4)}
+    early, late = policy.query(observation, step=0), policy.query(observation, step=15)
+    assert not np.allclose(early[2], late[2])
+    batch = data.batch(np.arange(8)).to_torch()
+    assert torch.isfinite(policy.loss(batch)[0])
