@@ -122,7 +122,7 @@ def test_a_person_records_a_labelled_demonstration_with_real_keys(x_screen: str,
         xdotool("key", "--window", window, "space")  # ...close the gripper
         time.sleep(0.6)
         xdotool("keyup", "--window", window, "f")
-        time.sleep(0.3)
+        time.sleep(1.0)  # steps with no key held before the episode ends, even on a busy CPU
         xdotool("key", "--window", window, "Return")  # end the episode
         output, _ = process.communicate(timeout=120)
     finally:
