@@ -36,6 +36,14 @@ def crossed_bootstrap_interval(values: np.ndarray, generator: np.random.Generato
     return float(values.mean()), float(low), float(high)
 
 
+def crossed_bootstrap_summary(values: np.ndarray, generator: np.random.Generator
+                              ) -> dict[str, float]:
+    """:func:`crossed_bootstrap_interval` as ``{"mean", "low", "high"}`` (what summaries
+    store)."""
+    mean, low, high = crossed_bootstrap_interval(values, generator)
+    return {"mean": mean, "low": low, "high": high}
+
+
 def difference_sentence(name_a: str, name_b: str, mean: float, low: float, high: float,
                         what: str = "cost", level: float = 0.95) -> str:
     """One sentence on whether ``a - b`` (with its interval) differs from 0."""

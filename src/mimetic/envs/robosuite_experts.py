@@ -340,12 +340,3 @@ def record_episode(env: RobosuiteEnv, seed: int, config: ExpertConfig | None = N
                                     "modes": np.array(modes, dtype=np.int64)})
     return trajectory, success
 
-
-def expert_factory(task: str, observation: str = "state", image_size: int = 84
-                   ) -> Callable[[], RobosuiteEnv]:
-    """A picklable-by-closure constructor of the task's environment with its horizon."""
-    def make() -> RobosuiteEnv:
-        return RobosuiteEnv(task, observation, image_size, max_episode_steps=HORIZONS[task])
-    return make
-
-

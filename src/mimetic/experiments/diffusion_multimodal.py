@@ -47,7 +47,7 @@ from mimetic.collection.rollouts import Episode, rollout
 from mimetic.core.configs import check_choices
 from mimetic.core.parallel import map_jobs
 from mimetic.core.seeding import env_seeds, numpy_generator, seed_sequence, stream
-from mimetic.core.statistics import crossed_bootstrap_interval, difference_sentence
+from mimetic.core.statistics import crossed_bootstrap_summary, difference_sentence
 from mimetic.core.types import Trajectory
 from mimetic.envs.point_mass import PointMassConfig, PointMassEnv, TwoWayExpert
 from mimetic.envs.push_t import PushTConfig
@@ -447,11 +447,6 @@ def _run_task(config: DiffusionMultimodalConfig, task: str, run_dir: RunDirector
     return result
 
 
-def _interval(values: np.ndarray, generator: np.random.Generator) -> dict[str, float]:
-    mean, low, high = crossed_bootstrap_interval(values, generator)
-    return {"mean": mean, "low": low, "high": high}
-
-
 def summarise(config: DiffusionMultimodalConfig, task: str, expert: Scores,
               outcomes: list[dict[str, Any]], generator: np.random.Generator
               ) -> dict[str, Any]:
@@ -475,7 +470,7 @@ def summarise(config: DiffusionMultimodalConfig, task: str, expert: Scores,
         scores = [o[method] for o in outcomes]
         success[method] = np.stack([s.success for s in scores]).astype(float)
         row: dict[str, Any] = {"method": method, "label": LABELS[method],
-                               "success": _interval(success[method], generator),
+                               "success": crossed_bootstrap_summary(success[method], generator),
                                **modes(np.concatenate([s.side for s in scores])),
                                "per_seed_success": success[method].mean(axis=1).tolist(),
                                "seconds_per_chunk": float(np.mean([s.seconds_per_chunk
@@ -484,14 +479,15 @@ def summarise(config: DiffusionMultimodalConfig, task: str, expert: Scores,
             row["collision"] = float(np.mean([s.collision.mean() for s in scores]))
         else:
             for name in ("final_coverage", "max_coverage"):
-                row[name] = _interval(np.stack([getattr(s, name) for s in scores]), generator)
+                row[name] = crossed_bootstrap_summary(
+                    np.stack([getattr(s, name) for s in scores]), generator)
         rows.append(row)
     pairs = [(m, b) for m in methods.samplers() for b in BC_METHODS]
     pairs += [("diffusion-dpm-solver++", "diffusion-ddpm"),
               ("diffusion-dpm-solver++", "diffusion-ddim")]
     differences = []
     for a, b in pairs:
-        interval = _interval(success[a] - success[b], generator)
+        interval = crossed_bootstrap_summary(success[a] - success[b], generator)
         differences.append({"a": a, "b": b, **interval, "sentence": difference_sentence(
             LABELS[a], LABELS[b], interval["mean"], interval["low"], interval["high"],
             what="success rate")})

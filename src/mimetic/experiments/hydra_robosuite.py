@@ -31,7 +31,7 @@ from mimetic.algorithms.hydra import HydraLearnerConfig, relabel, train_hydra
 from mimetic.core.configs import check_choices
 from mimetic.core.parallel import map_jobs
 from mimetic.core.seeding import env_seeds, numpy_generator, seed_sequence, stream
-from mimetic.core.statistics import crossed_bootstrap_interval, difference_sentence
+from mimetic.core.statistics import crossed_bootstrap_summary, difference_sentence
 from mimetic.core.types import Trajectory
 from mimetic.envs.robosuite_experts import HORIZONS, ExpertConfig
 from mimetic.policies.hydra import HydraConfig
@@ -203,8 +203,6 @@ def _job(job: tuple[Any, ...]) -> dict[str, Any]:
     if method in ("bc-gmm-relabelled", "hydra"):
         data = [relabel(t, config.hydra.controller, config.hydra.pose_key) for t in data]
     if method.startswith("bc"):
-        data = [Trajectory(t.observations, t.actions, t.rewards, terminated=t.terminated)
-                for t in data]
         policy: Any = train_bc(data, _learner(config, method, seed_index), progress=False)
     else:
         policy = train_hydra(data, _learner(config, method, seed_index), progress=False)
@@ -215,11 +213,6 @@ def _job(job: tuple[Any, ...]) -> dict[str, Any]:
 def _demos_job(job: tuple[Any, ...]) -> tuple[list[Trajectory], int]:
     task, observation, count, seeds, expert = job
     return record_demonstrations(task, observation, count, seeds, expert)
-
-
-def _interval(values: np.ndarray, generator: np.random.Generator) -> dict[str, float]:
-    mean, low, high = crossed_bootstrap_interval(values, generator)
-    return {"mean": mean, "low": low, "high": high}
 
 
 # --------------------------------------------------------------------------------- run
@@ -288,7 +281,7 @@ def _run_task(config: HydraRobosuiteConfig, task: str, run_dir: RunDirectory
             success = np.stack([o["success"] for o in rows])
             successes[(count, method)] = success
             dense = np.concatenate([o["dense_fraction"] for o in rows])
-            cell = {"success": _interval(success, generator),
+            cell = {"success": crossed_bootstrap_summary(success, generator),
                     "length": float(np.mean([o["length"].mean() for o in rows])),
                     "per_seed": [float(s.mean()) for s in success],
                     "episodes": success.astype(int).tolist()}
@@ -304,7 +297,7 @@ def _run_task(config: HydraRobosuiteConfig, task: str, run_dir: RunDirectory
     for count in config.demonstrations:
         for method, baseline in pairs:
             diff = successes[(count, method)] - successes[(count, baseline)]
-            interval = _interval(diff, generator)
+            interval = crossed_bootstrap_summary(diff, generator)
             differences.append({"demonstrations": count, "method": method,
                                 "baseline": baseline, **interval,
                                 "sentence": difference_sentence(

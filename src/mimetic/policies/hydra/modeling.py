@@ -42,6 +42,7 @@ from mimetic.control.waypoints import (
     waypoint_action,
     waypoint_reached,
 )
+from mimetic.core.rotations import quaternion_multiply, rotvec_to_quaternion
 from mimetic.data.normalization import NormalizationStats
 from mimetic.data.windows import WindowBatch, WindowSpec
 from mimetic.nn.encoders import ObservationEncoder
@@ -95,9 +96,9 @@ def relative_waypoints(pose: torch.Tensor, waypoints: torch.Tensor) -> torch.Ten
 def absolute_waypoint(pose: np.ndarray, relative: np.ndarray) -> np.ndarray:
     """The inverse of :func:`relative_waypoints` for one pose (NumPy): the absolute ``w``."""
     relative = np.asarray(relative, dtype=np.float64) * np.asarray(WAYPOINT_SCALE)
-    current = torch.tensor(np.array(pose[3:7], dtype=np.float64))
-    current = current / current.norm()
-    target = _qmul(_rotvec_to_quat(torch.as_tensor(relative[3:6])), current).numpy()
+    current = np.asarray(pose[3:7], dtype=np.float64)
+    target = quaternion_multiply(rotvec_to_quaternion(relative[3:6]),
+                                 current / np.linalg.norm(current))
     return np.asarray(pose_to_waypoint(pose[:3] + relative[:3], target,
                                        1.0 if relative[6] > 0 else -1.0))
 
