@@ -145,6 +145,9 @@ def _multimodal(task: str, denoiser: str) -> dict[str, Any]:
 _GRID = {"world__size": 5, "world__macrocells": 1, "world__horizon": 6, "num_demos": 6}
 _IRL = {**_GRID, "demo_counts": (3, 6), "repetitions": 1, "maxent__max_iterations": 5,
         "apprenticeship__max_iterations": 3}
+_OBJECTS = {"world__size": 5, "world__num_objects": 4, "world__horizon": 6,
+            "demo_counts": (2, 4), "seeds": (0, 1), "maxent__max_iterations": 5,
+            "deep__max_iterations": 5, "deep__hidden": (4,), "apprenticeship__max_iterations": 3}
 _NOISY = {"demonstrator__kind": "noisy", "demonstrator__epsilon": 0.2}
 _BOLTZMANN = {"demonstrator__kind": "boltzmann"}
 
@@ -190,6 +193,10 @@ RUNS: dict[tuple[str, str], list[Callable[[Path], dict[str, Any]]]] = {
         **_IRL, **_BOLTZMANN, "apprenticeship__feature_estimate": "monte-carlo",
         "apprenticeship__monte_carlo_trajectories": 4, "apprenticeship__method": "projection",
         "maxent__optimizer": "gradient"}],
+    ("run", "irl-objectworld"): [lambda tmp: {**_OBJECTS, **_NOISY}, lambda tmp: {
+        **_OBJECTS, **_BOLTZMANN, "worlds": "fixed", "maxent__optimizer": "gradient",
+        "apprenticeship__feature_estimate": "monte-carlo",
+        "apprenticeship__monte_carlo_trajectories": 4}, lambda tmp: {"quick": True}],
     ("run", "compounding-errors"): [
         lambda tmp: {"horizons": (4, 6), "labels": 8, "episode_steps": 4, "dagger_rounds": 2,
                      "training_seeds": 2, "evaluation_episodes": 2, "validation_episodes": 1,
@@ -240,6 +247,16 @@ RUNS: dict[tuple[str, str], list[Callable[[Path], dict[str, Any]]]] = {
                                           **_tiny_diffusion("", "unet")},
                              lambda tmp: {"data": _image_store(tmp),
                                           **_tiny_diffusion("", "mlp")}],
+    ("run", "irl-continuous"): [lambda tmp: {
+        "tasks": ("cost-map",), "demonstrations": 2, "training_seeds": 1, "episodes": 2,
+        "steps": 480, "reoptimise_steps": 240, "bc_steps": 2, "ppo__n_envs": 2,
+        "ppo__n_steps": 120, "ppo__batch_size": 60, "ppo__n_epochs": 1, "videos": True,
+        "gcl__lcr": 0.1, "gcl__mono": 0.1, "gcl__updates_per_round": 2,
+        "adversarial__updates_per_round": 1, "adversarial__batch_size": 16},
+        lambda tmp: {"tasks": ("cost-map",), "methods": ("airl",), "videos": False,
+                     "workers": 1, "training_seeds": 2, "true_reward_reference": False,
+                     "demonstrations": 2, "episodes": 2, "steps": 480,
+                     "reoptimise_steps": 240, "ppo__n_envs": 2, "ppo__n_steps": 120}],
     ("run", "hydra-robosuite"): [lambda tmp: {
         "tasks": ("PickPlaceCan",), "demonstrations": (1,), "methods": ("bc-gaussian", "hydra"),
         "training_seeds": 1, "evaluation_episodes": 1, "steps": 2, "workers": 1, "seed": 1,

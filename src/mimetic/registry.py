@@ -88,6 +88,17 @@ EXPERIMENTS: dict[str, Entry] = {
         "mimetic.experiments.routes:RoutesConfig", "mimetic.experiments.routes:run",
         "Ziebart et al. 2008's driver route table on the Coquimbo road network: Time-based, "
         "Max Margin, Action, Action (Cost) and MaxEnt; weights and maps."),
+    "irl-objectworld": Entry(
+        "mimetic.experiments.irl_objectworld:IrlObjectWorldConfig",
+        "mimetic.experiments.irl_objectworld:run",
+        "Linear MaxEnt, deep MaxEnt (Wulfmeier et al. 2015) and apprenticeship learning on "
+        "ObjectWorld: expected value difference vs number of demonstrations over seeds."),
+    "irl-continuous": Entry(
+        "mimetic.experiments.irl_continuous:IrlContinuousConfig",
+        "mimetic.experiments.irl_continuous:run",
+        "Guided Cost Learning, GAIL, AIRL and BC on continuous control (a point mass with a "
+        "hidden cost map, Reacher-v5, ...): learner return, a fresh policy re-optimised on "
+        "the learned reward, learned-vs-true cost correlation, over seeds (--quick)."),
 }
 
 _CHECK = "mimetic.collection.expert_check"
@@ -141,6 +152,12 @@ BENCHMARKS: dict[str, Entry] = {
         "mimetic.bench.pusht:PushTBenchConfig", "mimetic.bench.pusht:run",
         "mimetic's Push-T (pymunk 7) vs gym-pusht 0.1.8 on the same actions: one-step and "
         "open-loop agreement, seconds per step (--reference-python: a venv with gym-pusht)."),
+    "irl-continuous": Entry(
+        "mimetic.bench.irl_continuous:IrlContinuousBenchConfig",
+        "mimetic.bench.irl_continuous:run",
+        "Environment steps per second of the whole GAIL / AIRL / GCL loop (rollouts, reward "
+        "update, policy update), beside imitation 1.0.1's GAIL and AIRL "
+        "(--reference-python)."),
 }
 
 POLICIES: dict[str, str] = {

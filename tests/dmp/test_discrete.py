@@ -63,7 +63,8 @@ def test_forcing_features_are_the_normalised_weighted_basis() -> None:
 
 
 def test_pastor_generalisation_scales_the_path_with_the_goal() -> None:
-    # With x0 = 0 and goal scaled by c, the notes' formulation predicts x(t) scaled by c.
+    # With x0 = 0 and goal scaled by c, the 'pastor2009' form (forcing term scaled by
+    # g - x0) predicts x(t) scaled by c.
     demo = _demo()
     dmp = fit(demo, TIMES)
     base = dmp.rollout(num_steps=TIMES.size).positions[0]

@@ -24,6 +24,7 @@ from mimetic.irl.maxent import (
     demonstration_statistics,
     log_partition,
     maxent_irl,
+    maxent_reward_step,
     maxent_step,
 )
 from mimetic.irl.metrics import expected_value_difference
@@ -151,7 +152,7 @@ def test_terminal_states_stop_the_path_with_the_discounted_reward(chain: Chain) 
 def test_local_action_probabilities_are_ratios_of_partition_functions(chain: Chain) -> None:
     mdp = chain(terminal=(2,), horizon=3, discount=0.5)
     passes = backward_pass(mdp, R)
-    policy = passes.policy  # the notes' step 3
+    policy = passes.policy  # step 3 of Ziebart et al. 2008's Algorithm 1
     # at t = 1 in state 1: Z_a(left) = Z_s[2](0) = 2, Z_a(right) = Z_s[2](2) = e^{0.25}
     right = np.exp(0.25) / (2 + np.exp(0.25))
     np.testing.assert_allclose(policy[1, 1], [1 - right, right])
@@ -281,6 +282,111 @@ def test_causal_gradient_matches_finite_differences_of_the_objective_for_sampled
     analytic = maxent_step(mdp, theta, statistics, "causal").gradient
     np.testing.assert_allclose(analytic, _numeric_gradient(mdp, theta, statistics, "causal"),
                                atol=1e-7)
+
+
+# ------------------------------------------------------------------ the reward-model seam
+@pytest.mark.parametrize(("discount", "terminal"), [(1.0, ()), (0.8, (5,))],
+                         ids=["plain", "discounted-terminal"])
+def test_expert_visitation_maps_to_the_expert_features(small_grid: Grid, discount: float,
+                                                       terminal: tuple[int, ...]) -> None:
+    mdp = small_grid(slip=0.3, horizon=5, discount=discount, terminal=terminal)
+    demos = _soft_demonstrations(mdp, np.array([0.0, 1.0, -1.0, 2.0]), 40, seed=31)
+    statistics = demonstration_statistics(mdp, demos)
+    assert statistics.expert_visitation.shape == (mdp.num_states,)
+    np.testing.assert_allclose(mdp.features.T @ statistics.expert_visitation,
+                               statistics.expert_features, atol=1e-12)
+
+
+def test_expert_visitation_counts_discounted_visits_per_demonstration(chain: Chain) -> None:
+    mdp = chain(horizon=3, discount=0.5)
+    demos = TrajectorySet((Trajectory(observations=np.array([0, 1, 2, 2]),
+                                      actions=np.array([1, 1, 1])),
+                           Trajectory(observations=np.array([0, 0, 1, 2]),
+                                      actions=np.array([0, 1, 1]))))
+    # visits (t: state) 0:0 1:1 2:2 and 0:0 1:0 2:1; weights 1, 0.5, 0.25; mean over 2
+    np.testing.assert_allclose(demonstration_statistics(mdp, demos).expert_visitation,
+                               [(1 + 1 + 0.5) / 2, (0.5 + 0.25) / 2, 0.25 / 2])
+
+
+@pytest.mark.parametrize("variant", ["trajectory", "causal"])
+@pytest.mark.parametrize("l2", [0.0, 0.3])
+def test_linear_gradient_is_the_features_times_the_reward_gradient(
+        small_grid: Grid, variant: str, l2: float) -> None:
+    mdp = small_grid(slip=0.3, horizon=5, discount=0.9, terminal=(6,))
+    statistics = demonstration_statistics(
+        mdp, _soft_demonstrations(mdp, np.array([0.0, 1.0, -1.0, 2.0]), 40, seed=32))
+    theta = np.array([0.3, -0.7, 0.5, 0.1])
+    linear = maxent_step(mdp, theta, statistics, variant, l2)  # type: ignore[arg-type]
+    step = maxent_reward_step(mdp, mdp.features @ theta, statistics, variant)  # type: ignore[arg-type]
+    np.testing.assert_allclose(linear.gradient,
+                               mdp.features.T @ step.reward_gradient - l2 * theta, atol=1e-12)
+    assert linear.objective == pytest.approx(step.objective - 0.5 * l2 * theta @ theta,
+                                             abs=1e-10)
+    assert linear.log_likelihood == step.log_likelihood
+    np.testing.assert_array_equal(linear.visitation, step.visitation)
+
+
+def test_reward_gradient_matches_finite_differences_of_the_objective_in_each_state(
+        random_mdp: Callable[..., TabularMDP]) -> None:
+    # The causal gradient is exact on any dynamics (see MaxEntStep), per state as well.
+    mdp = random_mdp(33, horizon=4)
+    policy = soft_value_iteration(mdp, mdp.reward).policy
+    demos = sample_trajectories(mdp, policy, 30, np.random.default_rng(34))
+    statistics = demonstration_statistics(mdp, demos)
+    reward = np.random.default_rng(35).normal(size=mdp.num_states)
+    analytic = maxent_reward_step(mdp, reward, statistics, "causal").reward_gradient
+    numeric = np.zeros(mdp.num_states)
+    for s in range(mdp.num_states):
+        shift = np.zeros(mdp.num_states)
+        shift[s] = 1e-5
+        numeric[s] = (maxent_reward_step(mdp, reward + shift, statistics, "causal").objective
+                      - maxent_reward_step(mdp, reward - shift, statistics, "causal").objective
+                      ) / 2e-5
+    np.testing.assert_allclose(analytic, numeric, atol=1e-7)
+
+
+@pytest.mark.parametrize("variant", ["trajectory", "causal"])
+def test_reward_gradient_sums_to_zero_when_every_path_runs_the_horizon(
+        small_grid: Grid, variant: str) -> None:
+    # Expert and model each put sum_t gamma^t of mass on the states: dL/dr moves reward
+    # between states, never adds it overall.
+    mdp = small_grid(slip=0.3, horizon=5, discount=0.9)
+    statistics = demonstration_statistics(
+        mdp, _soft_demonstrations(mdp, np.array([0.0, 1.0, -1.0, 2.0]), 20, seed=36))
+    step = maxent_reward_step(mdp, np.random.default_rng(37).normal(size=mdp.num_states),
+                              statistics, variant)  # type: ignore[arg-type]
+    total = float(np.sum(0.9 ** np.arange(5)))
+    assert statistics.expert_visitation.sum() == pytest.approx(total)
+    assert step.state_visitation.sum() == pytest.approx(total)
+    assert abs(step.reward_gradient.sum()) < 1e-12
+    assert np.max(np.abs(step.reward_gradient)) > 0.01
+
+
+def test_reward_gradient_need_not_sum_to_zero_when_paths_end_in_terminal_states(
+        chain: Chain) -> None:
+    # The demonstration enters the terminal state 2 after 2 steps: 3 counted states. The
+    # model, punished in 2, mostly takes all 4 steps: about 4 counted states. The totals
+    # differ, so dL/dr does not sum to 0.
+    mdp = chain(horizon=4, terminal=(2,))
+    demo = Trajectory(observations=np.array([0, 1, 2]), actions=np.array([1, 1]),
+                      terminated=True)
+    statistics = demonstration_statistics(mdp, TrajectorySet((demo,)))
+    assert statistics.expert_visitation.sum() == pytest.approx(3.0)
+    step = maxent_reward_step(mdp, np.array([1.0, 1.0, -5.0]), statistics, "causal")
+    assert step.state_visitation.sum() > 3.5  # most model paths take all 4 steps
+    assert step.reward_gradient.sum() < -0.5
+
+
+def test_reward_step_rejects_a_reward_of_the_wrong_shape_or_not_finite(chain: Chain) -> None:
+    mdp = chain(horizon=3)
+    demo = Trajectory(observations=np.array([0, 1, 2, 2]), actions=np.array([1, 1, 1]))
+    statistics = demonstration_statistics(mdp, TrajectorySet((demo,)))
+    with pytest.raises(ValueError, match=r"reward: expected shape \(S,\) = \(3,\), got \(2,\)"):
+        maxent_reward_step(mdp, np.zeros(2), statistics)
+    with pytest.raises(ValueError, match="reward: expected finite values"):
+        maxent_reward_step(mdp, np.array([0.0, np.nan, 1.0]), statistics)
+    with pytest.raises(ValueError, match="local_policy: expected 'time-indexed' or"):
+        maxent_reward_step(mdp, np.zeros(3), statistics, "causal", "static")  # type: ignore[arg-type]
 
 
 def test_objective_is_the_log_likelihood_on_deterministic_mdp(small_grid: Grid) -> None:

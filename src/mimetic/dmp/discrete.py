@@ -1,9 +1,14 @@
-"""Discrete Dynamic Movement Primitives (Pastor, Hoffmann, Asfour & Schaal 2009, "Learning and
-generalization of motor skills by learning from demonstration", ICRA), as in the lecture notes,
-with the alternative transformation system of Hoffmann, Pastor, Park & Schaal 2009
-("Biologically-inspired dynamical systems for movement generation", ICRA).
+"""Discrete Dynamic Movement Primitives (Ijspeert, Nakanishi, Hoffmann, Pastor & Schaal 2013,
+"Dynamical movement primitives: learning attractor models for motor behaviors", Neural
+Computation), learned from one demonstration as in Pastor, Hoffmann, Asfour & Schaal 2009
+("Learning and generalization of motor skills by learning from demonstration", ICRA), in the
+``K``/``D`` notation of Pastor et al. Two transformation systems: ``"pastor2009"``, the
+original one whose forcing term is scaled by ``g - x0`` (as in Ijspeert et al. 2013), and
+``"hoffmann2009"``, the modified one of Hoffmann, Pastor, Park & Schaal 2009
+("Biologically-inspired dynamical systems for movement generation: automatic real-time goal
+adaptation and obstacle avoidance", ICRA), which Pastor et al. 2009 also adopt.
 
-Notes' symbols and their names here (``D`` dimensions, ``N`` basis functions)::
+Symbols and their names here (``D`` dimensions, ``N`` basis functions)::
 
     tau v' = K (g - x) - D v + (g - x0) f(s)      transformation system ("pastor2009")
     tau x' = v
@@ -13,8 +18,8 @@ Notes' symbols and their names here (``D`` dimensions, ``N`` basis functions)::
     K -> stiffness, D -> damping (default 2 sqrt(K): critically damped), alpha -> alpha,
     tau -> duration, x0 -> start, g -> goal, w_i -> weights[:, i], c_i -> centres, h_i -> widths
 
-Learning (the notes' J): ``f_target(s) = (-K (g - x) + D v + tau v') / (g - x0)`` from the
-demonstration's position, velocity and acceleration, and ``w`` minimising
+Learning: ``f_target(s) = (-K (g - x) + D v + tau v') / (g - x0)`` from the demonstration's
+position, velocity and acceleration, and ``w`` minimising the least-squares cost
 ``J = sum_s (f_target(s) - f(s))^2`` -- one linear least-squares problem for all ``D``
 dimensions at once.
 
@@ -25,10 +30,10 @@ it::
     tau v' = K (g - x) - D v - K (g - x0) s + K f(s)
     f_target(s) = (tau v' + D v) / K - (g - x) + (g - x0) s
 
-Use ``pastor2009`` (the notes' form) when new goals keep the direction and rough size of
-``g - x0`` (it scales the learned shape with the movement); use ``hoffmann2009`` for point-to-
-point movements whose start and goal may coincide or whose goals move across the start (it
-keeps the shape's absolute size and orientation).
+Use ``pastor2009`` (the ``g - x0``-scaled form) when new goals keep the direction and rough
+size of ``g - x0`` (it scales the learned shape with the movement); use ``hoffmann2009`` for
+point-to-point movements whose start and goal may coincide or whose goals move across the start
+(it keeps the shape's absolute size and orientation).
 
 One canonical system drives all ``D`` transformation systems; rollouts are vectorised over a
 batch of ``B`` start/goal/duration triples (e.g. 1,000 new goals at once).
@@ -66,7 +71,7 @@ class DMPConfig:
     width_scale: float = 1.0
     """Basis widths h_i = width_scale / (c_{i+1} - c_i)^2 (overlap of neighbouring bases)."""
     formulation: Formulation = "pastor2009"
-    """'pastor2009' (the notes: forcing term scaled by g - x0) or 'hoffmann2009'."""
+    """'pastor2009' (the original form, forcing term scaled by g - x0) or 'hoffmann2009'."""
     regularization: float = 1e-10
     """Ridge penalty of the weight regression (relative to the basis energy)."""
 
@@ -240,7 +245,8 @@ def fit(positions: np.ndarray, times: np.ndarray,
     """Learn a DMP from one ``(T, D)`` demonstration sampled at ``(T,)`` times.
 
     Velocities and accelerations are finite differences (``np.gradient``, second order,
-    non-uniform spacing allowed). The weights solve the notes' least-squares problem ``J``.
+    non-uniform spacing allowed). The weights solve the least-squares problem ``J`` (see
+    :func:`regress_forcing_weights`).
 
     Raises:
         ValueError: NaN samples, non-increasing times, too few samples for the basis.
@@ -258,8 +264,8 @@ def fit(positions: np.ndarray, times: np.ndarray,
         equal = np.flatnonzero(span <= 1e-12 * np.maximum(1.0, extent))
         if equal.size:
             raise ValueError(
-                f"goal == start in dimension {int(equal[0])}: the notes' forcing term is scaled "
-                "by (g - x0) and cannot be learned there; use "
+                f"goal == start in dimension {int(equal[0])}: the 'pastor2009' forcing term is "
+                "scaled by (g - x0) and cannot be learned there; use "
                 "DMPConfig(formulation='hoffmann2009')")
         close = np.flatnonzero(span < 1e-2 * extent)
         if close.size:
@@ -301,7 +307,7 @@ class RegressionCache:
 
 def regress_forcing_weights(phase: np.ndarray, target: np.ndarray, config: DMPConfig,
                             cache: RegressionCache | None = None) -> np.ndarray:
-    """``(D, N)`` weights minimising the notes' ``J = sum_s (f_target(s) - f(s))^2`` for all
+    """``(D, N)`` weights minimising ``J = sum_s (f_target(s) - f(s))^2`` for all
     ``D`` dimensions at once (ridge-regularised normal equations).
 
     Args:
@@ -355,8 +361,8 @@ def integrate(dmp: DMP | list[DMP], *, start: np.ndarray, goal: np.ndarray,
         coupling: optional ``coupling(x, x', t) -> (B, D)`` added to ``tau v'``, ``t`` the
             ``(B,)`` times (e.g. :func:`obstacle_avoidance`).
         actual: optional ``actual(desired (B, D), step) -> (B, D)``, the state the system
-            really reached. Without phase stopping this is the closed loop of the notes: the
-            DMP continues from the actual state, so its attractor absorbs perturbations.
+            really reached. Without phase stopping this is closed-loop execution: the DMP
+            continues from the actual state, so its attractor absorbs perturbations.
         phase_stop_gain: ``alpha_e`` of phase stopping (Ijspeert et al. 2013, Sec. 3.3.1):
             the DMP keeps its own state ``x`` as the desired one, and its time runs slower
             while the tracking error is large, ``dt_eff = dt / (1 + alpha_e ||x_actual -

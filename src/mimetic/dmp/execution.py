@@ -1,4 +1,4 @@
-"""Executing a task-space DMP on a simulated arm: the lecture's DMP control diagram.
+"""Executing a task-space DMP on a simulated arm: the DMP control diagram of Pastor et al. 2009.
 
 Pastor et al. (2009), Fig. 2: the DMP gives desired task-space positions and velocities
 ``x_d, x_d'``; a task-space reference velocity ``x_r' = x_d' + K_x (x_d - x(theta_r))`` is

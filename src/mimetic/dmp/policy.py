@@ -1,10 +1,13 @@
-"""A DMP as a policy: the notes' "deterministic and time dependent" policy class.
+"""A DMP as a policy: a deterministic, time-dependent policy (the canonical system's phase is its
+clock; Ijspeert et al. 2013).
 
 :class:`DMPPolicy` follows the small policy interface of :mod:`mimetic.policies.base`: ``reset()``
 restarts the phase; ``act(observation)`` advances the DMP by one control step and returns the
-desired displacement ``dx`` (the position part of the lecture's delta action
-``a = (dx, dy, dz, ...)``). With ``closed_loop=True`` the observation (the measured position)
-replaces the DMP's own state before each step, so perturbations are absorbed by the attractor.
+desired displacement ``dx`` (the position part of the delta-pose action
+``a = (dx, dy, dz, drx, dry, drz, gripper)`` of robosuite's ``OSC_POSE`` controller, see
+:mod:`mimetic.envs.robosuite_tasks`). With ``closed_loop=True`` the observation (the measured
+position) replaces the DMP's own state before each step, so perturbations are absorbed by the
+attractor.
 """
 
 from __future__ import annotations

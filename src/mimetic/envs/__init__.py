@@ -17,6 +17,9 @@ no environment module; ``gymnasium.make("mimetic/ObjectWorld-v0", size=8)`` does
 * ``mimetic/PointMass-v0`` -- :class:`mimetic.envs.point_mass.PointMassEnv`, a point mass
   with two ways past an obstacle; keyword arguments ``config``, ``max_episode_steps``,
   ``render_mode``.
+* ``mimetic/CostMap-v0`` -- :class:`mimetic.envs.cost_map.CostMapEnv`, a point mass that
+  crosses a hidden cost map (the inverse-RL task); keyword arguments ``config`` or any
+  ``CostMapConfig`` field, ``max_episode_steps``, ``render_mode``.
 * ``mimetic/PushT-v0`` -- :class:`mimetic.envs.push_t.PushTEnv` (extra ``pusht``), Push-T on
   pymunk 7; keyword arguments ``config``, ``obs_type`` (``state`` or ``pixels_agent_pos``),
   ``max_episode_steps``, ``render_mode``, ``render_size``.
@@ -38,6 +41,7 @@ ENTRY_POINTS = {
     "mimetic/MetaWorld-v0": "mimetic.envs.metaworld:MetaWorldEnv",
     "mimetic/LaneKeeping-v0": "mimetic.envs.lane_keeping:LaneKeepingEnv",
     "mimetic/PointMass-v0": "mimetic.envs.point_mass:PointMassEnv",
+    "mimetic/CostMap-v0": "mimetic.envs.cost_map:CostMapEnv",
     "mimetic/PushT-v0": "mimetic.envs.push_t:PushTEnv",
     "mimetic/Robosuite-v0": "mimetic.envs.robosuite_tasks:RobosuiteEnv",
 }

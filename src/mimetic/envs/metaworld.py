@@ -6,9 +6,9 @@ reinforcement learning", CoRL) tasks with their shipped scripted policies as exp
 ``s``. What the learner observes is chosen by ``observation``:
 
 * ``"state"``: the task's 39-D state vector (hand, gripper, object poses, goal);
-* ``"pixels"``: the lecture notes' ``s = (third-person view, wrist view, proprio)``: a dict
-  with one ``(H, W, 3)`` uint8 image per camera (default ``corner`` and the gripper camera
-  ``gripperPOV``) and ``proprio`` (hand position and gripper opening, 4-D).
+* ``"pixels"``: ``s = (third-person view, wrist view, proprio)`` as in HYDRA (Belkhale, Cui &
+  Sadigh 2023): a dict with one ``(H, W, 3)`` uint8 image per camera (default ``corner`` and
+  the gripper camera ``gripperPOV``) and ``proprio`` (hand position and gripper opening, 4-D).
 
 Images are rendered with MuJoCo's offscreen renderer, shadows, reflections, skybox and
 multisampling off (about 25x faster than the defaults, and plenty for learning). Headless

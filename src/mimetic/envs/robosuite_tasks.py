@@ -8,9 +8,9 @@ at full scale, gripper ``-1`` open, ``+1`` close).
 
 * ``"state"``: ``proprio`` (end-effector position, orientation as a ``(w, x, y, z)``
   quaternion, the two finger joints: 9-D) and ``object`` (robosuite's object-state vector);
-* ``"pixels"``: the lecture's ``s = (RGB external, RGB wrist, proprio)``: ``agentview`` and
-  ``eye_in_hand`` ``(H, W, 3)`` uint8 images (flipped upright; robosuite renders them upside
-  down) and ``proprio``.
+* ``"pixels"``: HYDRA's ``s = (RGB external, RGB wrist, proprio)`` (Belkhale, Cui & Sadigh
+  2023): ``agentview`` and ``eye_in_hand`` ``(H, W, 3)`` uint8 images (flipped upright;
+  robosuite renders them upside down) and ``proprio``.
 
 Resets keep the simulator (``hard_reset=False``: 0.1 s instead of 1.2 s); camera frames are
 rendered with shadows, reflections and the skybox off. robosuite draws object placements

@@ -31,8 +31,8 @@ class DmpLasaConfig:
     """DMPs on the LASA handwriting shapes."""
 
     dmp: DMPConfig = field(default_factory=lambda: DMPConfig(formulation="hoffmann2009"))
-    """DMP settings; the notes' 'pastor2009' cannot learn the shapes whose goal equals the
-    start in one coordinate, so 'hoffmann2009' is the default here."""
+    """DMP settings; 'pastor2009' (forcing term scaled by g - x0) cannot learn the shapes whose
+    goal equals the start in one coordinate, so 'hoffmann2009' is the default here."""
     shapes: tuple[str, ...] = ()
     """Shapes to fit (empty: all 30)."""
     demo_start_velocity: bool = True

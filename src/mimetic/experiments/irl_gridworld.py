@@ -3,10 +3,10 @@
 
 1. Build the gridworld and its hidden sparse true reward; sample demonstrations from the
    chosen demonstrator (optimal, Boltzmann, or noisy and sometimes suboptimal).
-2. Run both methods -- MaxEnt IRL in each of ``maxent_variants`` (the notes' trajectory model
-   and the causal one) and apprenticeship learning -- on ``num_demos`` demonstrations; report
-   per method the expected value difference, the feature-expectation distance and the reward
-   correlation.
+2. Run both methods -- MaxEnt IRL in each of ``maxent_variants`` (the trajectory model of
+   Ziebart et al. 2008 and the causal one of Ziebart, Bagnell & Dey 2010) and apprenticeship
+   learning -- on ``num_demos`` demonstrations; report per method the expected value
+   difference, the feature-expectation distance and the reward correlation.
 3. Repeat for each count in ``demo_counts`` (nested subsets of one demonstration pool) to plot
    value difference vs number of demonstrations.
 
@@ -68,7 +68,7 @@ class IrlGridworldConfig:
     maxent: MaxEntConfig = field(default_factory=MaxEntConfig)
     """MaxEnt IRL settings, shared by every variant in maxent_variants (which sets variant)."""
     maxent_variants: tuple[Variant, ...] = ("trajectory", "causal")
-    """MaxEnt variants to compare: the notes' 'trajectory' model and the 'causal' one."""
+    """MaxEnt variants to compare: 'trajectory' (Ziebart 2008) and 'causal' (Ziebart 2010)."""
     apprenticeship: ApprenticeshipConfig = field(
         default_factory=lambda: ApprenticeshipConfig(epsilon=0.01))
     """Apprenticeship learning settings."""

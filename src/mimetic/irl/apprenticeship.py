@@ -1,6 +1,6 @@
 """Apprenticeship learning via inverse reinforcement learning (Abbeel & Ng 2004, ICML).
 
-The loop of the lecture notes ("Iterative Reward Search"), Section 3 of the paper:
+The iterative reward search of Section 3 of the paper:
 
 1. Start from any policy ``pi_0`` (here: uniformly random) and compute ``mu_0 = mu(pi_0)``.
 2. For ``i = 1, 2, ...``: find ``w`` with ``||w||_2 <= 1`` that lets the expert beat every

@@ -1,14 +1,15 @@
 """Maximum Entropy inverse reinforcement learning on sparse tabular MDPs.
 
 Implements Algorithm 1 of Ziebart, Maas, Bagnell & Dey (2008), "Maximum Entropy Inverse
-Reinforcement Learning", AAAI -- exactly as the lecture notes present it -- and, as a second
-variant, maximum *causal* entropy IRL (Ziebart, Bagnell & Dey 2010, ICML; the soft value
-iteration form used by e.g. Gleave & Toyer 2022, "A Primer on Maximum Causal Entropy IRL").
+Reinforcement Learning", AAAI (backward pass, local action probabilities, forward pass) -- and,
+as a second variant, maximum *causal* entropy IRL (Ziebart, Bagnell & Dey 2010, ICML; the soft
+value iteration form used by e.g. Gleave & Toyer 2022, "A Primer on Maximum Causal Entropy
+IRL").
 
 Model: the reward is linear in the state features, ``r_theta(s) = theta^T phi(s)``, and a
 demonstrated trajectory ``zeta`` has feature count ``f_zeta = sum_t gamma^t phi(s_t)``.
 
-Symbols of the notes and their names here (``t`` = time step, ``T`` = horizon)::
+Symbols of Algorithm 1 and their names here (``t`` = time step, ``T`` = horizon)::
 
     Z_{a_{i,j}}      log_z_action[t, i, j]   (log space)
     Z_{s_i}          log_z_state[t, i]       (log space; log_z_state[T] = 0, i.e. Z = 1)
@@ -18,27 +19,30 @@ Symbols of the notes and their names here (``t`` = time step, ``T`` = horizon)::
     f_bar            expert_features         (mean over demonstrations)
     grad L(theta)    f_bar - sum_s D_s phi(s)
 
-Backward pass (the notes' steps 1-3), for ``t = T-1 .. 0``::
+Backward pass and local action probabilities (Algorithm 1, steps 1-3), for ``t = T-1 .. 0``::
 
     Z_a[t](s, a) = e^{r_t(s)} sum_s' P(s'|s, a) Z_s[t+1](s')
     Z_s[t](s)    = sum_a Z_a[t](s, a)          (= e^{r_t(s)} for terminal s: the path stops)
     P_t(a|s)     = Z_a[t](s, a) / Z_s[t](s)
 
-The notes run the recursion "for N iterations" from ``Z_{s_terminal} = 1``; with a finite
-horizon every state may end a path at ``t = T`` (``Z_s[T] = 1``), and terminal states of the
-MDP stop it earlier -- the notes' indicator term. The local action probabilities are kept per
-time step (``P_t``), which makes the forward pass exact for the finite-horizon model; the
-notes' literal form, one ``P(a|s)`` from the last backward iteration used at every step, is
-``local_policy='stationary'`` (exact once ``Z`` has converged).
+Algorithm 1 runs the recursion "for N iterations" from ``Z = 1`` at terminal states; with a
+finite horizon every state may end a path at ``t = T`` (``Z_s[T] = 1``), and terminal states of
+the MDP stop it earlier -- the indicator term ``1{s terminal}`` of the recursion. The local
+action probabilities are kept per time step (``P_t``), which makes the forward pass exact for
+the finite-horizon model; one stationary ``P(a|s)`` from the last backward iteration, used at
+every step as Algorithm 1 is often written, is ``local_policy='stationary'`` (exact once ``Z``
+has converged).
 
-Forward pass (the notes' steps 4-6) **with both of the notes' typos corrected**:
+Forward pass (Algorithm 1, steps 4-6) **with the start time and the predecessor sum written
+correctly**:
 
-* step 4 initialises the *first* time step, ``D_{s,1} = P(s = s_initial)`` (written
-  ``D_{s,t}`` in the notes); here ``D[0]`` is the demonstrations' start-state distribution
-  (or the MDP's, see :class:`MaxEntConfig`);
+* step 4 initialises the *first* time step, ``D_{s,1} = P(s = s_initial)`` (a common
+  mis-statement writes ``D_{s,t}``); here ``D[0]`` is the demonstrations' start-state
+  distribution (or the MDP's, see :class:`MaxEntConfig`);
 * step 5 sums over *predecessor* states ``k`` and their actions:
   ``D_{s_i,t+1} = sum_{a_{k,j}} sum_k D_{s_k,t} P(a_{k,j}|s_k) P(s_i|a_{k,j}, s_k)``
-  (the notes' version sums over the actions of ``s_i`` and the successors ``s_k``).
+  (a common mis-statement of step 5 sums over the actions of ``s_i`` and the successors
+  ``s_k`` instead).
 
 All passes run in log space (row-wise log-sum-exp over the sparse rows), so long horizons and
 large rewards neither overflow nor underflow.
@@ -47,7 +51,7 @@ How the two variants differ
     *trajectory* (Ziebart 2008): ``P(zeta) ~ e^{theta^T f_zeta} prod P(s'|s, a)``; the backward
     pass propagates ``log E_{s'}[Z(s')]`` (an optimistic, "log-sum-exp over outcomes" value).
     The gradient above is the exact gradient of the demonstrations' log-likelihood for
-    **deterministic** transitions. For stochastic transitions the notes' forward pass (true
+    **deterministic** transitions. For stochastic transitions Algorithm 1's forward pass (true
     dynamics, local action probabilities) is Ziebart's approximation, and the trajectory model
     lets the agent seem to choose its luck.
 
@@ -61,6 +65,16 @@ How the two variants differ
 
 Discounting is folded into the reward as ``r_t(s) = gamma^t theta^T phi(s)`` so that both
 gradients stay exact for ``gamma < 1``. MaxEnt IRL needs a finite horizon.
+
+The reward-model seam
+    Everything above depends on ``theta`` only through the state reward ``r = Phi theta``.
+    :func:`maxent_reward_step` takes ``r`` itself and returns the gradient with respect to it,
+    ``dL/dr(s) = sum_t gamma^t (c_t(s) / m - D_{s,t})``, with ``c_t(s)`` the number of
+    demonstrations in ``s`` at step ``t``: the expert's discounted state visitation minus the
+    model's. The linear gradient is its image under the features, ``Phi^T dL/dr``
+    (:func:`maxent_step`); a nonlinear reward ``r_theta`` backpropagates ``dL/dr`` through
+    ``dr/dtheta`` (Wulfmeier, Ondruska & Posner 2015, Algorithm 1;
+    :mod:`mimetic.irl.deep_maxent`).
 """
 
 from __future__ import annotations
@@ -97,7 +111,7 @@ class MaxEntConfig:
     """Settings of Maximum Entropy IRL."""
 
     variant: Variant = "trajectory"
-    """'trajectory' (Ziebart 2008, the notes) or 'causal' (maximum causal entropy, 2010)."""
+    """'trajectory' (Ziebart 2008, Algorithm 1) or 'causal' (maximum causal entropy, 2010)."""
     optimizer: Literal["adam", "gradient"] = "adam"
     """Gradient-ascent rule on theta."""
     learning_rate: float = 0.1
@@ -111,8 +125,8 @@ class MaxEntConfig:
     start: Literal["demonstrations", "mdp"] = "demonstrations"
     """Initial D: the demonstrations' start states (exact likelihood gradient) or the MDP's p0."""
     local_policy: LocalPolicy = "time-indexed"
-    """P_t(a|s) per time step (exact), or 'stationary': the notes' literal single P(a|s) from
-    the last of the N backward iterations, used at every forward step."""
+    """P_t(a|s) per time step (exact), or 'stationary': one P(a|s) from the last of the N
+    backward iterations, used at every forward step, as Algorithm 1 is often written."""
 
     def __post_init__(self) -> None:
         check_choices(self)
@@ -163,9 +177,10 @@ class BackwardPass:
 
 
 def backward_pass(mdp: TabularMDP, reward: np.ndarray) -> BackwardPass:
-    """The notes' backward pass and local action probabilities (steps 1-3); ``reward`` (S,).
+    """Backward pass and local action probabilities (Ziebart et al. 2008, Algorithm 1, steps
+    1-3); ``reward`` (S,).
 
-    ``BackwardPass.policy`` is the notes' step 3, ``P_t(a|s) = Z_a / Z_s``.
+    ``BackwardPass.policy`` is step 3, ``P_t(a|s) = Z_a / Z_s``.
 
     Because the reward is a state reward, ``e^{r(s)}`` is common to all actions of ``s`` and
     cancels in ``Z_a / Z_s``: with ``y(s, a) = sum_s' P(s'|s, a) exp(log Z_s' - m)`` (one
@@ -226,6 +241,10 @@ class MaxEntStatistics:
             demonstrated decisions, for the causal log-likelihood.
         feature_counts: ``(m, k)`` ``f_zeta`` per demonstration.
         dynamics_log_likelihood: mean of ``sum_t log P(s_{t+1}|s_t, a_t)`` (constant in theta).
+        expert_visitation: ``(S,)`` the demonstrations' discounted state counts
+            ``sum_t gamma^t c_t(s) / m`` (the counted states of
+            :func:`~mimetic.tabular.planning.counted_states`), so that
+            ``expert_features = Phi^T expert_visitation``.
     """
 
     expert_features: np.ndarray
@@ -236,6 +255,7 @@ class MaxEntStatistics:
     step_actions: np.ndarray
     feature_counts: np.ndarray
     dynamics_log_likelihood: float
+    expert_visitation: np.ndarray
 
 
 def demonstration_statistics(mdp: TabularMDP, demonstrations: TrajectorySet,
@@ -253,6 +273,7 @@ def demonstration_statistics(mdp: TabularMDP, demonstrations: TrajectorySet,
         raise ValueError("demonstrations: expected at least one trajectory")
     states_list = trajectory_states(mdp, demonstrations)
     counts = []
+    visitation = np.zeros(mdp.num_states)
     steps, step_states, step_actions, dynamics = [], [], [], []
     for index, (states, trajectory) in enumerate(zip(states_list, demonstrations, strict=True)):
         length = len(trajectory)
@@ -261,7 +282,9 @@ def demonstration_statistics(mdp: TabularMDP, demonstrations: TrajectorySet,
                              f"the end; the MaxEnt model of horizon T = {mdp.horizon} expects T "
                              "actions or an episode that ends in a terminal state")
         counted = counted_states(mdp, states, length)
-        counts.append((mdp.discount ** np.arange(counted.size)) @ mdp.features[counted])
+        discounts = mdp.discount ** np.arange(counted.size)
+        counts.append(discounts @ mdp.features[counted])
+        np.add.at(visitation, counted, discounts)
         steps.append(np.arange(length))
         step_states.append(states[:length])
         step_actions.append(trajectory.actions)
@@ -284,7 +307,93 @@ def demonstration_statistics(mdp: TabularMDP, demonstrations: TrajectorySet,
         expert_features=feature_counts.mean(axis=0), start=start_distribution,
         start_states=start_states, steps=np.concatenate(steps),
         step_states=np.concatenate(step_states), step_actions=np.concatenate(step_actions),
-        feature_counts=feature_counts, dynamics_log_likelihood=float(np.mean(dynamics)))
+        feature_counts=feature_counts, dynamics_log_likelihood=float(np.mean(dynamics)),
+        expert_visitation=visitation / len(demonstrations))
+
+
+@dataclass(frozen=True)
+class MaxEntRewardStep:
+    """One evaluation of the objective at a state reward ``r`` (any reward model).
+
+    Attributes:
+        reward_gradient: ``(S,)`` ``dL/dr(s) = expert_visitation - state_visitation``: the
+            demonstrations' discounted state visitation minus the model's. Its sum over
+            states is 0 when every path runs the whole horizon (no terminal states).
+        state_visitation: ``(S,)`` the model's ``D_s = sum_t gamma^t D_{s,t}``.
+        log_partition: mean ``log Z_{s_0}`` (trajectory variant) or soft value ``V_0(s_0)``
+            (causal variant) over the demonstrations' start states.
+        objective: ``r . expert_visitation - log_partition`` (for a linear reward this is
+            ``theta^T f_bar - mean log Z_{s_0}``; see :class:`MaxEntStep` for when
+            ``reward_gradient`` is its exact gradient).
+        log_likelihood: mean ``log P(zeta | s_0)`` of a demonstration (see
+            :class:`MaxEntStep`).
+        policy: ``(T, S, A)`` the model's policy (``(S, A)`` when stationary).
+        visitation: ``(T, S)`` ``D_{s,t}``.
+    """
+
+    reward_gradient: np.ndarray
+    state_visitation: np.ndarray
+    log_partition: float
+    objective: float
+    log_likelihood: float
+    policy: np.ndarray
+    visitation: np.ndarray
+
+
+def maxent_reward_step(mdp: TabularMDP, reward: np.ndarray, statistics: MaxEntStatistics,
+                       variant: Variant = "trajectory",
+                       local_policy: LocalPolicy = "time-indexed") -> MaxEntRewardStep:
+    """Backward pass, local action probabilities, forward pass and ``dL/dr`` at ``reward``.
+
+    Args:
+        reward: ``(S,)`` the state reward ``r(s)`` (``gamma^t`` is folded in here).
+        statistics: from :func:`demonstration_statistics` on the same MDP.
+
+    ``local_policy='stationary'`` uses one ``P(a|s)``, the one after all ``T`` backward
+    iterations (``policy[0]``), at every step of the forward pass, as Ziebart et al. (2008,
+    Algorithm 1) write it; the gradient is then exact only where ``Z`` has converged (e.g. an
+    absorbing goal reached well within the horizon). ``policy`` is ``(S, A)`` in that case.
+
+    Raises:
+        ValueError: ``reward`` is not a finite ``(S,)`` vector, or an unknown ``variant`` or
+            ``local_policy``.
+    """
+    reward = np.asarray(reward, dtype=np.float64)
+    if reward.shape != (mdp.num_states,):
+        raise ValueError(f"reward: expected shape (S,) = ({mdp.num_states},), got "
+                         f"{reward.shape}")
+    if not np.all(np.isfinite(reward)):
+        raise ValueError("reward: expected finite values (a diverging reward model? lower "
+                         "its learning rate)")
+    if variant == "trajectory":
+        passes = backward_pass(mdp, reward)
+        policy, start_values = passes.policy, passes.log_z_state[0]
+    elif variant == "causal":
+        plan = soft_value_iteration(mdp, discounted_time_rewards(mdp, reward), discount=1.0,
+                                    keep_q_values=False)
+        policy, start_values = plan.policy, plan.values[0]
+    else:
+        raise ValueError(f"variant: expected 'trajectory' or 'causal', got {variant!r}")
+    if local_policy == "stationary":
+        policy = policy[0]
+        chosen = policy[statistics.step_states, statistics.step_actions]
+    elif local_policy == "time-indexed":
+        chosen = policy[statistics.steps, statistics.step_states, statistics.step_actions]
+    else:
+        raise ValueError(f"local_policy: expected 'time-indexed' or 'stationary', "
+                         f"got {local_policy!r}")
+    log_likelihood = float(np.log(np.maximum(chosen, 1e-300)).sum()
+                           / len(statistics.start_states))
+    visitation = forward_visitation(mdp, policy, statistics.start, mdp.horizon)  # type: ignore[arg-type]
+    discounts = mdp.discount ** np.arange(mdp.horizon)  # type: ignore[arg-type]
+    state_visitation = discounts @ visitation
+    log_partition = float(np.mean(start_values[statistics.start_states]))
+    return MaxEntRewardStep(
+        reward_gradient=statistics.expert_visitation - state_visitation,
+        state_visitation=state_visitation, log_partition=log_partition,
+        objective=float(statistics.expert_visitation @ reward) - log_partition,
+        log_likelihood=log_likelihood + statistics.dynamics_log_likelihood,
+        policy=policy, visitation=visitation)
 
 
 @dataclass(frozen=True)
@@ -292,7 +401,8 @@ class MaxEntStep:
     """One evaluation of the objective at ``theta``.
 
     Attributes:
-        gradient: ``f_bar - sum_s D_s phi(s)`` (minus ``l2 * theta``), ``(k,)``.
+        gradient: ``f_bar - sum_s D_s phi(s)`` (minus ``l2 * theta``), ``(k,)``; equal to
+            ``Phi^T reward_gradient`` of :class:`MaxEntRewardStep`.
         objective: ``theta^T f_bar - mean log Z_{s_0}`` (minus ``l2 |theta|^2 / 2``), with
             ``log Z_{s_0}`` the backward pass's log partition function (trajectory variant) or
             the soft value ``V_0(s_0)`` (causal variant), over the demonstrations' start
@@ -322,46 +432,20 @@ class MaxEntStep:
 def maxent_step(mdp: TabularMDP, theta: np.ndarray, statistics: MaxEntStatistics,
                 variant: Variant = "trajectory", l2: float = 0.0,
                 local_policy: LocalPolicy = "time-indexed") -> MaxEntStep:
-    """Backward pass, local action probabilities, forward pass and the gradient at ``theta``.
-
-    ``local_policy='stationary'`` uses one ``P(a|s)``, the one after all ``T`` backward
-    iterations (``policy[0]``), at every step of the forward pass, as the notes' algorithm is
-    written; the gradient is then exact only where ``Z`` has converged (e.g. an absorbing goal
-    reached well within the horizon). ``MaxEntStep.policy`` is ``(S, A)`` in that case.
-    """
+    """:func:`maxent_reward_step` at the linear reward ``r = Phi theta``, its gradient mapped
+    to ``theta`` (``Phi^T dL/dr``) and the L2 penalty applied."""
     theta = np.asarray(theta, dtype=np.float64)
     if theta.shape != (mdp.num_features,):
         raise ValueError(f"theta: expected shape ({mdp.num_features},), got {theta.shape}")
-    reward = mdp.features @ theta
-    if variant == "trajectory":
-        passes = backward_pass(mdp, reward)
-        policy, start_values = passes.policy, passes.log_z_state[0]
-    elif variant == "causal":
-        plan = soft_value_iteration(mdp, discounted_time_rewards(mdp, reward), discount=1.0,
-                                    keep_q_values=False)
-        policy, start_values = plan.policy, plan.values[0]
-    else:
-        raise ValueError(f"variant: expected 'trajectory' or 'causal', got {variant!r}")
-    if local_policy == "stationary":
-        policy = policy[0]
-        chosen = policy[statistics.step_states, statistics.step_actions]
-    elif local_policy == "time-indexed":
-        chosen = policy[statistics.steps, statistics.step_states, statistics.step_actions]
-    else:
-        raise ValueError(f"local_policy: expected 'time-indexed' or 'stationary', "
-                         f"got {local_policy!r}")
-    log_likelihood = float(np.log(np.maximum(chosen, 1e-300)).sum()
-                           / len(statistics.start_states))
-    visitation = forward_visitation(mdp, policy, statistics.start, mdp.horizon)  # type: ignore[arg-type]
-    discounts = mdp.discount ** np.arange(mdp.horizon)  # type: ignore[arg-type]
-    model_features = (discounts @ visitation) @ mdp.features
-    gradient = statistics.expert_features - model_features - l2 * theta
+    step = maxent_reward_step(mdp, mdp.features @ theta, statistics, variant, local_policy)
+    # f_bar - D Phi rather than Phi^T (dL/dr): the same number, in the order of operations
+    # that keeps the linear learner's iterates what they were before the seam existed
+    gradient = statistics.expert_features - step.state_visitation @ mdp.features - l2 * theta
     penalty = 0.5 * l2 * float(theta @ theta)
-    objective = float(statistics.expert_features @ theta
-                      - np.mean(start_values[statistics.start_states])) - penalty
-    log_likelihood += statistics.dynamics_log_likelihood
-    return MaxEntStep(gradient=gradient, objective=objective, log_likelihood=log_likelihood,
-                      policy=policy, visitation=visitation)
+    objective = float(statistics.expert_features @ theta - step.log_partition) - penalty
+    return MaxEntStep(gradient=gradient, objective=objective,
+                      log_likelihood=step.log_likelihood, policy=step.policy,
+                      visitation=step.visitation)
 
 
 # ------------------------------------------------------------------------------ the learner
@@ -436,11 +520,13 @@ __all__ = [
     "BackwardPass",
     "MaxEntConfig",
     "MaxEntResult",
+    "MaxEntRewardStep",
     "MaxEntStatistics",
     "MaxEntStep",
     "backward_pass",
     "demonstration_statistics",
     "log_partition",
     "maxent_irl",
+    "maxent_reward_step",
     "maxent_step",
 ]

@@ -59,3 +59,34 @@ def line_plot(path: Path, series: Mapping[str, tuple[Sequence[float], Sequence[f
         axis.set_title(title)
     figure.savefig(path, dpi=110)
     return path
+
+
+def interval_plot(path: Path,
+                  series: Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[float],
+                                             Sequence[float]]], *,
+                  xlabel: str, ylabel: str, title: str = "", logx: bool = False,
+                  note: str = "") -> Path:
+    """One line per series ``name -> (x, mean, low, high)`` with its interval as a shaded
+    band (e.g. a 95% interval over seeds); ``note`` is a caption under the axes."""
+    figure = Figure(figsize=(5.6, 3.8), layout="constrained")
+    axis = figure.subplots()
+    for name, (x, mean, low, high) in series.items():
+        x_values = np.asarray(x, dtype=np.float64)
+        (line,) = axis.plot(x_values, np.asarray(mean), marker="o", markersize=3, label=name)
+        axis.fill_between(x_values, np.asarray(low), np.asarray(high), alpha=0.2,
+                          color=line.get_color(), linewidth=0)
+    axis.set_xlabel(xlabel)
+    axis.set_ylabel(ylabel)
+    if logx:
+        axis.set_xscale("log")
+        ticks = sorted({float(v) for x, *_ in series.values() for v in x})
+        axis.set_xticks(ticks, [f"{v:g}" for v in ticks])
+        axis.minorticks_off()
+    axis.grid(alpha=0.3)
+    axis.legend()
+    if title:
+        axis.set_title(title)
+    if note:
+        figure.supxlabel(note, fontsize=8)
+    figure.savefig(path, dpi=110)
+    return path

@@ -1,31 +1,32 @@
 """Maximum Entropy IRL on a road network: exact per-destination passes on the sparse graph.
 
-Ziebart, Maas, Bagnell & Dey 2008 ("Maximum entropy inverse reinforcement learning", AAAI),
-as the lecture notes present it: a route ``zeta`` from origin segment ``o`` to destination
-segment ``d`` has probability ``P(zeta | o, d) = exp(theta^T f_zeta) / Z_o^d``, where
-``f_zeta`` sums the 22 features of :mod:`mimetic.routes.network` over the route's segments
-after the origin and over its turns. The gradient of the mean log-likelihood is
-``f_bar - sum_s D_s f_s`` (the notes' ``f_bar - sum D f``).
+Ziebart, Maas, Bagnell & Dey 2008 ("Maximum entropy inverse reinforcement learning", AAAI;
+Algorithm 1 and the route-prediction experiment): a route ``zeta`` from origin segment ``o``
+to destination segment ``d`` has probability ``P(zeta | o, d) = exp(theta^T f_zeta) / Z_o^d``,
+where ``f_zeta`` sums the 22 features of :mod:`mimetic.routes.network` over the route's
+segments after the origin and over its turns. The gradient of the mean log-likelihood is
+``f_bar - sum_s D_s f_s`` (the paper's ``f_bar - sum D f``).
 
 Notation (``S`` segments, ``A`` turns, one destination ``d``)::
 
     r_seg(s) = theta[:17] . phi(s)        r_turn(a) = theta[17:] . psi(a)     (rewards < 0)
     M[s, s'] = exp(r_turn(s -> s') + r_seg(s'))        (S, S) sparse, one entry per turn
-    Z_s      = x_d[s]: the sum over routes s -> d of exp(reward after s)  (the notes' Z_{s_i})
+    Z_s      = x_d[s]: the sum over routes s -> d of exp(reward after s)  (Algorithm 1's Z_{s_i})
 
-The backward pass of the notes, run to convergence with ``d`` absorbing (``Z_d = 1``, the
+The backward pass of Algorithm 1, run to convergence with ``d`` absorbing (``Z_d = 1``, the
 route stops), is the linear system ``(I - M_d) Z = e_d`` where ``M_d`` is ``M`` with row ``d``
 removed. Removing a row is a rank-one change, so with one sparse LU of ``A = I - M`` (shared
 by all destinations) Sherman-Morrison gives every destination's partition functions::
 
     x = A^{-1} e_d          Z = x / (1 + M[d] . x)
 
-The local action probabilities are ``P(s -> s') = M[s, s'] Z_{s'} / Z_s`` (steps 3 of the
-notes) and the forward pass (steps 4-6, with the notes' typos corrected: it starts at the
-origins and sums over predecessors) is ``D = e_o + P_d^T D``, whose solution, again through
-the one factorisation and a rank-one correction, is ``D = Z * y / Z_o`` with
-``(I - M_d)^T y = e_o``. Trips that share a destination share all solves; their origins
-enter as one right-hand side.
+The local action probabilities are ``P(s -> s') = M[s, s'] Z_{s'} / Z_s`` (step 3 of
+Algorithm 1) and the forward pass (steps 4-6, with the initial condition at the first step and
+the predecessor sum written correctly -- a common mis-statement of step 5 sums over successors
+instead: it starts at the origins and sums over predecessors) is ``D = e_o + P_d^T D``, whose
+solution, again through the one factorisation and a rank-one correction, is
+``D = Z * y / Z_o`` with ``(I - M_d)^T y = e_o``. Trips that share a destination share all
+solves; their origins enter as one right-hand side.
 
 Convergence needs the spectral radius of ``M`` below one (routes cannot gain by looping);
 otherwise ``Z`` is infinite. ``I - M`` is a Z-matrix, and its spectral condition holds

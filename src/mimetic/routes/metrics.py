@@ -1,4 +1,4 @@
-"""The route table's metrics (Ziebart et al. 2008, Table 1, as in the lecture notes).
+"""The route table's metrics (Ziebart, Maas, Bagnell & Dey 2008, Table 1).
 
 * **% matching**: the share of the demonstrated route's distance that the predicted route
   also drives, averaged over test trips. Both routes start on the trip's origin segment and

@@ -1,6 +1,6 @@
 """Finite MDPs with sparse transitions.
 
-Notation (the lecture notes' ``<S, A, P, R>``):
+Notation (the MDP tuple ``<S, A, P, R>``; Abbeel & Ng 2004 write ``(S, A, T, gamma, D, R)``):
 
 =================  ====================================  ======================
 symbol             meaning                               here

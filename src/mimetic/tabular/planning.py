@@ -349,8 +349,9 @@ def forward_visitation(mdp: TabularMDP, policy: np.ndarray, start: np.ndarray,
                        horizon: int) -> np.ndarray:
     """Forward pass ``D[t+1, s'] = sum_{s, a} D[t, s] pi_t(a|s) P(s'|s, a)``; ``(T, S)``.
 
-    This is the corrected forward recursion of Ziebart et al. (2008) as flagged in the lecture
-    notes: the sum runs over predecessor states ``s`` and their actions, ``D[0] = start``.
+    This is the forward pass of Ziebart et al. (2008, Algorithm 1, steps 4-5) with the
+    predecessor sum written correctly (a common mis-statement of step 5 sums over successors
+    instead): the sum runs over predecessor states ``s`` and their actions, ``D[0] = start``.
     Mass in terminal states is not propagated.
     """
     live = None if not mdp.terminal_mask.any() else ~mdp.terminal_mask

@@ -4,7 +4,8 @@ experiments.
 Sampling is vectorised over trajectories: all ``m`` walkers advance one step at a time, and
 next states are drawn from the CSR rows by inverse-CDF search over one global cumulative sum.
 
-Demonstrators (the lecture's point that demonstrations may be suboptimal):
+Demonstrators (demonstrations may be suboptimal: Ziebart et al. 2008 model demonstration data
+that are "inherently noisy and imperfect"):
 
 * ``optimal`` -- the deterministic optimal policy of the hidden true reward;
 * ``boltzmann`` -- the soft-optimal (maximum causal entropy) policy at a temperature; at

@@ -1,0 +1,216 @@
+"""Guided Cost Learning: sample-based MaxEnt IRL with a neural cost (Finn, Levine & Abbeel 2016).
+
+Finn, C., Levine, S. & Abbeel, P. (2016), "Guided cost learning: deep inverse optimal control
+via policy optimization", ICML. The model is MaxEnt IRL's (Ziebart et al. 2008),
+``p(tau) = exp(-c_theta(tau)) / Z``, with ``c_theta(tau) = sum_t c_theta(x_t)``, but ``Z``
+cannot be enumerated in a continuous space with unknown dynamics; it is estimated by
+importance sampling from the trajectories a sampling policy produced.
+
+Symbols of the paper and their names here::
+
+    c_theta(x_t)            CostNetwork(...)(x_t)              per-step cost
+    c_theta(tau)            step costs summed over the trajectory
+    D_demo, D_samp          demonstrations, background samples
+    q(tau)                  sampling density (policy part; the dynamics cancel)
+    z_j = 1 / q(tau_j)      importance weight of background sample j
+    L(theta)                gcl_loss = 1/N sum_demo c(tau_i) + log 1/M sum_j z_j exp(-c(tau_j))
+    g_lcr, g_mono           lcr_penalty, mono_penalty
+
+The importance weights: trajectories come from several distributions (the policies of past
+iterations and the demonstrations; the paper adds the demonstration batch to the background
+batch), so ``q`` is their mixture, ``q(tau) = sum_k (n_k / n) q_k(tau)``
+(:func:`mixture_log_density`). ``q_k(tau) = prod_t pi_k(a_t|x_t)``: the initial-state and
+transition densities appear in both the model and every ``q_k`` and cancel. The density of
+the demonstrations is unknown; it is estimated by a Gaussian behaviour-cloning fit
+(``demo_density='bc'``), or left out.
+
+Regularisers (the paper's Section 4.3), on per-step costs ``c_t`` of a trajectory::
+
+    g_lcr(tau)  = sum_{t=1}^{T-2} [(c_{t+1} - c_t) - (c_t - c_{t-1})]^2     (local constant rate)
+    g_mono(tau) = sum_{t=1}^{T-1} max(0, c_t - c_{t-1} - 1)^2               (monotonic decrease)
+
+``g_lcr`` is applied to demonstrations and samples, ``g_mono`` to demonstrations only.
+
+The paper's cost is ``|A y_t + b|^2 + w_u |u_t|^2`` with ``y_t`` a learned feature vector
+(``form='squared'``); ``form='linear'`` is a plain network output.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from torch import nn
+
+from mimetic.core.configs import check_choices
+
+
+@dataclass(frozen=True)
+class GCLConfig:
+    """Settings of Guided Cost Learning's cost update."""
+
+    hidden: tuple[int, ...] = (64, 64)
+    """Hidden layer widths of the feature network y_t."""
+    activation: Literal["relu", "tanh"] = "tanh"
+    """Hidden activation of y_t."""
+    feature_dim: int = 16
+    """Size of y_t (the rows of A)."""
+    form: Literal["squared", "linear"] = "squared"
+    """'squared': c = |A y + b|^2 (the paper's form, c >= 0); 'linear': c = w^T y + b."""
+    action_weight: float = 0.0
+    """w_u of the w_u |u|^2 term (0: a cost of states only)."""
+    learning_rate: float = 1e-3
+    """Adam step size of the cost."""
+    updates_per_round: int = 10
+    """Cost gradient steps after each batch of rollouts (the paper's K)."""
+    demo_batch: int = 16
+    """Demonstrations per cost step."""
+    sample_batch: int = 32
+    """Background trajectories per cost step (the demo batch is appended to them)."""
+    retained_rounds: int = 5
+    """Rounds of past policies whose samples (and densities) form the background mixture."""
+    demo_density: Literal["bc", "none"] = "bc"
+    """The demonstrations' density in the mixture: a Gaussian BC fit, or none."""
+    lcr: float = 0.0
+    """Weight of the local-constant-rate regulariser g_lcr (demos and samples)."""
+    mono: float = 0.0
+    """Weight of the monotonic-decrease regulariser g_mono (demos)."""
+    weight_decay: float = 0.0
+    """L2 penalty on the cost network's weights."""
+
+    def __post_init__(self) -> None:
+        check_choices(self)
+        if not self.hidden or min(self.hidden) < 1 or self.feature_dim < 1:
+            raise ValueError(f"hidden / feature_dim: expected positive sizes, got "
+                             f"{self.hidden} / {self.feature_dim}")
+        for name in ("learning_rate",):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
+        for name in ("updates_per_round", "demo_batch", "sample_batch", "retained_rounds"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
+        for name in ("action_weight", "lcr", "mono", "weight_decay"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
+
+
+# ---------------------------------------------------------------------------- pure math
+def log_mean_exp(values: torch.Tensor, dim: int = -1) -> torch.Tensor:
+    """``log mean exp(values)`` along ``dim``, without overflow."""
+    return torch.logsumexp(values, dim=dim) - math.log(values.shape[dim])
+
+
+def importance_log_partition(sample_costs: torch.Tensor, log_q: torch.Tensor) -> torch.Tensor:
+    """``log Z ~ log 1/M sum_j exp(-c(tau_j)) / q(tau_j)`` from ``M`` samples of ``q``.
+
+    Args:
+        sample_costs: ``(M,)`` trajectory costs ``c(tau_j)``.
+        log_q: ``(M,)`` ``log q(tau_j)`` of the distribution they were drawn from.
+    """
+    if sample_costs.shape != log_q.shape or sample_costs.ndim != 1:
+        raise ValueError(f"sample_costs and log_q: expected equal (M,) shapes, got "
+                         f"{tuple(sample_costs.shape)} and {tuple(log_q.shape)}")
+    return log_mean_exp(-sample_costs - log_q)
+
+
+def mixture_log_density(component_log_densities: torch.Tensor, counts: torch.Tensor
+                        ) -> torch.Tensor:
+    """``log q(tau) = log sum_k (n_k / n) q_k(tau)``.
+
+    Args:
+        component_log_densities: ``(K, M)`` ``log q_k(tau_j)`` of every trajectory under
+            every component.
+        counts: ``(K,)`` how many trajectories each component contributed (``n_k``).
+    """
+    counts = torch.as_tensor(counts, dtype=component_log_densities.dtype)
+    if counts.shape != component_log_densities.shape[:1] or bool((counts < 0).any()):
+        raise ValueError(f"counts: expected {component_log_densities.shape[0]} non-negative "
+                         f"numbers, got {counts.tolist()}")
+    log_share = torch.log(counts / counts.sum())
+    return torch.logsumexp(component_log_densities + log_share[:, None], dim=0)
+
+
+def gcl_loss(demo_costs: torch.Tensor, sample_costs: torch.Tensor, sample_log_q: torch.Tensor
+             ) -> torch.Tensor:
+    """The sample-based MaxEnt IOC objective (minimised):
+    ``1/N sum_i c(tau_i) + log 1/M sum_j z_j exp(-c(tau_j))``."""
+    return demo_costs.mean() + importance_log_partition(sample_costs, sample_log_q)
+
+
+def importance_weights(sample_costs: torch.Tensor, log_q: torch.Tensor) -> torch.Tensor:
+    """Normalised weights ``w_j ~ exp(-c(tau_j)) / q(tau_j)`` (they sum to 1)."""
+    return torch.softmax(-sample_costs - log_q, dim=0)
+
+
+def effective_sample_size(weights: torch.Tensor) -> float:
+    """Kish's effective sample size ``1 / sum_j w_j^2`` of normalised weights."""
+    return float(1.0 / torch.sum(weights ** 2))
+
+
+def lcr_penalty(step_costs: torch.Tensor) -> torch.Tensor:
+    """``g_lcr`` per trajectory: squared second differences of the costs ``(B, T)``."""
+    if step_costs.ndim != 2:
+        raise ValueError(f"step_costs: expected (trajectories, steps), got "
+                         f"{tuple(step_costs.shape)}")
+    if step_costs.shape[1] < 3:
+        return step_costs.new_zeros(step_costs.shape[0])
+    second = step_costs[:, 2:] - 2.0 * step_costs[:, 1:-1] + step_costs[:, :-2]
+    return (second ** 2).sum(dim=1)
+
+
+def mono_penalty(step_costs: torch.Tensor) -> torch.Tensor:
+    """``g_mono`` per trajectory: squared excess of each cost increase over 1, ``(B, T)``."""
+    if step_costs.ndim != 2:
+        raise ValueError(f"step_costs: expected (trajectories, steps), got "
+                         f"{tuple(step_costs.shape)}")
+    increase = step_costs[:, 1:] - step_costs[:, :-1]
+    return (torch.clamp(increase - 1.0, min=0.0) ** 2).sum(dim=1)
+
+
+# ---------------------------------------------------------------------------- the network
+ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh}
+
+
+def mlp(sizes: tuple[int, ...], activation: type[nn.Module] = nn.Tanh) -> nn.Sequential:
+    """A multilayer perceptron ``sizes[0] -> ... -> sizes[-1]`` (no activation at the end)."""
+    layers: list[nn.Module] = []
+    for index, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
+        layers.append(nn.Linear(fan_in, fan_out))
+        if index < len(sizes) - 2:
+            layers.append(activation())
+    return nn.Sequential(*layers)
+
+
+class CostNetwork(nn.Module):
+    """``c_theta(x, u)``: the paper's ``|A y(x) + b|^2 + w_u |u|^2`` or a linear read-out.
+
+    Inputs are standardised with the demonstrations' mean and std (buffers, saved with the
+    weights).
+    """
+
+    def __init__(self, obs_dim: int, config: GCLConfig, mean: torch.Tensor | None = None,
+                 std: torch.Tensor | None = None) -> None:
+        super().__init__()
+        self.config = config
+        self.features = mlp((obs_dim, *config.hidden, config.feature_dim),
+                            ACTIVATIONS[config.activation])
+        self.readout = nn.Linear(config.feature_dim, config.feature_dim if
+                                 config.form == "squared" else 1)
+        self.register_buffer("mean", torch.zeros(obs_dim) if mean is None else mean.float())
+        self.register_buffer("std", torch.ones(obs_dim) if std is None else std.float())
+        self.mean: torch.Tensor
+        self.std: torch.Tensor
+
+    def forward(self, states: torch.Tensor, actions: torch.Tensor | None = None
+                ) -> torch.Tensor:
+        y = self.features((states - self.mean) / self.std)
+        if self.config.form == "squared":
+            cost = (self.readout(y) ** 2).sum(dim=-1)
+        else:
+            cost = self.readout(y).squeeze(-1)
+        if self.config.action_weight > 0 and actions is not None:
+            cost = cost + self.config.action_weight * (actions ** 2).sum(dim=-1)
+        return cost

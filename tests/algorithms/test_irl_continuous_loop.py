@@ -1,0 +1,135 @@
+"""The GCL / GAIL / AIRL loop around PPO: demonstrations in, learning on the point mass,
+the caller's random state untouched."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from mimetic.algorithms.irl_continuous import (
+    REFERENCE_SCRIPT,
+    IrlLearnerConfig,
+    PPOConfig,
+    _ReturnScale,
+    imitation_reference,
+    learn_reward,
+    reoptimise,
+    reward_correlation,
+    transitions_of,
+)
+from mimetic.collection.rollouts import rollout
+from mimetic.core.types import Trajectory
+from mimetic.envs.cost_map import CostMapConfig, CostMapEnv, position_cost
+from mimetic.envs.cost_map_expert import CostMapExpert
+
+CONFIG = CostMapConfig()
+
+
+@pytest.fixture(scope="module")
+def demonstrations() -> list[Trajectory]:
+    env, expert = CostMapEnv(CONFIG, 60), CostMapExpert(CONFIG, 60)
+    out = []
+    for seed in range(10):
+        expert.reset()
+        out.append(rollout(env, expert.label, 60, seed=100 + seed).trajectory)
+    return out
+
+
+def _make() -> CostMapEnv:
+    return CostMapEnv(CONFIG, 60)
+
+
+def _mean_return(act: object, seeds: range) -> float:
+    env = _make()
+    return float(np.mean([rollout(env, act, 60, seed).episode_return  # type: ignore[arg-type]
+                          for seed in seeds]))
+
+
+def test_transitions_of(demonstrations: list[Trajectory]) -> None:
+    transitions = transitions_of(demonstrations[:2])
+    assert len(transitions) == 120
+    assert transitions.episodes() == [slice(0, 60), slice(60, 120)]
+    np.testing.assert_allclose(transitions.next_observations[0], transitions.observations[1])
+    assert not transitions.terminated.any()
+    with pytest.raises(ValueError, match="at least one"):
+        transitions_of([])
+    with pytest.raises(ValueError, match=r"demonstrations\[0\]: expected vector"):
+        transitions_of([Trajectory({"a": np.zeros((2, 2))}, np.zeros((1, 2)))])
+    with pytest.raises(ValueError, match="sizes differ"):
+        transitions_of([demonstrations[0], Trajectory(np.zeros((3, 3)), np.zeros((2, 2)))])
+
+
+def test_return_scale_divides_by_the_return_std() -> None:
+    rewards = np.random.default_rng(0).normal(2.0, 3.0, (500, 4))
+    scaled = _ReturnScale(4, gamma=0.0)(rewards, np.zeros((500, 4), bool))
+    np.testing.assert_allclose(scaled, rewards / rewards.std(), rtol=1e-9)
+
+
+def test_bad_config_and_mismatched_demonstrations(demonstrations: list[Trajectory]) -> None:
+    with pytest.raises(ValueError, match="method"):
+        IrlLearnerConfig(method="irl")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="n_steps"):
+        PPOConfig(n_steps=0)
+    wrong = [Trajectory(np.zeros((4, 3), np.float32), np.zeros((3, 2), np.float32))]
+    with pytest.raises(ValueError, match="observations of size 3"):
+        learn_reward(_make, wrong, IrlLearnerConfig(steps=10), progress=False)
+
+
+@pytest.mark.parametrize("method", ["gcl", "gail"])
+def test_learning_on_the_point_mass(method: str, demonstrations: list[Trajectory]) -> None:
+    """A few seconds of GCL or GAIL: the policy moves toward the goal (a policy that stays
+    put scores about -115 here, the expert about -45) and the learned reward correlates
+    with the true one on the demonstrations and a random policy's transitions."""
+    torch_state = torch.random.get_rng_state()
+    numpy_state = np.random.get_state()  # noqa: NPY002
+    config = IrlLearnerConfig(method=method, steps=30_000,  # type: ignore[arg-type]
+                              ppo=PPOConfig(n_envs=8, n_steps=240))
+    result = learn_reward(_make, demonstrations, config, progress=False)
+    assert torch.equal(torch.random.get_rng_state(), torch_state)
+    assert np.array_equal(np.random.get_state()[1], numpy_state[1])  # noqa: NPY002
+    assert result.env_steps == 30_720 and len(result.rounds) == 16
+    assert result.curve[0][0] == 60 * 8  # the first episodes end together
+    stay = _mean_return(lambda o: np.zeros(2), range(1000, 1010))
+    learned = _mean_return(result.act, range(1000, 1010))
+    assert learned > stay + 15.0, (learned, stay)
+    generator = np.random.default_rng(0)
+    env = _make()
+    randoms = [rollout(env, lambda _: generator.uniform(-1, 1, 2), 60, s).trajectory
+               for s in range(5)]
+    pool = transitions_of(demonstrations + randoms)
+    truth = -position_cost(CONFIG, pool.next_observations)
+    assert reward_correlation(result.reward, pool, truth) > 0.5
+
+
+def test_reoptimising_the_true_reward_matches_plain_rl(demonstrations: list[Trajectory]
+                                                       ) -> None:
+    def true_reward(obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray,
+                    terminated: np.ndarray) -> np.ndarray:
+        return -position_cost(CONFIG, next_obs)
+
+    result = reoptimise(_make, true_reward, demonstrations, IrlLearnerConfig(steps=20_000),
+                        progress=False)
+    assert result.method == "FrozenReward"
+    assert result.rounds == []
+    stay = _mean_return(lambda o: np.zeros(2), range(1000, 1010))
+    assert _mean_return(result.act, range(1000, 1010)) > stay + 10.0
+
+
+def test_imitation_reference_checks_before_running(tmp_path: Path,
+                                                   demonstrations: list[Trajectory]) -> None:
+    from mimetic.envs.irl_tasks import ContinuousIrlTask, cost_map_task
+
+    task = cost_map_task()
+    no_peer = ContinuousIrlTask("nowhere", 60, task.make, task.expert, None)
+    transitions = transitions_of(demonstrations)
+    with pytest.raises(ValueError, match="no counterpart"):
+        imitation_reference(sys.executable, "gail", no_peer, transitions, IrlLearnerConfig(),
+                            0, [1], tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"irl_reference\.py"):
+        imitation_reference(str(tmp_path / "python"), "gail", task, transitions,
+                            IrlLearnerConfig(), 0, [1], tmp_path)
+    assert REFERENCE_SCRIPT.exists()
