@@ -63,6 +63,7 @@ from mimetic.irl.gcl import (
     mixture_log_density,
     mono_penalty,
 )
+from mimetic.nn.encoders import MLP
 
 Method = Literal["gail", "airl", "gcl"]
 RewardFunction = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -441,8 +442,7 @@ class _GaussianFit(torch.nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, mean: torch.Tensor, std: torch.Tensor
                  ) -> None:
         super().__init__()
-        from mimetic.irl.gcl import mlp
-        self.net = mlp((obs_dim, 64, 64, act_dim))
+        self.net = MLP(obs_dim, (64, 64), act_dim, torch.nn.Tanh)
         self.log_std = torch.nn.Parameter(torch.zeros(act_dim))
         self.mean: torch.Tensor
         self.std: torch.Tensor
@@ -524,19 +524,22 @@ class _Learner:
             self.model = reward_model
             return
         torch.manual_seed(torch_seed(stream(config.seed, _INIT)))
+        settings: GCLConfig | AdversarialConfig = config.adversarial
+        self.demo_tensors = [torch.as_tensor(x, dtype=torch.float32) for x in
+                             (demos.observations, demos.actions, demos.next_observations,
+                              demos.terminated)]
         fixed = config.adversarial.normalisation == "demonstrations"
         scale_mean, scale_std = (mean, std) if fixed else (None, None)
         if config.method == "gail":
             self.model = _GailReward(DiscriminatorNetwork(obs_dim, act_dim, config.adversarial,
                                                           scale_mean, scale_std))
-            settings = config.adversarial
         elif config.method == "airl":
             self.model = _AirlReward(AIRLRewardNetwork(obs_dim, act_dim, config.adversarial,
                                                        config.ppo.gamma, scale_mean,
                                                        scale_std),
                                      config.adversarial.entropy_in_reward)
-            settings = config.adversarial
         else:
+            settings = config.gcl
             self.model = _GclReward(CostNetwork(obs_dim, config.gcl, mean[:obs_dim],
                                                 std[:obs_dim]))
             self.pool = _Episodes(config.ppo.n_envs, config.gcl.retained_rounds)
@@ -546,10 +549,8 @@ class _Learner:
                                                    demos.next_observations[s][-1:]]),
                                    demos.actions[s]) for s in demos.episodes()]
         self.optimiser = torch.optim.Adam(self.model.network.parameters(),
-                                          lr=settings.learning_rate if config.method != "gcl"
-                                          else config.gcl.learning_rate,
-                                          weight_decay=settings.weight_decay
-                                          if config.method != "gcl" else config.gcl.weight_decay)
+                                          lr=settings.learning_rate,
+                                          weight_decay=settings.weight_decay)
 
     # -- one round
     def round(self, model: Any, batch: tuple[np.ndarray, ...], env_steps: int) -> None:
@@ -586,9 +587,7 @@ class _Learner:
     def _discriminator_update(self, model: Any, flat: list[torch.Tensor], env_steps: int
                               ) -> RoundLog:
         settings = self.config.adversarial
-        demos = [torch.as_tensor(x, dtype=torch.float32) for x in
-                 (self.demos.observations, self.demos.actions, self.demos.next_observations,
-                  self.demos.terminated)]
+        demos = self.demo_tensors
         assert self.optimiser is not None
         losses, accuracies = [], []
         for _ in range(settings.updates_per_round):

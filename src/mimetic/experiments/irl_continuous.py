@@ -57,7 +57,7 @@ from mimetic.algorithms.irl_continuous import (
     reward_correlation,
     transitions_of,
 )
-from mimetic.collection.rollouts import rollout
+from mimetic.collection.rollouts import Episode, rollout
 from mimetic.core.configs import check_choices
 from mimetic.core.parallel import map_jobs
 from mimetic.core.seeding import env_seed, env_seeds, numpy_generator, stream
@@ -66,7 +66,6 @@ from mimetic.core.statistics import (
     crossed_bootstrap_summary,
     difference_sentence,
 )
-from mimetic.core.types import Trajectory
 from mimetic.envs.irl_tasks import ContinuousIrlTask, cost_map_task, reacher_task
 from mimetic.irl.adversarial import AdversarialConfig
 from mimetic.irl.gcl import GCLConfig
@@ -183,25 +182,20 @@ def _kit(task: str) -> ContinuousIrlTask:
 
 # ------------------------------------------------------------------------------ rollouts
 def _episodes(make: Callable[..., Any], act: Callable[[Any], Any], seeds: list[int],
-              horizon: int, reset: Callable[[], None] | None = None) -> list[Trajectory]:
+              horizon: int, reset: Callable[[], None] | None = None) -> list[Episode]:
     env = make()
     out = []
     for seed in seeds:
         if reset is not None:
             reset()
-        episode = rollout(env, act, horizon, seed)
-        infos_success = episode.success
-        trajectory = episode.trajectory
-        out.append(replace(trajectory, infos=({"success": infos_success},) * len(trajectory)))
+        out.append(rollout(env, act, horizon, seed))
     env.close()
     return out
 
 
-def _scores(trajectories: list[Trajectory]) -> tuple[np.ndarray, np.ndarray]:
-    returns = np.array([float(np.sum(np.asarray(t.rewards))) for t in trajectories])
-    successes = np.array([bool(t.infos[0]["success"]) if t.infos else False
-                          for t in trajectories], float)
-    return returns, successes
+def _scores(episodes: list[Episode]) -> tuple[np.ndarray, np.ndarray]:
+    return (np.array([e.episode_return for e in episodes]),
+            np.array([e.success for e in episodes], float))
 
 
 def _expert_actor(expert: Any) -> Callable[[Any], Any]:
@@ -226,13 +220,14 @@ def _reward_pool(kit: ContinuousIrlTask, sequence: Any, count: int
     env = kit.make()
     low, high = env.action_space.low, env.action_space.high
     env.close()
-    trajectories = _episodes(kit.make, _expert_actor(expert), seeds[:count], kit.horizon,
-                             expert.reset)
+    episodes = _episodes(kit.make, _expert_actor(expert), seeds[:count], kit.horizon,
+                         expert.reset)
     noisy = (kit.noisy_expert or kit.expert)()
-    trajectories += _episodes(kit.make, _noisy(_expert_actor(noisy), generator, 0.5),
-                              seeds[count:2 * count], kit.horizon, noisy.reset)
-    trajectories += _episodes(kit.make, lambda _: generator.uniform(low, high),
-                              seeds[2 * count:], kit.horizon)
+    episodes += _episodes(kit.make, _noisy(_expert_actor(noisy), generator, 0.5),
+                          seeds[count:2 * count], kit.horizon, noisy.reset)
+    episodes += _episodes(kit.make, lambda _: generator.uniform(low, high),
+                          seeds[2 * count:], kit.horizon)
+    trajectories = [e.trajectory for e in episodes]
     rewards = np.concatenate([np.asarray(t.rewards) for t in trajectories])
     return transitions_of(trajectories), rewards
 
@@ -287,9 +282,12 @@ def _seed_run(config: IrlContinuousConfig, kit: ContinuousIrlTask, budget: TaskB
     demo_seeds = env_seeds(stream(task_stream, _DEMOS, index), config.demonstrations,
                            exclude=test_seeds)
     expert = kit.expert()
-    demos = _episodes(kit.make, _expert_actor(expert), demo_seeds, kit.horizon, expert.reset)
+    demo_episodes = _episodes(kit.make, _expert_actor(expert), demo_seeds, kit.horizon,
+                              expert.reset)
+    demos = [e.trajectory for e in demo_episodes]
     demo_transitions = transitions_of(demos)
-    out: dict[str, Any] = {"demo_return": float(np.mean(_scores(demos)[0])), "methods": {}}
+    out: dict[str, Any] = {"demo_return": float(np.mean(_scores(demo_episodes)[0])),
+                           "methods": {}}
     steps = config.steps or budget.steps
     reopt_steps = config.reoptimise_steps or budget.reoptimise_steps
     if config.true_reward_reference:

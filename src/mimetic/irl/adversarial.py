@@ -31,7 +31,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from mimetic.core.configs import check_choices
-from mimetic.irl.gcl import ACTIVATIONS, mlp
+from mimetic.nn.encoders import ACTIVATIONS, MLP
 
 
 @dataclass(frozen=True)
@@ -153,7 +153,7 @@ class DiscriminatorNetwork(nn.Module):
                  mean: torch.Tensor | None = None, std: torch.Tensor | None = None) -> None:
         super().__init__()
         self.scale = Standardiser(obs_dim + act_dim, mean, std)
-        self.net = mlp((obs_dim + act_dim, *config.hidden, 1), ACTIVATIONS[config.activation])
+        self.net = MLP(obs_dim + act_dim, config.hidden, 1, ACTIVATIONS[config.activation])
 
     def forward(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return self.net(self.scale(torch.cat([states, actions], dim=-1))).squeeze(-1)
@@ -180,8 +180,8 @@ class AIRLRewardNetwork(nn.Module):
                                           None if std is None else std[obs_dim:])
         g_inputs = obs_dim if config.state_only else obs_dim + act_dim
         activation = ACTIVATIONS[config.activation]
-        self.g = mlp((g_inputs, *config.hidden, 1), activation)
-        self.h = mlp((obs_dim, *config.hidden, 1), activation)
+        self.g = MLP(g_inputs, config.hidden, 1, activation)
+        self.h = MLP(obs_dim, config.hidden, 1, activation)
 
     def reward(self, states: torch.Tensor, actions: torch.Tensor | None = None
                ) -> torch.Tensor:

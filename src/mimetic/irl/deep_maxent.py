@@ -79,12 +79,11 @@ from mimetic.irl.maxent import (
     demonstration_statistics,
     maxent_reward_step,
 )
+from mimetic.nn.encoders import ACTIVATIONS, MLP
 from mimetic.nn.init import initialize, untouched_global_generator
 from mimetic.tabular.mdp import TabularMDP
 
 Activation = Literal["relu", "tanh", "elu", "softplus"]
-_ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU,
-                                            "softplus": nn.Softplus}
 INIT = 0
 """Child of the learner's seed stream that draws the network's initial weights."""
 
@@ -145,16 +144,10 @@ def reward_network(num_features: int, hidden: tuple[int, ...] = (32, 32),
     :func:`build_reward_network` for seeded weights)."""
     if num_features < 1:
         raise ValueError(f"num_features: expected >= 1, got {num_features}")
-    if activation not in _ACTIVATIONS:
-        raise ValueError(f"activation: expected one of {sorted(_ACTIVATIONS)}, got "
+    if activation not in ACTIVATIONS:
+        raise ValueError(f"activation: expected one of {sorted(ACTIVATIONS)}, got "
                          f"{activation!r}")
-    layers: list[nn.Module] = []
-    width = num_features
-    for size in hidden:
-        layers += [nn.Linear(width, size), _ACTIVATIONS[activation]()]
-        width = size
-    layers.append(nn.Linear(width, 1))
-    return nn.Sequential(*layers).double()
+    return MLP(num_features, hidden, 1, ACTIVATIONS[activation]).double()
 
 
 def build_reward_network(num_features: int, config: DeepMaxEntConfig,

@@ -37,7 +37,6 @@ The paper's cost is ``|A y_t + b|^2 + w_u |u_t|^2`` with ``y_t`` a learned featu
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -46,6 +45,7 @@ import torch
 from torch import nn
 
 from mimetic.core.configs import check_choices
+from mimetic.nn.encoders import ACTIVATIONS, MLP
 
 
 @dataclass(frozen=True)
@@ -171,19 +171,6 @@ def mono_penalty(step_costs: torch.Tensor) -> torch.Tensor:
 
 
 # ---------------------------------------------------------------------------- the network
-ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh}
-
-
-def mlp(sizes: tuple[int, ...], activation: type[nn.Module] = nn.Tanh) -> nn.Sequential:
-    """A multilayer perceptron ``sizes[0] -> ... -> sizes[-1]`` (no activation at the end)."""
-    layers: list[nn.Module] = []
-    for index, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
-        layers.append(nn.Linear(fan_in, fan_out))
-        if index < len(sizes) - 2:
-            layers.append(activation())
-    return nn.Sequential(*layers)
-
-
 class CostNetwork(nn.Module):
     """``c_theta(x, u)``: the paper's ``|A y(x) + b|^2 + w_u |u|^2`` or a linear read-out.
 
@@ -195,7 +182,7 @@ class CostNetwork(nn.Module):
                  std: torch.Tensor | None = None) -> None:
         super().__init__()
         self.config = config
-        self.features = mlp((obs_dim, *config.hidden, config.feature_dim),
+        self.features = MLP(obs_dim, config.hidden, config.feature_dim,
                             ACTIVATIONS[config.activation])
         self.readout = nn.Linear(config.feature_dim, config.feature_dim if
                                  config.form == "squared" else 1)

@@ -15,15 +15,20 @@ from collections.abc import Mapping, Sequence
 import torch
 from torch import nn
 
+ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU,
+                                           "softplus": nn.Softplus}
+"""Hidden activations by the names configs use."""
+
 
 class MLP(nn.Sequential):
-    """``in_dim -> hidden... -> out_dim`` with ReLU between layers."""
+    """``in_dim -> hidden... -> out_dim`` with ``activation`` (ReLU) between layers."""
 
-    def __init__(self, in_dim: int, hidden: Sequence[int], out_dim: int) -> None:
+    def __init__(self, in_dim: int, hidden: Sequence[int], out_dim: int,
+                 activation: type[nn.Module] = nn.ReLU) -> None:
         layers: list[nn.Module] = []
         width = in_dim
         for size in hidden:
-            layers += [nn.Linear(width, size), nn.ReLU()]
+            layers += [nn.Linear(width, size), activation()]
             width = size
         layers.append(nn.Linear(width, out_dim))
         super().__init__(*layers)
