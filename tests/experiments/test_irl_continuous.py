@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mimetic.algorithms.irl_continuous import PPOConfig
@@ -68,3 +70,55 @@ def test_config_errors() -> None:
         IrlContinuousConfig(reference_python="/no/such/python")
     with pytest.raises(ValueError, match="episodes"):
         IrlContinuousConfig(episodes=0)
+
+
+def _fake_peer(tmp_path: Path) -> Path:
+    """An executable standing in for imitation's venv: keeps the payload and the
+    demonstrations it was given, answers with one return per test seed."""
+    fake = tmp_path / "python"
+    fake.write_text(f"""#!{sys.executable}
+import json, pathlib, shutil, sys
+payload = json.loads(sys.stdin.read())
+folder = pathlib.Path({str(tmp_path)!r})
+(folder / "payload.json").write_text(json.dumps(payload))
+shutil.copy(payload["demonstrations"], folder / "demos.npz")
+print(json.dumps({{"returns": [1.0] * len(payload["eval_seeds"]), "wall_seconds": 1.0,
+                   "cpu_seconds": 1.0, "env_steps": payload["total_timesteps"]}}))
+""")
+    fake.chmod(0o755)
+    return fake
+
+
+def test_double_pendulum_run_and_what_the_peer_is_told(tmp_path: Path) -> None:
+    config = IrlContinuousConfig(
+        tasks=("double-pendulum",), methods=("bc", "gail"), training_seeds=1,
+        demonstrations=2, episodes=2, steps=480, reoptimise_steps=240, bc_steps=5,
+        videos=False, progress=False, true_reward_reference=False,
+        ppo=PPOConfig(n_envs=2, n_steps=120), reference_python=str(_fake_peer(tmp_path)),
+        absorbing=True, out_root=str(tmp_path / "runs"))
+    folder = run(config)
+    task = json.loads((folder / "summary.json").read_text())["tasks"]["double-pendulum"]
+    assert task["expert"]["success"] == 1.0 and task["expert"]["return"][0] > 9300
+    assert set(task["methods"]) == {"bc", "gail", "imitation-gail", "imitation-airl"}
+    assert task["absorbing"] is True
+    assert task["methods"]["gail"]["success"]["mean"] < 1.0  # 480 steps cannot balance
+    payload = json.loads((tmp_path / "payload.json").read_text())
+    assert payload["env"]["id"] == "InvertedDoublePendulum-v4"
+    assert payload["allow_variable_horizon"] is True
+    assert payload["max_episode_steps"] == 1000
+    demos = np.load(tmp_path / "demos.npz")
+    assert demos["obs"].shape == (2000, 11) and int(demos["dones"].sum()) == 2
+
+
+def test_learners_train_in_an_absorbing_state_only_where_episodes_end_early() -> None:
+    from mimetic.envs.irl_tasks import AbsorbAfterTermination, continuous_irl_task
+    from mimetic.experiments.irl_continuous import _training_make
+
+    pendulum = continuous_irl_task("double-pendulum", 30)
+    cost_map = continuous_irl_task("cost-map")
+    on, off = IrlContinuousConfig(absorbing=True), IrlContinuousConfig()
+    env = _training_make(on, pendulum)()
+    assert isinstance(env, AbsorbAfterTermination) and env.horizon == 30
+    env.close()
+    assert _training_make(off, pendulum) is pendulum.make
+    assert _training_make(on, cost_map) is cost_map.make

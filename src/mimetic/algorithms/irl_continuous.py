@@ -841,7 +841,8 @@ def imitation_reference(python: str, algorithm: str, task: Any, demos: Transitio
                "demo_batch_size": min(learner.adversarial.batch_size, len(demos)),
                "n_disc_updates_per_round": learner.adversarial.updates_per_round,
                "reward_net": {"hidden": list(learner.adversarial.hidden)},
-               "eval_seeds": list(test_seeds), "curve_points": 10}
+               "eval_seeds": list(test_seeds), "curve_points": 10,
+               "allow_variable_horizon": bool(getattr(task, "terminates", False))}
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     try:
         done = subprocess.run([python, str(REFERENCE_SCRIPT)], input=json.dumps(payload),

@@ -27,12 +27,12 @@ from mimetic.algorithms.irl_continuous import (
 from mimetic.collection.rollouts import rollout
 from mimetic.core.configs import check_choices
 from mimetic.core.seeding import env_seeds, stream
-from mimetic.envs.irl_tasks import cost_map_task, reacher_task
+from mimetic.envs.irl_tasks import TASK_NAMES, TaskName, continuous_irl_task
 from mimetic.irl.adversarial import AdversarialConfig
 from mimetic.irl.gcl import GCLConfig
 from mimetic.reporting.runs import RunDirectory
 
-BenchTask = Literal["cost-map", "reacher"]
+BenchTask = TaskName
 BenchMethod = Literal["gail", "airl", "gcl"]
 
 
@@ -40,8 +40,8 @@ BenchMethod = Literal["gail", "airl", "gcl"]
 class IrlContinuousBenchConfig:
     """Settings of the inverse-RL loop benchmark."""
 
-    tasks: tuple[BenchTask, ...] = ("cost-map", "reacher")
-    """Tasks to time ('reacher' needs the 'mujoco' extra)."""
+    tasks: tuple[BenchTask, ...] = TASK_NAMES
+    """Tasks to time ('reacher' and 'double-pendulum' need the 'mujoco' extra)."""
     methods: tuple[BenchMethod, ...] = ("gail", "airl", "gcl")
     """mimetic's methods to time (imitation has GAIL and AIRL)."""
     steps: int = 30_720
@@ -78,7 +78,7 @@ def run(config: IrlContinuousBenchConfig) -> Path:
     load_before = list(os.getloadavg())
     rows: list[dict[str, Any]] = []
     for number, name in enumerate(config.tasks):
-        task = cost_map_task() if name == "cost-map" else reacher_task()
+        task = continuous_irl_task(name)
         expert = task.expert()
         env = task.make()
         demos = []

@@ -37,6 +37,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 
+from mimetic.envs.tasks import headless_gl
+
 _OPEN_ENVS: weakref.WeakSet[MetaWorldEnv] = weakref.WeakSet()
 _EXIT_HOOK: list[bool] = []
 
@@ -66,13 +68,7 @@ def require_metaworld() -> None:
             "'mimetic[metaworld]' (metaworld 3.1.1 with MuJoCo 3.3.0)")
 
 
-def _headless_gl() -> None:
-    # MuJoCo reads MUJOCO_GL when it is first imported
-    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-        os.environ["MUJOCO_GL"] = "egl"
-
-
-_headless_gl()
+headless_gl()
 
 
 def task_names() -> list[str]:
@@ -118,7 +114,7 @@ class MetaWorldEnv(gymnasium.Env):
                  max_episode_steps: int = 150, render_mode: str | None = None,
                  render_camera: str = "corner", render_size: int = 256) -> None:
         require_metaworld()
-        _headless_gl()
+        headless_gl()
         from metaworld.env_dict import ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE
 
         key = f"{task}-goal-observable"

@@ -21,6 +21,7 @@ pixels and dashboard, extra ``box2d``).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -124,7 +125,15 @@ REACHED = 0.02
 """Reacher's fingertip counts as on target within this distance (m)."""
 
 
+def headless_gl() -> None:
+    """Render MuJoCo off-screen through EGL when there is no display and no choice was made
+    (``MUJOCO_GL``; read when a renderer is first created)."""
+    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+        os.environ["MUJOCO_GL"] = "egl"
+
+
 def _reacher_env(horizon: int, **kwargs: Any) -> Any:
+    headless_gl()
     try:
         import gymnasium as gym
 

@@ -7,6 +7,10 @@ Tasks (``--tasks``):
   Finn et al. 2016's 2-D navigation);
 * ``reacher``: Reacher-v5 (extra ``mujoco``) with the IK + PD expert of
   :class:`mimetic.envs.experts.ReacherExpert`;
+* ``double-pendulum``: InvertedDoublePendulum-v5 (extra ``mujoco``), unstable, episodes end
+  when it falls (up to 1000 steps), with the LQR expert of
+  :class:`mimetic.envs.double_pendulum_expert.DoublePendulumLQR`; success: still upright at
+  the time limit.
 
 Per task and training seed, on the same demonstrations (``--demonstrations`` episodes of the
 expert): BC (MSE) on the training core; GCL, GAIL and AIRL (:mod:`mimetic.algorithms.
@@ -34,6 +38,7 @@ m)``).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import os
 import time
@@ -66,7 +71,13 @@ from mimetic.core.statistics import (
     crossed_bootstrap_summary,
     difference_sentence,
 )
-from mimetic.envs.irl_tasks import ContinuousIrlTask, cost_map_task, reacher_task
+from mimetic.envs.irl_tasks import (
+    TASK_NAMES,
+    AbsorbAfterTermination,
+    ContinuousIrlTask,
+    TaskName,
+    continuous_irl_task,
+)
 from mimetic.irl.adversarial import AdversarialConfig
 from mimetic.irl.gcl import GCLConfig
 from mimetic.policies.bc import BCConfig
@@ -74,9 +85,9 @@ from mimetic.reporting.plots import interval_plot, reward_heatmaps
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import OptimizerConfig, TrainerConfig
 
-Task = Literal["cost-map", "reacher"]
+Task = TaskName
 MethodName = Literal["bc", "gcl", "gail", "airl"]
-TASKS: tuple[Task, ...] = ("cost-map", "reacher")
+TASKS: tuple[Task, ...] = TASK_NAMES
 REWARD_METHODS = ("gcl", "gail", "airl")
 LABELS = {"expert": "expert", "ppo-true": "PPO (true reward)", "bc": "BC", "gcl": "GCL",
           "gail": "GAIL", "airl": "AIRL",
@@ -88,7 +99,7 @@ _TEST, _POOL, _DEMOS, _LEARN, _REOPT, _TRUE = range(6)
 class IrlContinuousConfig:
     """GCL, GAIL, AIRL and BC at equal demonstrations on continuous-control tasks."""
 
-    tasks: tuple[Task, ...] = ("cost-map", "reacher")
+    tasks: tuple[Task, ...] = TASKS
     """Tasks to run (see the module docstring)."""
     methods: tuple[MethodName, ...] = ("bc", "gcl", "gail", "airl")
     """Learners to compare."""
@@ -110,6 +121,13 @@ class IrlContinuousConfig:
     """GCL's cost and importance sampling."""
     bc_steps: int = 3000
     """Gradient steps of BC."""
+    absorbing: bool = False
+    """On tasks whose episodes end early (double-pendulum), train every learner, every
+    re-optimisation and PPO on the true reward on episodes that go on in an absorbing state
+    after the fall, to the horizon (mimetic.envs.irl_tasks.AbsorbAfterTermination; Kostrikov
+    et al. 2019), so that the learned reward, not its sign, decides whether falling
+    pays. Scoring is unchanged; imitation's runs (--reference-python) still end at the
+    fall."""
     true_reward_reference: bool = True
     """Also train PPO on the true reward with the re-optimisation budget: what the RL step
     reaches when the reward is right (the ceiling of re-optimisation)."""
@@ -156,6 +174,7 @@ class TaskBudget:
 TASK_BUDGETS: dict[str, TaskBudget] = {
     "cost-map": TaskBudget(horizon=60, steps=150_000, reoptimise_steps=100_000),
     "reacher": TaskBudget(horizon=50, steps=600_000, reoptimise_steps=600_000),
+    "double-pendulum": TaskBudget(horizon=1000, steps=300_000, reoptimise_steps=300_000),
 }
 
 
@@ -176,8 +195,19 @@ def _learner(config: IrlContinuousConfig, method: str, steps: int, seed: int
 
 # ------------------------------------------------------------------------------ the tasks
 def _kit(task: str) -> ContinuousIrlTask:
-    horizon = TASK_BUDGETS[task].horizon
-    return cost_map_task(horizon) if task == "cost-map" else reacher_task(horizon)
+    return continuous_irl_task(task, TASK_BUDGETS[task].horizon)
+
+
+def _training_make(config: IrlContinuousConfig, kit: ContinuousIrlTask
+                   ) -> Callable[..., Any]:
+    """The env factory learners train on (absorbing after termination when asked)."""
+    if not (config.absorbing and kit.terminates):
+        return kit.make
+    return functools.partial(_absorbing_env, kit.make, kit.horizon)
+
+
+def _absorbing_env(make: Callable[..., Any], horizon: int, **kwargs: Any) -> Any:
+    return AbsorbAfterTermination(make(**kwargs), horizon)
 
 
 # ------------------------------------------------------------------------------ rollouts
@@ -288,12 +318,13 @@ def _seed_run(config: IrlContinuousConfig, kit: ContinuousIrlTask, budget: TaskB
     demo_transitions = transitions_of(demos)
     out: dict[str, Any] = {"demo_return": float(np.mean(_scores(demo_episodes)[0])),
                            "methods": {}}
+    train_make = _training_make(config, kit)
     steps = config.steps or budget.steps
     reopt_steps = config.reoptimise_steps or budget.reoptimise_steps
     if config.true_reward_reference:
         started = time.perf_counter()
         reference = learn_reward(
-            kit.make, demo_transitions,
+            train_make, demo_transitions,
             _learner(config, "gail", reopt_steps, env_seed(stream(task_stream, _TRUE, index))),
             reward_model=TrueReward(), progress=config.progress,
             description=f"{kit.name} PPO (true reward) seed {index}")
@@ -316,7 +347,7 @@ def _seed_run(config: IrlContinuousConfig, kit: ContinuousIrlTask, budget: TaskB
         else:
             learner = _learner(config, method, steps,
                                env_seed(stream(task_stream, _LEARN, index, number)))
-            learned = learn_reward(kit.make, demo_transitions, learner,
+            learned = learn_reward(train_make, demo_transitions, learner,
                                    progress=config.progress,
                                    description=f"{kit.name} {method} seed {index}")
             entry.update(seconds=learned.seconds, cpu_seconds=learned.cpu_seconds,
@@ -325,7 +356,7 @@ def _seed_run(config: IrlContinuousConfig, kit: ContinuousIrlTask, budget: TaskB
             entry["returns"], entry["successes"] = _scores(
                 _episodes(kit.make, learned.act, test_seeds, kit.horizon))
             entry["correlation"] = reward_correlation(learned.reward, *pool)
-            again = reoptimise(kit.make, learned.reward, demo_transitions,
+            again = reoptimise(train_make, learned.reward, demo_transitions,
                                replace(learner, steps=reopt_steps,
                                        seed=env_seed(stream(task_stream, _REOPT, index,
                                                             number))),
@@ -404,6 +435,7 @@ def run(config: IrlContinuousConfig) -> Path:
                              config.progress, start_method="spawn")
             summary["tasks"][task] = _task_summary(config, task, seeds, expert_returns,
                                                    expert_successes, truth)
+            summary["tasks"][task]["absorbing"] = config.absorbing and kit.terminates
             _plots(run_dir, task, seeds, summary["tasks"][task], grid, truth)
             if config.videos:
                 _video(kit, _expert_actor(expert), test_seeds[0], run_dir.path,
@@ -550,7 +582,9 @@ def _markdown(summary: dict[str, Any]) -> str:
         lines += [f"## {task}", "",
                   f"Expert on the test episodes: {mean:.1f} +- {half:.1f} (success "
                   f"{result['expert']['success']:.2f}); demonstrations' mean return "
-                  f"{result['demo_return']:.1f}.", "",
+                  f"{result['demo_return']:.1f}." + (
+                      " Learners trained on episodes that go on in an absorbing state after "
+                      "the fall." if result.get("absorbing") else ""), "",
                   "| method | true return | success | minus expert | re-optimised return | "
                   "re-optimised minus expert | reward corr. | map corr. | env steps | steps/s |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
