@@ -100,9 +100,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _data(rest: list[str]) -> int:
-    """``mimetic data info|check FILE``."""
-    if len(rest) != 2 or rest[0] not in ("info", "check"):
-        print("usage: mimetic data info FILE | mimetic data check FILE", file=sys.stderr)
+    """``mimetic data info FILE`` | ``mimetic data check [--quick] FILE``."""
+    quick = "--quick" in rest
+    rest = [r for r in rest if r != "--quick"]
+    if len(rest) != 2 or rest[0] not in ("info", "check") or (quick and rest[0] != "check"):
+        print("usage: mimetic data info FILE | mimetic data check [--quick] FILE\n"
+              "  check reads every chunk of every dataset; --quick: metadata, lengths and the "
+              "float arrays only", file=sys.stderr)
         return 2
     import json
 
@@ -110,7 +114,7 @@ def _data(rest: list[str]) -> int:
 
     action, path = rest
     if action == "check":
-        problems = check_store(path)
+        problems = check_store(path, quick=quick, progress=True)
         for problem in problems:
             print(problem)
         print(f"{path}: {'OK' if not problems else f'{len(problems)} problem(s)'}")

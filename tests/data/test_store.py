@@ -1,11 +1,14 @@
-"""The HDF5 demonstration store: round trip, robomimic layout, checks, atomic append."""
+"""The HDF5 demonstration store: round trip, robomimic layout, checks that read every chunk,
+checksums, typed and atomic append, stray copies of killed writers."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import multiprocessing
 import os
 import signal
+import socket
 import time
 from pathlib import Path
 
@@ -148,3 +151,127 @@ def test_cli_info_and_check(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
         handle["data/demo_0/actions"][0, 0] = np.nan
     assert main(["data", "check", str(path)]) == 1
     assert "episode 0, key actions: contains NaN" in capsys.readouterr().out
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _damage_chunk(path: Path, dataset: str, row: int) -> None:
+    """Overwrite the stored bytes of the chunk holding sample ``row`` of ``dataset``."""
+    with h5py.File(path, "r") as handle:
+        values = handle[dataset]
+        coordinate = (row - row % values.chunks[0],) + (0,) * (values.ndim - 1)
+        info = values.id.get_chunk_info_by_coord(coordinate)
+    with open(path, "r+b") as handle:
+        handle.seek(info.byte_offset + 2)
+        handle.write(bytes(255 - b for b in path.read_bytes()[info.byte_offset + 2:
+                                                              info.byte_offset + info.size]))
+
+
+def test_check_reads_every_image_chunk_and_names_the_damaged_frames(tmp_path: Path) -> None:
+    path = tmp_path / "demos.hdf5"
+    DemonstrationStore.create(path, "Lift").append([_episode(12, 0), _episode(12, 1)])
+    _damage_chunk(path, "data/demo_1/obs/agentview_image", 7)
+    problems = check_store(path)
+    assert len(problems) == 1, problems
+    assert f"{path}: episode 1, key obs/agentview_image, samples 7-7: cannot be read" in \
+        problems[0]
+    # --quick reads metadata and the float arrays only: the damaged image chunk is missed
+    assert check_store(path, quick=True) == []
+    with pytest.raises(OSError):
+        DemonstrationStore(path).episode(1)
+
+
+def test_cli_check_reads_in_full_unless_quick(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "demos.hdf5"
+    DemonstrationStore.create(path, "Lift").append([_episode(6, 0)])
+    _damage_chunk(path, "data/demo_0/obs/agentview_image", 2)
+    assert main(["data", "check", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "episode 0, key obs/agentview_image, samples 2-2: cannot be read" in out
+    assert "1 problem(s)" in out
+    assert main(["data", "check", "--quick", str(path)]) == 0
+    assert main(["data", "info", "--quick", str(path)]) == 2
+
+
+def test_checksums_catch_changed_bytes_in_uncompressed_arrays(tmp_path: Path) -> None:
+    path = tmp_path / "demos.hdf5"
+    DemonstrationStore.create(path, "Lift").append([_episode(40, 0)])
+    with h5py.File(path, "r") as handle:
+        assert handle["data/demo_0/actions"].fletcher32
+        assert handle["data/demo_0/actions"].compression is None
+    _damage_chunk(path, "data/demo_0/actions", 0)
+    problems = "\n".join(check_store(path))
+    assert "episode 0, key actions, samples 0-" in problems and "checksum" in problems
+
+
+def test_append_checks_dtypes_and_shapes_and_leaves_the_file_unchanged(tmp_path: Path
+                                                                       ) -> None:
+    path = tmp_path / "demos.hdf5"
+    store = DemonstrationStore.create(path, "Lift")
+    store.append([_episode(4, 0)])
+    before = _sha256(path)
+    good = _episode(3, 1)
+    observations = dict(good.observations)  # type: ignore[arg-type]
+    floats = {**observations, "agentview_image": observations["agentview_image"] / 255.0}
+    with pytest.raises(ValueError, match=r"new episode 1, key obs/agentview_image: dtype "
+                                         r"float64, the store has uint8"):
+        store.append([good, Trajectory(floats, good.actions)])
+    wide = {**observations, "agentview_image": np.zeros((4, 9, 8, 3), np.uint8)}
+    with pytest.raises(ValueError, match=r"key obs/agentview_image: per-sample shape "
+                                         r"\(9, 8, 3\), the store has \(8, 8, 3\)"):
+        store.append([Trajectory(wide, good.actions)])
+    with pytest.raises(ValueError, match=r"key actions: dtype int64, the store has float64"):
+        store.append([Trajectory(observations, np.zeros((3, 7), np.int64))])
+    with pytest.raises(ValueError, match=r"key actions: per-sample shape \(6,\)"):
+        store.append([Trajectory(observations, np.zeros((3, 6)))])
+    assert _sha256(path) == before and len(store) == 1
+    # the same kind of float is written in the file's type
+    store.append([Trajectory(observations, good.actions.astype(np.float32))])
+    with h5py.File(path, "r") as handle:
+        assert handle["data/demo_1/actions"].dtype == np.float64
+
+
+def _append_and_hang(path: str, marker: str) -> None:
+    import mimetic.data.store as module
+
+    write = module._write_episode
+
+    def hang(*args: object, **kwargs: object) -> None:
+        write(*args, **kwargs)  # type: ignore[arg-type]
+        Path(marker).touch()
+        time.sleep(60)
+
+    module._write_episode = hang  # type: ignore[assignment]
+    DemonstrationStore(path).append([_episode(5, 3)])
+
+
+def test_a_killed_writer_leaves_no_stray_copy_after_the_next_open(tmp_path: Path) -> None:
+    path = tmp_path / "demos.hdf5"
+    DemonstrationStore.create(path, "Lift").append([_episode(5, 0)])
+    before = _sha256(path)
+    marker = tmp_path / "writing"
+    writer = multiprocessing.get_context("fork").Process(
+        target=_append_and_hang, args=(str(path), str(marker)))
+    writer.start()
+    deadline = time.monotonic() + 30
+    while not marker.exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert marker.exists(), "the writer never reached the middle of its append"
+    os.kill(writer.pid, signal.SIGKILL)  # type: ignore[arg-type]
+    writer.join()
+    (stray,) = tmp_path.glob(".demos.hdf5*.tmp")
+    assert str(writer.pid) in stray.name and _sha256(path) == before
+    # copies of live writers and recent unnamed ones stay; the dead writer's goes
+    live = tmp_path / f".demos.hdf5~{socket.gethostname()}~{os.getpid()}~abc.tmp"
+    live.touch()
+    recent, old = tmp_path / ".demos.hdf5.recent.tmp", tmp_path / ".demos.hdf5.old.tmp"
+    recent.touch()
+    old.touch()
+    os.utime(old, (time.time() - 7200, time.time() - 7200))
+    store = DemonstrationStore(path)
+    assert sorted(p.name for p in tmp_path.glob(".demos.hdf5*.tmp")) == sorted(
+        [live.name, recent.name])
+    assert check_store(path) == [] and len(store) == 1

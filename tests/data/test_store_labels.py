@@ -53,7 +53,7 @@ def test_a_store_refuses_mixed_labels_and_reserved_names(tmp_path: Path) -> None
         store.append([Trajectory(plain.observations, plain.actions)])
     bad = Trajectory(plain.observations, plain.actions,
                      labels={"actions": np.zeros(3), **plain.labels})  # type: ignore[dict-item]
-    with pytest.raises(ValueError, match="has labels"):
+    with pytest.raises(ValueError, match="label name 'actions' clashes"):
         store.append([bad])
     fresh = DemonstrationStore.create(tmp_path / "e.hdf5", "x")
     with pytest.raises(ValueError, match="clashes with the store's own datasets"):

@@ -7,6 +7,15 @@ import tempfile
 from pathlib import Path
 
 
+def umask_mode(path: str | os.PathLike[str]) -> None:
+    """Give ``path`` the mode a newly created file gets under the user's umask (``0o666 &
+    ~umask``): temporary files from ``tempfile.mkstemp`` are owner-only, and that mode would
+    survive the rename into place."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o666 & ~mask)
+
+
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` to ``path`` so that readers see either the old or the new file, whole."""
     path = Path(path)
@@ -17,6 +26,7 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
+        umask_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -18,10 +18,18 @@ observation of each episode (robomimic stores ``T`` observations, mimetic's
 
 Camera images (uint8 arrays with at least 3 dimensions per sample) are stored chunked one
 frame per chunk and gzip-compressed; reading an episode touches only that episode's data.
-Array (non-dict) observations are stored under the key ``state``.
+Every dataset carries HDF5's fletcher32 checksum per chunk (files written since mimetic
+0.6.1), so a damaged chunk fails to read instead of returning wrong numbers;
+:func:`check_store` reads every chunk. Array (non-dict) observations are stored under the
+key ``state``.
 
-Appending is atomic: the new episodes are written to a copy of the file, which is flushed and
-renamed over the original, so a process killed mid-append leaves the file as it was.
+Appending is typed and atomic: new episodes must have the file's observation keys, and each
+array the file's per-sample shape and kind of dtype (uint8 images stay uint8; floats are
+written in the file's float type), checked before anything is written; they are then
+written to a copy of the file, which is flushed and renamed over the original, so a process
+killed mid-append leaves the file as it was. The copy is named after the writer's host and
+process (``.<name>~<host>~<pid>~<random>.tmp``); opening the store removes copies whose
+writer on this host is gone.
 """
 
 from __future__ import annotations
@@ -29,13 +37,16 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import socket
 import tempfile
+import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from mimetic.core.fileio import umask_mode
 from mimetic.core.types import Trajectory
 from mimetic.data.windows import WindowBatch, WindowSpec, compact, window_indices
 
@@ -60,11 +71,66 @@ def _is_image(array: np.ndarray) -> bool:
 
 
 def _write_dataset(group: Any, name: str, array: np.ndarray) -> None:
-    if _is_image(array):
-        group.create_dataset(name, data=array, chunks=(1, *array.shape[1:]),
-                             compression="gzip", compression_opts=4)
-    else:
+    """One dataset, with a fletcher32 checksum per chunk (images: a frame per chunk, gzip)."""
+    array = np.asarray(array)
+    if array.size == 0:  # HDF5 cannot chunk an empty extent
         group.create_dataset(name, data=array)
+    elif _is_image(array):
+        group.create_dataset(name, data=array, chunks=(1, *array.shape[1:]),
+                             compression="gzip", compression_opts=4, fletcher32=True)
+    else:
+        group.create_dataset(name, data=array, fletcher32=True)
+
+
+_TEMPORARY_SEPARATOR = "~"
+LEGACY_TEMPORARY_AGE = 3600.0
+"""Seconds after which a temporary copy from a writer that did not name itself (mimetic
+< 0.6.1) counts as abandoned."""
+
+
+def _temporary(path: Path) -> str:
+    """A new, empty temporary file beside ``path`` named after this host and process."""
+    host = socket.gethostname().replace(_TEMPORARY_SEPARATOR, "-").replace("/", "-")
+    prefix = _TEMPORARY_SEPARATOR.join((f".{path.name}", host, str(os.getpid()), ""))
+    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    return tmp
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # somebody else's live process
+        return True
+    return True
+
+
+def remove_stray_temporaries(path: str | os.PathLike[str]) -> list[Path]:
+    """Delete the temporary copies that killed writers of ``path`` left beside it; returns
+    them. A copy is stray when its writer ran on this host and is gone, or (unnamed copies
+    of older versions) when it is older than :data:`LEGACY_TEMPORARY_AGE` seconds."""
+    path = Path(path)
+    host = socket.gethostname().replace(_TEMPORARY_SEPARATOR, "-").replace("/", "-")
+    removed = []
+    for candidate in path.parent.glob(f".{path.name}*.tmp"):
+        rest = candidate.name[len(path.name) + 1:]
+        if rest.startswith(_TEMPORARY_SEPARATOR):
+            parts = rest[1:].split(_TEMPORARY_SEPARATOR)
+            stray = (len(parts) == 3 and parts[0] == host and parts[1].isdigit()
+                     and not _process_alive(int(parts[1])))
+        elif rest.startswith("."):
+            try:
+                stray = time.time() - candidate.stat().st_mtime > LEGACY_TEMPORARY_AGE
+            except FileNotFoundError:
+                continue
+        else:
+            continue
+        if stray:
+            candidate.unlink(missing_ok=True)
+            removed.append(candidate)
+    return removed
 
 
 class DemonstrationStore:
@@ -79,6 +145,7 @@ class DemonstrationStore:
         problems = header_problems(self.path)
         if problems:
             raise ValueError(problems[0])
+        remove_stray_temporaries(self.path)
 
     # ---------------------------------------------------------------------------- creation
     @classmethod
@@ -91,8 +158,7 @@ class DemonstrationStore:
             raise FileExistsError(f"{path}: exists; pass overwrite=True to replace it")
         h5py = _h5py()
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        os.close(fd)
+        tmp = _temporary(path)
         try:
             with h5py.File(tmp, "w") as handle:
                 data = handle.create_group("data")
@@ -102,6 +168,7 @@ class DemonstrationStore:
                 data.attrs["mimetic_format"] = STORE_FORMAT
                 data.attrs["mimetic_format_version"] = STORE_FORMAT_VERSION
             _fsync(tmp)
+            umask_mode(tmp)
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -116,20 +183,21 @@ class DemonstrationStore:
             if not isinstance(trajectory, Trajectory):
                 raise TypeError(f"trajectories[{index}]: expected a Trajectory, got "
                                 f"{type(trajectory).__name__}")
+        _check_label_names(self.path, episodes)
         self._check_compatible(episodes)
+        layout = self.layout()
         h5py = _h5py()
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp",
-                                   dir=self.path.parent)
-        os.close(fd)
+        tmp = _temporary(self.path)
         try:
             shutil.copyfile(self.path, tmp)
             with h5py.File(tmp, "r+") as handle:
                 data = handle["data"]
                 first = int(data.attrs["total"])
                 for offset, trajectory in enumerate(episodes):
-                    _write_episode(data, first + offset, trajectory)
+                    _write_episode(data, first + offset, trajectory, layout)
                 data.attrs["total"] = first + len(episodes)
             _fsync(tmp)
+            umask_mode(tmp)
             os.replace(tmp, self.path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -137,23 +205,47 @@ class DemonstrationStore:
         return list(range(first, first + len(episodes)))
 
     def _check_compatible(self, episodes: list[Trajectory]) -> None:
+        """Refuse episodes whose keys, per-sample shapes or kinds of dtype differ from the
+        file's (its first episode), naming the episode and key; nothing is written."""
         if len(self) == 0 or not episodes:
             return
-        reference = self.episode(0)
-        keys = reference.observation_keys
+        layout = self.layout()
         for index, trajectory in enumerate(episodes):
-            if sorted(trajectory.observation_keys or ()) != sorted(keys or ()) or (
-                    (trajectory.observation_keys is None) != (keys is None)):
-                raise ValueError(f"{self.path}: new episode {index} has observation keys "
-                                 f"{trajectory.observation_keys}, the store has {keys}")
-            if trajectory.actions.shape[1:] != reference.actions.shape[1:]:
-                raise ValueError(f"{self.path}: new episode {index} has action shape "
-                                 f"{trajectory.actions.shape[1:]}, the store has "
-                                 f"{reference.actions.shape[1:]}")
-            if sorted(trajectory.labels or {}) != sorted(reference.labels or {}):
-                raise ValueError(f"{self.path}: new episode {index} has labels "
-                                 f"{sorted(trajectory.labels or {})}, the store has "
-                                 f"{sorted(reference.labels or {})}")
+            where = f"{self.path}: new episode {index}"
+            arrays = _episode_arrays(trajectory)
+            if sorted(arrays["obs"]) != sorted(layout["obs"]) or (
+                    trajectory.observation_keys is None) != layout["array_observations"]:
+                raise ValueError(f"{where} has observation keys {trajectory.observation_keys}, "
+                                 f"the store has {sorted(layout['obs'])}")
+            if sorted(arrays["labels"]) != sorted(layout["labels"]):
+                raise ValueError(f"{where} has labels {sorted(arrays['labels'])}, the store "
+                                 f"has {sorted(layout['labels'])}")
+            for group, name in [("obs", k) for k in layout["obs"]] + [("actions", "actions")] \
+                    + [("labels", k) for k in layout["labels"]]:
+                array = arrays[group][name] if group != "actions" else arrays["actions"]
+                shape, dtype = layout[group][name] if group != "actions" else layout["actions"]
+                key = f"obs/{name}" if group == "obs" else name
+                if tuple(array.shape[1:]) != shape:
+                    raise ValueError(f"{where}, key {key}: per-sample shape "
+                                     f"{tuple(array.shape[1:])}, the store has {shape}")
+                if not _same_kind(array.dtype, dtype):
+                    raise ValueError(f"{where}, key {key}: dtype {array.dtype}, the store has "
+                                     f"{dtype}; convert it first (images: uint8 0-255)")
+
+    def layout(self) -> dict[str, Any]:
+        """The file's per-sample ``(shape, dtype)`` of each observation key (``obs``), of the
+        actions and of each label (``labels``), from its first episode's metadata (nothing
+        is read from the datasets); empty mappings for an empty store."""
+        with _h5py().File(self.path, "r") as handle:
+            data = handle["data"]
+            if int(data.attrs["total"]) == 0:
+                return {"obs": {}, "labels": {}, "actions": None, "array_observations": False}
+            first = data["demo_0"]
+            return {"obs": {k: (tuple(v.shape[1:]), v.dtype) for k, v in first["obs"].items()},
+                    "actions": (tuple(first["actions"].shape[1:]), first["actions"].dtype),
+                    "labels": {k: (tuple(first[k].shape[1:]), first[k].dtype)
+                               for k in _label_names(first) if k in first},
+                    "array_observations": bool(first.attrs.get("array_observations", False))}
 
     # ------------------------------------------------------------------------------- reading
     def __len__(self) -> int:
@@ -216,35 +308,64 @@ class DemonstrationStore:
                 "env_args": json.loads(data.attrs["env_args"])}
 
 
-def _write_episode(data: Any, index: int, trajectory: Trajectory) -> None:
+def _same_kind(new: np.dtype[Any], stored: np.dtype[Any]) -> bool:
+    """Whether an array of dtype ``new`` may be written into a dataset of dtype ``stored``:
+    the same kind (float, signed, unsigned, bool), and exactly uint8 where the file has it."""
+    if stored == np.uint8:
+        return new == np.uint8
+    return new.kind == stored.kind
+
+
+def _episode_arrays(trajectory: Trajectory) -> dict[str, Any]:
+    observations = trajectory.observations
+    obs = ({ARRAY_KEY: observations} if not isinstance(observations, dict)
+           else dict(observations))
+    return {"obs": {k: np.asarray(v) for k, v in obs.items()},
+            "actions": np.asarray(trajectory.actions),
+            "labels": {k: np.asarray(v) for k, v in (trajectory.labels or {}).items()}}
+
+
+def _write_episode(data: Any, index: int, trajectory: Trajectory,
+                   layout: dict[str, Any] | None = None) -> None:
+    """Write one episode; arrays are cast to the dtypes of ``layout`` (the file's) if given."""
     group = data.create_group(f"demo_{index}")
     length = len(trajectory)
+    arrays = _episode_arrays(trajectory)
     group.attrs["num_samples"] = length
-    observations = trajectory.observations
-    array_observations = not isinstance(observations, dict)
-    group.attrs["array_observations"] = array_observations
+    group.attrs["array_observations"] = not isinstance(trajectory.observations, dict)
     group.attrs["has_rewards"] = trajectory.rewards is not None
-    obs_map = {ARRAY_KEY: observations} if array_observations else dict(observations)
+
+    def typed(array: np.ndarray, kind: str, key: str) -> np.ndarray:
+        if not layout or layout.get(kind) is None:
+            return array
+        stored = layout[kind] if kind == "actions" else layout[kind].get(key)
+        return array if stored is None else array.astype(stored[1], copy=False)
+
     obs_group = group.create_group("obs")
     final_group = group.create_group("final_obs")
-    for key, values in obs_map.items():
-        values = np.asarray(values)
+    for key, values in arrays["obs"].items():
+        values = typed(values, "obs", key)
         _write_dataset(obs_group, key, values[:length])
         _write_dataset(final_group, key, values[length:])
-    group.create_dataset("actions", data=trajectory.actions)
+    _write_dataset(group, "actions", typed(arrays["actions"], "actions", "actions"))
     rewards = trajectory.rewards if trajectory.rewards is not None else np.zeros(length)
-    group.create_dataset("rewards", data=rewards)
+    _write_dataset(group, "rewards", np.asarray(rewards))
     dones = np.zeros(length, dtype=np.int64)
     if length and trajectory.terminated:
         dones[-1] = 1
-    group.create_dataset("dones", data=dones)
-    labels = dict(trajectory.labels or {})
-    for key in labels:
-        if key in RESERVED or "/" in key:
-            raise ValueError(f"labels: name {key!r} clashes with the store's own datasets "
-                             f"{sorted(RESERVED)} (or contains '/'); rename it")
-        group.create_dataset(key, data=np.asarray(labels[key]))
-    group.attrs["mimetic_labels"] = json.dumps(sorted(labels))
+    _write_dataset(group, "dones", dones)
+    for key, values in arrays["labels"].items():
+        _write_dataset(group, key, typed(values, "labels", key))
+    group.attrs["mimetic_labels"] = json.dumps(sorted(arrays["labels"]))
+
+
+def _check_label_names(path: Path, episodes: list[Trajectory]) -> None:
+    for index, trajectory in enumerate(episodes):
+        for key in trajectory.labels or {}:
+            if key in RESERVED or "/" in key:
+                raise ValueError(f"{path}: new episode {index}: label name {key!r} clashes "
+                                 f"with the store's own datasets {sorted(RESERVED)} (or "
+                                 "contains '/'); rename it")
 
 
 def _fsync(path: str) -> None:
@@ -274,9 +395,14 @@ def header_problems(path: Path) -> list[str]:
     return []
 
 
-def check_store(path: str | os.PathLike[str]) -> list[str]:
+def check_store(path: str | os.PathLike[str], quick: bool = False,
+                progress: bool = False) -> list[str]:
     """Every problem found, each naming the file, episode and key; empty when the file is
-    sound. Checks the header, lengths, dtypes, NaN values and the episode count."""
+    sound. Checks the header, the episode count, lengths, dtypes and NaN values, and reads
+    every dataset in full, chunk by chunk, so a chunk that fails to decompress or (files
+    written since 0.6.1) to match its fletcher32 checksum is reported with its samples.
+    ``quick`` skips reading the integer datasets (the image chunks): metadata, lengths and
+    the float arrays' NaN check only. ``progress`` shows a bar over the episodes."""
     path = Path(path)
     problems = header_problems(path)
     if problems:
@@ -291,12 +417,16 @@ def check_store(path: str | os.PathLike[str]) -> list[str]:
                 problems.append(f"{path}: data.attrs['total'] is {total} but there are "
                                 f"{len(demos)} episodes")
             reference_keys: list[str] | None = None
-            for index in range(total):
+            from tqdm.auto import tqdm
+
+            for index in tqdm(range(total), desc=f"checking {path.name}", unit="episode",
+                              disable=not progress, leave=False):
                 name = f"demo_{index}"
                 if name not in data:
                     problems.append(f"{path}: episode {index}: group data/{name} is missing")
                     continue
-                problems.extend(_episode_problems(path, index, data[name], reference_keys))
+                problems.extend(_episode_problems(path, index, data[name], reference_keys,
+                                                  quick))
                 if reference_keys is None and "obs" in data[name]:
                     reference_keys = sorted(data[name]["obs"].keys())
     except OSError as error:
@@ -305,7 +435,7 @@ def check_store(path: str | os.PathLike[str]) -> list[str]:
 
 
 def _episode_problems(path: Path, index: int, group: Any,
-                      reference_keys: list[str] | None) -> list[str]:
+                      reference_keys: list[str] | None, quick: bool = False) -> list[str]:
     where = f"{path}: episode {index}"
     problems = []
     for required in ("obs", "final_obs", "actions", "rewards", "dones"):
@@ -318,6 +448,7 @@ def _episode_problems(path: Path, index: int, group: Any,
     if reference_keys is not None and keys != reference_keys:
         problems.append(f"{where}: observation keys {keys} differ from episode 0's "
                         f"{reference_keys}")
+    datasets = []
     for key in keys:
         values = group["obs"][key]
         if values.shape[0] != length:
@@ -325,11 +456,12 @@ def _episode_problems(path: Path, index: int, group: Any,
                             f"num_samples = {length}")
         if key not in group["final_obs"] or group["final_obs"][key].shape[0] != 1:
             problems.append(f"{where}, key final_obs/{key}: expected one final observation")
+        else:
+            datasets.append((f"final_obs/{key}", group["final_obs"][key]))
         if values.ndim >= 4 and values.dtype != np.uint8:
             problems.append(f"{where}, key obs/{key}: images must be uint8, got "
                             f"{values.dtype}")
-        if np.issubdtype(values.dtype, np.floating) and not np.all(np.isfinite(values[()])):
-            problems.append(f"{where}, key obs/{key}: contains NaN or infinite values")
+        datasets.append((f"obs/{key}", values))
     labels = _label_names(group)
     for key in labels:
         if key not in group:
@@ -340,8 +472,54 @@ def _episode_problems(path: Path, index: int, group: Any,
         if values.shape[0] != length:
             problems.append(f"{where}, key {key}: {values.shape[0]} samples, expected "
                             f"num_samples = {length}")
-        if np.issubdtype(values.dtype, np.floating) and not np.all(np.isfinite(values[()])):
-            problems.append(f"{where}, key {key}: contains NaN or infinite values")
+        datasets.append((key, values))
+    for key, values in datasets:
+        floating = np.issubdtype(values.dtype, np.floating)
+        if quick and not floating:
+            continue
+        problems.extend(_dataset_problems(where, key, values, floating))
+    return problems
+
+
+def _unreadable_chunks(where: str, key: str, values: Any, start: int, stop: int,
+                       rows: int) -> list[str]:
+    """The runs of chunks in samples ``[start, stop)`` that fail to read, one line each."""
+    bad: list[list[int]] = []
+    reason = ""
+    for first in range(start, stop, rows):
+        last = min(first + rows, stop)
+        try:
+            values[first:last]
+        except OSError as error:
+            reason = reason or str(error)
+            if bad and bad[-1][1] == first:
+                bad[-1][1] = last
+            else:
+                bad.append([first, last])
+    return [f"{where}, key {key}, samples {a}-{b - 1}: cannot be read (damaged chunk or "
+            f"checksum mismatch; h5py: {reason})" for a, b in bad]
+
+
+def _dataset_problems(where: str, key: str, values: Any, floating: bool) -> list[str]:
+    """Read ``values`` chunk-aligned slice by slice: unreadable slices (decompression or
+    checksum failures) and, for floats, NaN or infinite values."""
+    problems = []
+    total = values.shape[0] if values.ndim else 1
+    rows = values.chunks[0] if values.chunks else max(total, 1)
+    per_row = int(np.prod(values.shape[1:], dtype=np.int64)) * values.dtype.itemsize or 1
+    step = rows * max(1, (8 << 20) // max(per_row * rows, 1))  # about 8 MB a read
+    finite = True
+    for start in range(0, max(total, 1), step):
+        stop = min(start + step, total)
+        try:
+            block = values[start:stop] if values.ndim else values[()]
+        except OSError:
+            problems.extend(_unreadable_chunks(where, key, values, start, stop, rows))
+            continue
+        if floating and finite and not np.all(np.isfinite(block)):
+            finite = False
+    if not finite:
+        problems.append(f"{where}, key {key}: contains NaN or infinite values")
     return problems
 
 

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from mimetic.core.fileio import umask_mode
+
 
 def write_video(frames: Sequence[np.ndarray] | np.ndarray, path: str | os.PathLike[str],
                 fps: int = 20) -> Path:
@@ -44,6 +46,7 @@ def write_video(frames: Sequence[np.ndarray] | np.ndarray, path: str | os.PathLi
                 writer.append_data(frame)
         finally:
             writer.close()
+        umask_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

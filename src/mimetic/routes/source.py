@@ -25,6 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mimetic.core.fileio import umask_mode
+
 
 @dataclass(frozen=True)
 class NetworkSource:
@@ -100,7 +102,7 @@ def _copy_member(bundle: zipfile.ZipFile, member: str, target: Path, shown: str,
             shutil.copyfileobj(handle, out)
         if check is not None:
             check_archive(tmp, check, shown=f"{shown}:{member}")
-        os.chmod(tmp, 0o644)  # mkstemp makes it private
+        umask_mode(tmp)  # mkstemp makes it private
         os.replace(tmp, target)
     finally:
         Path(tmp).unlink(missing_ok=True)
