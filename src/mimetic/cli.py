@@ -99,32 +99,51 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+_DATA_USAGE = """usage: mimetic data info FILE
+       mimetic data check [--quick] FILE
+       mimetic data import ROBOMIMIC_FILE OUT.hdf5 [--overwrite]
+       mimetic data export STORE OUT.hdf5 [--overwrite]
+  check reads every chunk of every dataset; --quick: metadata, lengths and float arrays only
+  import: any robomimic file into a new store; export: a store as a standalone robomimic file"""
+
+
 def _data(rest: list[str]) -> int:
-    """``mimetic data info FILE`` | ``mimetic data check [--quick] FILE``."""
-    quick = "--quick" in rest
-    rest = [r for r in rest if r != "--quick"]
-    if len(rest) != 2 or rest[0] not in ("info", "check") or (quick and rest[0] != "check"):
-        print("usage: mimetic data info FILE | mimetic data check [--quick] FILE\n"
-              "  check reads every chunk of every dataset; --quick: metadata, lengths and the "
-              "float arrays only", file=sys.stderr)
+    """``mimetic data info|check|import|export``."""
+    flags = {r for r in rest if r.startswith("--")}
+    rest = [r for r in rest if not r.startswith("--")]
+    action = rest[0] if rest else ""
+    allowed = {"info": set(), "check": {"--quick"}, "import": {"--overwrite"},
+               "export": {"--overwrite"}}
+    operands = 3 if action in ("import", "export") else 2
+    if action not in allowed or len(rest) != operands or not flags <= allowed[action]:
+        print(_DATA_USAGE, file=sys.stderr)
         return 2
     import json
 
     from mimetic.data.store import DemonstrationStore, check_store
 
-    action, path = rest
+    path = rest[1]
     if action == "check":
-        problems = check_store(path, quick=quick, progress=True)
+        problems = check_store(path, quick="--quick" in flags, progress=True)
         for problem in problems:
             print(problem)
         print(f"{path}: {'OK' if not problems else f'{len(problems)} problem(s)'}")
         return 1 if problems else 0
     try:
-        info = DemonstrationStore(path).info()
-    except ValueError as error:
-        print(f"mimetic data info: {error}", file=sys.stderr)
+        if action == "info":
+            print(json.dumps(DemonstrationStore(path).info(), indent=2))
+            return 0
+        from mimetic.data.robomimic import export_robomimic, import_robomimic
+
+        if action == "import":
+            store = import_robomimic(path, rest[2], overwrite="--overwrite" in flags)
+            print(f"{store.path}: {len(store)} episodes imported from {path}")
+        else:
+            export_robomimic(path, rest[2], overwrite="--overwrite" in flags)
+            print(f"{rest[2]}: robomimic file written from {path}")
+    except (ValueError, FileNotFoundError, FileExistsError) as error:
+        print(f"mimetic data {action}: {error}", file=sys.stderr)
         return 1
-    print(json.dumps(info, indent=2))
     return 0
 
 

@@ -8,6 +8,8 @@ observation of each episode (robomimic stores ``T`` observations, mimetic's
                                          mimetic_format, mimetic_format_version
     /data/demo_<i>                attrs: num_samples = T
         obs/<key>                 (T, ...)   o_0 .. o_{T-1}
+        next_obs/<key>            (T, ...)   o_1 .. o_T: a virtual dataset over obs and
+                                             final_obs (no copy), as robomimic loads it
         final_obs/<key>           (1, ...)   o_T (mimetic; robomimic ignores it)
         actions                   (T, ...)
         rewards                   (T,)       (zeros when the episode has none)
@@ -15,6 +17,14 @@ observation of each episode (robomimic stores ``T`` observations, mimetic's
         <label>                   (T, ...)   per-step labels (HYDRA: waypoints (T, 7), modes
                                              (T,)); attr mimetic_labels lists them, and
                                              robomimic reads them as extra dataset_keys
+
+    /mask/train, /mask/valid      demo names (robomimic's filter keys): every tenth episode
+                                  (index 9, 19, ...) is in valid, the rest in train
+
+``env_args["type"]`` is robomimic's ``EnvType``: 1 for robosuite, 2 for Gymnasium and
+everything else (robomimic's gym type). robomimic's ``SequenceDataset`` opens these files
+with its default config (tested with robomimic 0.3.0's own code); files written in
+robomimic's own layout are read with :func:`mimetic.data.robomimic.import_robomimic`.
 
 Camera images (uint8 arrays with at least 3 dimensions per sample) are stored chunked one
 frame per chunk and gzip-compressed; reading an episode touches only that episode's data.
@@ -52,6 +62,10 @@ from mimetic.data.windows import WindowBatch, WindowSpec, compact, window_indice
 
 STORE_FORMAT = "mimetic.demonstrations"
 STORE_FORMAT_VERSION = 1
+ROBOSUITE_TYPE, GYM_TYPE = 1, 2
+"""robomimic's ``EnvType`` values for ``env_args["type"]``."""
+VALID_EVERY = 10
+"""Every ``VALID_EVERY``-th episode goes to ``mask/valid``."""
 ARRAY_KEY = "state"
 RESERVED = frozenset({"obs", "final_obs", "actions", "rewards", "dones", "next_obs", "states"})
 
@@ -163,7 +177,8 @@ class DemonstrationStore:
             with h5py.File(tmp, "w") as handle:
                 data = handle.create_group("data")
                 data.attrs["total"] = 0
-                data.attrs["env_args"] = json.dumps({"env_name": env_name, "type": 0,
+                env_type = ROBOSUITE_TYPE if env_name.startswith("robosuite") else GYM_TYPE
+                data.attrs["env_args"] = json.dumps({"env_name": env_name, "type": env_type,
                                                      "env_kwargs": env_kwargs or {}})
                 data.attrs["mimetic_format"] = STORE_FORMAT
                 data.attrs["mimetic_format_version"] = STORE_FORMAT_VERSION
@@ -196,6 +211,7 @@ class DemonstrationStore:
                 for offset, trajectory in enumerate(episodes):
                     _write_episode(data, first + offset, trajectory, layout)
                 data.attrs["total"] = first + len(episodes)
+                _write_masks(handle, first + len(episodes))
             _fsync(tmp)
             umask_mode(tmp)
             os.replace(tmp, self.path)
@@ -347,6 +363,7 @@ def _write_episode(data: Any, index: int, trajectory: Trajectory,
         values = typed(values, "obs", key)
         _write_dataset(obs_group, key, values[:length])
         _write_dataset(final_group, key, values[length:])
+        _write_next_obs(group, key)
     _write_dataset(group, "actions", typed(arrays["actions"], "actions", "actions"))
     rewards = trajectory.rewards if trajectory.rewards is not None else np.zeros(length)
     _write_dataset(group, "rewards", np.asarray(rewards))
@@ -357,6 +374,31 @@ def _write_episode(data: Any, index: int, trajectory: Trajectory,
     for key, values in arrays["labels"].items():
         _write_dataset(group, key, typed(values, "labels", key))
     group.attrs["mimetic_labels"] = json.dumps(sorted(arrays["labels"]))
+
+
+def _write_next_obs(group: Any, key: str) -> None:
+    """``next_obs/<key>`` = ``obs/<key>[1:]`` followed by ``final_obs/<key>``, virtually."""
+    h5py = _h5py()
+    obs, final = group["obs"][key], group["final_obs"][key]
+    length = obs.shape[0]
+    if length == 0:
+        return
+    layout = h5py.VirtualLayout(shape=obs.shape, dtype=obs.dtype)
+    if length > 1:
+        layout[: length - 1] = h5py.VirtualSource(".", obs.name, shape=obs.shape)[1:]
+    layout[length - 1:] = h5py.VirtualSource(".", final.name, shape=final.shape)[:1]
+    group.require_group("next_obs").create_virtual_dataset(key, layout)
+
+
+def _write_masks(handle: Any, total: int) -> None:
+    """robomimic's train / valid filter keys over all ``total`` episodes."""
+    names = {"train": [f"demo_{i}" for i in range(total) if i % VALID_EVERY != VALID_EVERY - 1],
+             "valid": [f"demo_{i}" for i in range(total) if i % VALID_EVERY == VALID_EVERY - 1]}
+    masks = handle.require_group("mask")
+    for name, demos in names.items():
+        if name in masks:
+            del masks[name]
+        masks.create_dataset(name, data=np.array(demos, dtype="S"))
 
 
 def _check_label_names(path: Path, episodes: list[Trajectory]) -> None:
@@ -384,6 +426,11 @@ def header_problems(path: Path) -> list[str]:
             if "data" not in handle:
                 return [f"{path}: missing group 'data'; not a robomimic/mimetic file"]
             attrs = handle["data"].attrs
+            if "mimetic_format_version" not in attrs and any(
+                    k.startswith("demo_") for k in handle["data"]):
+                return [f"{path}: not a mimetic store (data has no attribute "
+                        "'mimetic_format_version'), but it has robomimic's layout: convert "
+                        f"it with `mimetic data import {path} OUT.hdf5`"]
             for key in ("total", "env_args", "mimetic_format_version"):
                 if key not in attrs:
                     return [f"{path}: data is missing attribute {key!r}"]
