@@ -18,7 +18,8 @@ import pytest
 from mimetic.core.configs import leaf_fields
 from mimetic.registry import EXPERIMENTS, EXPERTS, TRAINERS
 
-_SKIPPED_FILES = ("dataclasses.py", "mimetic/reporting/runs.py", "mimetic/core/configs.py")
+_SKIPPED_FILES = ("dataclasses.py", "mimetic/reporting/runs.py", "mimetic/core/configs.py",
+                  "mimetic/reporting/provenance.py")
 _SKIPPED_FUNCTIONS = ("__post_init__", "__eq__", "__repr__", "__hash__")
 
 

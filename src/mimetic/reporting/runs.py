@@ -4,6 +4,8 @@ Layout (stable; later algorithms add files, never move these)::
 
     runs/<name>-<YYYYmmdd-HHMMSS>/
         config.json     the resolved configuration (every default filled in)
+        provenance.json mimetic version, git commit, command line, Python, platform,
+                        package versions, the configuration's seeds
         metrics.csv     one row per logged step; columns: series, step, then metric names
         tensorboard/    the same metrics as TensorBoard scalars, tagged <series>/<metric>
         summary.json    machine-readable results (what tests and reports read)
@@ -96,6 +98,10 @@ class RunDirectory:
         return path
 
     def write_config(self, config: Any) -> Path:
+        """``config.json``, and ``provenance.json`` beside it."""
+        from mimetic.reporting.provenance import provenance
+
+        self.write_json("provenance.json", provenance(config))
         return self.write_json("config.json", config)
 
     def write_summary(self, summary: Mapping[str, Any]) -> Path:
