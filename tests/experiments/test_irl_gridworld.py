@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
+
+import pytest
 
 from mimetic.core.types import TrajectorySet
 from mimetic.experiments.irl_gridworld import IrlGridworldConfig, quickstart_config, run
@@ -57,3 +60,22 @@ def test_runs_are_reproducible_for_a_seed(tmp_path: Path) -> None:
 def test_quickstart_defaults_are_small() -> None:
     config = quickstart_config()
     assert config.world.size <= 8 and max(config.demo_counts) <= 50
+
+
+def test_console_and_summary_say_whether_each_method_converged_and_why(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    stopped = replace(_tiny(tmp_path), demo_counts=(), maxent=MaxEntConfig(max_iterations=3),
+                      maxent_variants=("causal",))
+    path = run(stopped)
+    out = capsys.readouterr().out
+    markdown = (path / "summary.md").read_text()
+    summary = json.loads((path / "summary.json").read_text())
+    line = summary["methods"]["maxent-causal"]["convergence"]
+    assert line.startswith("not converged: scaled gradient") and "max_iterations = 3" in line
+    assert f"maxent-causal: {line}" in out and f"- maxent-causal: {line}." in markdown
+    loose = replace(stopped, maxent=MaxEntConfig(max_iterations=300, tolerance=10.0),
+                    out_root=str(tmp_path / "loose"))
+    summary = json.loads((run(loose) / "summary.json").read_text())
+    assert summary["methods"]["maxent-causal"]["converged"]
+    assert "<= tolerance 10 at iteration 1" in summary["methods"]["maxent-causal"]["convergence"]
+    assert "maxent-causal:" not in capsys.readouterr().out.split("seconds")[-1]

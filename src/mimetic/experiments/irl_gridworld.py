@@ -120,10 +120,23 @@ def evaluate_maxent(mdp: TabularMDP, demos: TrajectorySet, config: MaxEntConfig,
         "reward_correlation": reward_correlation(mdp.reward, result.reward),
         "iterations": result.iterations,
         "converged": result.converged,
+        "convergence": _maxent_convergence(mdp, config, result),
         "final_log_likelihood": result.log_likelihood[-1],
         "seconds": seconds,
     }
     return metrics, result
+
+
+def _maxent_convergence(mdp: TabularMDP, config: MaxEntConfig, result: Any) -> str:
+    """Why MaxEnt stopped, in words (its test: max |gradient| / sum_t gamma^t <= tolerance)."""
+    scale = float(np.sum(mdp.discount ** np.arange(mdp.horizon)))  # type: ignore[arg-type]
+    gradient = result.gradient_norm[-1] / scale
+    if result.converged:
+        return (f"scaled gradient {gradient:.2g} <= tolerance {config.tolerance:g} at "
+                f"iteration {result.iterations}")
+    return (f"not converged: scaled gradient {gradient:.2g} > tolerance {config.tolerance:g} "
+            f"after max_iterations = {config.max_iterations} (raise max_iterations or the "
+            "learning rate, or loosen the tolerance)")
 
 
 def evaluate_apprenticeship(mdp: TabularMDP, demos: TrajectorySet,
@@ -145,6 +158,11 @@ def evaluate_apprenticeship(mdp: TabularMDP, demos: TrajectorySet,
         "reward_correlation": reward_correlation(mdp.reward, learned),
         "iterations": len(result.margins),
         "converged": result.converged,
+        "convergence": (f"margin {result.margins[-1]:.3g} <= epsilon {config.epsilon:g} at "
+                        f"iteration {len(result.margins)}" if result.converged else
+                        f"not converged: margin {result.margins[-1]:.3g} > epsilon "
+                        f"{config.epsilon:g} after max_iterations = {config.max_iterations} "
+                        "(raise max_iterations or epsilon)"),
         "final_margin": float(result.margins[-1]),
         "seconds": seconds,
     }
@@ -289,6 +307,8 @@ def _markdown(summary: dict[str, Any]) -> str:
                      f"{m['reward_correlation']:.3f} | {m['iterations']} | "
                      f"{m['seconds']:.2f} |")
     lines.append("")
+    lines += [f"- {method}: {m['convergence']}." for method, m in summary["methods"].items()]
+    lines.append("")
     lines += [f"![{Path(p).stem}]({p})" for p in summary["plots"]]
     return "\n".join(lines) + "\n"
 
@@ -303,6 +323,9 @@ def _print_table(summary: dict[str, Any]) -> None:
         print(f"  {method:<20}{m['value_difference']:>12.4f}"
               f"{m['feature_expectation_distance']:>12.4f}{m['reward_correlation']:>13.3f}"
               f"{m['seconds']:>9.2f}")
+    for method, m in summary["methods"].items():
+        if not m["converged"]:
+            print(f"  {method}: {m['convergence']}")
 
 
 # ------------------------------------------------------------------------- train entries
@@ -391,5 +414,5 @@ def train(config: TrainMaxEntConfig | TrainApprenticeshipConfig) -> Path:
         + "\n".join(f"- {k}: {v}" for k, v in metrics.items()) + "\n\n"
         + "\n".join(f"![{Path(p).stem}]({p})" for p in plots) + "\n")
     print(f"{name}: value difference {metrics['value_difference']:.4f}, reward correlation "
-          f"{metrics['reward_correlation']:.3f}")
+          f"{metrics['reward_correlation']:.3f}; {metrics['convergence']}")
     return run_dir.path
