@@ -87,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         config = tyro.cli(type(default), default=default, args=rest[1:],
                           prog=f"mimetic {command} {name}", description=entry.summary)
         result = entry.load_run()(config)
-    except (ValueError, FileNotFoundError, KeyError) as error:
+    except (ValueError, FileNotFoundError, KeyError, ModuleNotFoundError) as error:
         if os.environ.get("MIMETIC_DEBUG"):
             raise
         print(f"mimetic {command} {name}: {error}\n(MIMETIC_DEBUG=1 shows the traceback)",

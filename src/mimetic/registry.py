@@ -54,7 +54,7 @@ EXPERIMENTS: dict[str, Entry] = {
     "dmp-lasa": Entry("mimetic.experiments.dmp_lasa:DmpLasaConfig",
                       "mimetic.experiments.dmp_lasa:run",
                       "DMPs on the 30 LASA handwriting shapes: reproduction error and a "
-                      "gallery (needs the 'lasa' extra)."),
+                      "gallery (needs the 'lasa' extra; 'mujoco' too unless --no-arm)."),
     "dagger-carracing": Entry(
         "mimetic.experiments.dagger_carracing:DaggerCarRacingConfig",
         "mimetic.experiments.dagger_carracing:run",

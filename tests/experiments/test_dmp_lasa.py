@@ -27,3 +27,32 @@ def test_run_reports_per_shape_errors_and_draws_the_gallery(tmp_path: Path) -> N
 def test_unknown_shapes_are_rejected_with_the_list(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="unknown LASA shape 'Circle'"):
         run(DmpLasaConfig(shapes=("Circle",), out_root=str(tmp_path), progress=False))
+
+
+def test_the_arm_needs_mujoco_and_says_so_before_anything_is_written(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "mujoco" else real(name, *a))
+    with pytest.raises(ModuleNotFoundError, match=r"extra 'mujoco'.*--no-arm"):
+        run(DmpLasaConfig(shapes=("Angle",), out_root=str(tmp_path), progress=False))
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_cli_names_the_missing_extra_in_two_lines(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib.util
+
+    from mimetic.cli import main
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "mujoco" else real(name, *a))
+    monkeypatch.delenv("MIMETIC_DEBUG", raising=False)
+    assert main(["run", "dmp-lasa", "--shapes", "Angle", "--out-root", str(tmp_path)]) == 2
+    error = capsys.readouterr().err
+    assert "pip install 'mimetic[mujoco]', or pass --no-arm" in error
+    assert "Traceback" not in error and len(error.strip().splitlines()) == 2
