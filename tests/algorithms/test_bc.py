@@ -93,6 +93,26 @@ def test_images_and_vectors_are_fused() -> None:
         policy.act({"proprio": np.zeros(4)})
 
 
+def test_float_images_are_refused_instead_of_divided_by_255(tmp_path: Path) -> None:
+    from mimetic.data.store import DemonstrationStore, StoreWindows
+    from mimetic.policies.bc import BCPolicy
+
+    rng = np.random.default_rng(4)
+    images = rng.random((6, 16, 16, 3))  # in [0, 1]: the encoder would divide them by 255
+    demos = [Trajectory(observations={"wrist_image": images, "proprio": rng.normal(size=(6, 4))},
+                        actions=rng.normal(size=(5, 7)))]
+    with pytest.raises(ValueError, match=r"observations\['wrist_image'\]: per-sample shape "
+                                         r"\(16, 16, 3\) is a camera image .* must be uint8 "
+                                         r"\(0-255\), got float"):
+        train_bc(demos, LearnerConfig(trainer=TrainerConfig(steps=1)), progress=False)
+    # a store holds the same images as float 3-D vectors: refused the same way
+    store = DemonstrationStore.create(tmp_path / "d.hdf5", "x")
+    store.append(demos)
+    with pytest.raises(ValueError, match="must be uint8"):
+        train_bc(StoreWindows(store.path, BCPolicy.window),
+                 LearnerConfig(trainer=TrainerConfig(steps=1)), progress=False)
+
+
 def test_training_is_seeded_and_the_trainer_seed_takes_effect() -> None:
     demos = _linear_demos()
     a = train_bc(demos, _learner(20, hidden=(16,), features=16, seed=5), progress=False)

@@ -20,7 +20,7 @@ from mimetic.core.seeding import SeedLike, derive
 from mimetic.core.types import Trajectory
 from mimetic.data.normalization import NormalizationStats
 from mimetic.data.windows import SequenceWindows, WindowDataset
-from mimetic.policies.base import spec_from_data
+from mimetic.policies.base import observation_dtypes, spec_from_data
 from mimetic.policies.bc import BCConfig, BCPolicy
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import TrainerConfig
@@ -43,7 +43,8 @@ def build_bc_policy(data: WindowDataset, config: BCConfig, seed: SeedLike = 0) -
     shapes = data.observation_shapes()  # type: ignore[attr-defined]
     spec = spec_from_data(shapes, data.action_array(),  # type: ignore[attr-defined]
                           data.episode_lengths(),  # type: ignore[attr-defined]
-                          discrete=config.head == "categorical")
+                          discrete=config.head == "categorical",
+                          observation_dtypes=observation_dtypes(data))
     stats = NormalizationStats.from_arrays(
         data.vector_arrays(skip=spec.image_keys()))  # type: ignore[attr-defined]
     return BCPolicy(config, spec, stats).initialize(initial_generator(seed))

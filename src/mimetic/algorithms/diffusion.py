@@ -20,7 +20,7 @@ from mimetic.core.seeding import SeedLike, derive
 from mimetic.core.types import Trajectory
 from mimetic.data.normalization import NormalizationStats
 from mimetic.data.windows import SequenceWindows, WindowDataset, WindowSpec
-from mimetic.policies.base import spec_from_data
+from mimetic.policies.base import observation_dtypes, spec_from_data
 from mimetic.policies.diffusion import DiffusionConfig, DiffusionPolicy
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import OptimizerConfig, TrainerConfig
@@ -56,7 +56,8 @@ def build_diffusion_policy(data: WindowDataset, config: DiffusionConfig,
     from ``seed``'s init stream."""
     shapes = data.observation_shapes()  # type: ignore[attr-defined]
     spec = spec_from_data(shapes, data.action_array(),  # type: ignore[attr-defined]
-                          data.episode_lengths(), discrete=False)  # type: ignore[attr-defined]
+                          data.episode_lengths(),  # type: ignore[attr-defined]
+                          discrete=False, observation_dtypes=observation_dtypes(data))
     stats = NormalizationStats.from_arrays(
         data.vector_arrays(skip=spec.image_keys()))  # type: ignore[attr-defined]
     return DiffusionPolicy(config, spec, stats).initialize(initial_generator(seed))

@@ -29,7 +29,7 @@ from mimetic.core.seeding import SeedLike, derive
 from mimetic.core.types import Trajectory
 from mimetic.data.normalization import NormalizationStats
 from mimetic.data.windows import SequenceWindows, WindowDataset
-from mimetic.policies.base import spec_from_data
+from mimetic.policies.base import observation_dtypes, spec_from_data
 from mimetic.policies.hydra import HydraConfig, HydraPolicy
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import TrainerConfig
@@ -71,7 +71,8 @@ def build_hydra_policy(data: WindowDataset, config: HydraConfig, seed: SeedLike 
     """A freshly initialised policy for ``data`` (its spec and statistics from the data)."""
     shapes = data.observation_shapes()  # type: ignore[attr-defined]
     spec = spec_from_data(shapes, data.action_array(),  # type: ignore[attr-defined]
-                          data.episode_lengths(), discrete=False)  # type: ignore[attr-defined]
+                          data.episode_lengths(),  # type: ignore[attr-defined]
+                          discrete=False, observation_dtypes=observation_dtypes(data))
     stats = NormalizationStats.from_arrays(
         data.vector_arrays(skip=spec.image_keys()))  # type: ignore[attr-defined]
     return HydraPolicy(config, spec, stats).initialize(initial_generator(seed))

@@ -772,6 +772,11 @@ class StoreWindows:
         shapes = {k: tuple(v.shape[1:]) for k, v in self.vectors.items()}
         return {**shapes, **self._image_shapes}
 
+    def observation_dtypes(self) -> dict[str, np.dtype[Any]]:
+        """dtype of each observation key as batches hold it (images uint8)."""
+        return {**{k: v.dtype for k, v in self.vectors.items()},
+                **{k: np.dtype(np.uint8) for k in self._image_shapes}}
+
     def action_array(self) -> np.ndarray:
         return self.actions
 

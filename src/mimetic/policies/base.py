@@ -112,10 +112,25 @@ class PolicySpec:
                    num_actions=int(data.get("num_actions", 0)), horizon=int(data["horizon"]))
 
 
+def observation_dtypes(data: Any) -> dict[str, Any] | None:
+    """``data.observation_dtypes()`` where the dataset has it (None otherwise)."""
+    method = getattr(data, "observation_dtypes", None)
+    return dict(method()) if callable(method) else None
+
+
 def spec_from_data(observation_shapes: dict[str, tuple[int, ...]], actions: np.ndarray,
-                   lengths: np.ndarray, discrete: bool) -> PolicySpec:
+                   lengths: np.ndarray, discrete: bool,
+                   observation_dtypes: Mapping[str, Any] | None = None) -> PolicySpec:
     """The spec of a dataset: ``actions`` is every action ``(N, ...)``; with ``discrete``
-    they must be non-negative integers, and ``num_actions`` is ``max + 1``."""
+    they must be non-negative integers, and ``num_actions`` is ``max + 1``. Observations
+    with three dimensions per sample are camera images to the encoders, which scale them
+    from 0-255: with ``observation_dtypes`` they must be uint8."""
+    for key, dtype in (observation_dtypes or {}).items():
+        if len(observation_shapes.get(key, ())) == 3 and np.dtype(dtype) != np.uint8:
+            raise ValueError(
+                f"observations[{key!r}]: per-sample shape {observation_shapes[key]} is a "
+                f"camera image to the policies and must be uint8 (0-255), got {dtype}; "
+                "convert with (image * 255).round().astype(np.uint8) for images in [0, 1]")
     if discrete:
         if not np.issubdtype(actions.dtype, np.integer) and not np.all(
                 np.equal(np.mod(actions, 1), 0)):
