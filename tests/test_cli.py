@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -95,3 +97,49 @@ def test_console_script_is_installed() -> None:
     result = subprocess.run([sys.executable, "-m", "mimetic.cli", "--version"],
                             capture_output=True, text=True, check=True)
     assert result.stdout.startswith("mimetic ")
+
+
+@dataclass(frozen=True)
+class _ProbeConfig:
+    """A run that fails after its directory exists."""
+
+    out_root: str = "runs"
+    """Folder of the run directory."""
+    fail: bool = True
+    """Raise a ValueError after writing config.json."""
+
+
+class _ProbeEntry:
+    summary = "probe"
+
+    def load_config(self) -> _ProbeConfig:
+        return _ProbeConfig()
+
+    def load_run(self) -> Any:
+        def run(config: _ProbeConfig) -> Path:
+            from mimetic.reporting.runs import RunDirectory
+
+            run_dir = RunDirectory.create("probe", config.out_root)
+            run_dir.write_config(config)
+            if config.fail:
+                raise ValueError("horizon: expected >= 1, got 0")
+            run_dir.write_summary({"value": 1})
+            return run_dir.path
+        return run
+
+
+def test_a_failed_run_is_marked_failed_and_reported_in_two_lines(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(EXPERIMENTS, "probe", _ProbeEntry())  # type: ignore[arg-type]
+    monkeypatch.delenv("MIMETIC_DEBUG", raising=False)
+    assert main(["run", "probe", "--out-root", str(tmp_path)]) == 2
+    error = capsys.readouterr().err
+    (folder,) = tmp_path.iterdir()
+    assert json.loads((folder / "summary.json").read_text()) == {
+        "status": "failed", "error": "ValueError: horizon: expected >= 1, got 0"}
+    assert "horizon: expected >= 1, got 0" in error and f"{folder} marked failed" in error
+    assert "Traceback" not in error
+    assert main(["run", "probe", "--out-root", str(tmp_path / "ok"), "--no-fail"]) == 0
+    (done,) = (tmp_path / "ok").iterdir()
+    assert json.loads((done / "summary.json").read_text()) == {"value": 1}

@@ -81,18 +81,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     import tyro
 
+    from mimetic.reporting.runs import created_count, mark_failed
+
     entry = table[name]
     default = entry.load_config()
+    before = created_count()
     try:
         config = tyro.cli(type(default), default=default, args=rest[1:],
                           prog=f"mimetic {command} {name}", description=entry.summary)
         result = entry.load_run()(config)
     except (ValueError, FileNotFoundError, KeyError, ModuleNotFoundError) as error:
+        failed = mark_failed(before, error)
         if os.environ.get("MIMETIC_DEBUG"):
             raise
-        print(f"mimetic {command} {name}: {error}\n(MIMETIC_DEBUG=1 shows the traceback)",
-              file=sys.stderr)
+        where = "".join(f"\n(run directory {p} marked failed)" for p in failed)
+        print(f"mimetic {command} {name}: {error}{where}\n(MIMETIC_DEBUG=1 shows the "
+              "traceback)", file=sys.stderr)
         return 2
+    except BaseException as error:  # a bug or an interrupt: mark the run, keep the traceback
+        mark_failed(before, error)
+        raise
     if result is not None:
         what = "store" if Path(result).suffix in (".hdf5", ".h5") else "run directory"
         print(f"{what}: {result}")

@@ -8,7 +8,8 @@ Layout (stable; later algorithms add files, never move these)::
                         package versions, the configuration's seeds
         metrics.csv     one row per logged step; columns: series, step, then metric names
         tensorboard/    the same metrics as TensorBoard scalars, tagged <series>/<metric>
-        summary.json    machine-readable results (what tests and reports read)
+        summary.json    machine-readable results (what tests and reports read); a run that
+                        failed under the CLI has {"status": "failed", "error": ...} instead
         summary.md      a short human-readable report linking the plots
         plots/*.png     figures
         artifacts/      learned rewards, policies, demonstrations (npz / safetensors)
@@ -57,6 +58,30 @@ def to_jsonable(value: Any) -> Any:
     return value
 
 
+_CREATED: list[Path] = []
+"""Run directories made by :meth:`RunDirectory.create` in this process, in order (what
+:func:`mark_failed` marks when a command fails)."""
+
+
+def created_count() -> int:
+    """How many run directories this process has created so far."""
+    return len(_CREATED)
+
+
+def mark_failed(since: int, error: BaseException) -> list[Path]:
+    """Give every run directory created after the first ``since`` that has no
+    ``summary.json`` one saying ``{"status": "failed", "error": ...}``; returns them."""
+    marked = []
+    for path in _CREATED[since:]:
+        summary = path / "summary.json"
+        if path.is_dir() and not summary.exists():
+            atomic_write_text(summary, json.dumps({
+                "status": "failed", "error": f"{type(error).__name__}: {error}"},
+                indent=2) + "\n")
+            marked.append(path)
+    return marked
+
+
 class RunDirectory:
     """A run's output folder; see the module docstring for its layout."""
 
@@ -79,6 +104,7 @@ class RunDirectory:
                 candidate.mkdir(parents=True, exist_ok=False)
             except FileExistsError:
                 continue
+            _CREATED.append(candidate)
             return cls(candidate)
         raise RuntimeError(f"could not create a run directory under {base}")
 
