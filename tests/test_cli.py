@@ -139,7 +139,16 @@ def test_a_failed_run_is_marked_failed_and_reported_in_two_lines(
     assert json.loads((folder / "summary.json").read_text()) == {
         "status": "failed", "error": "ValueError: horizon: expected >= 1, got 0"}
     assert "horizon: expected >= 1, got 0" in error and f"{folder} marked failed" in error
-    assert "Traceback" not in error
+    assert "Traceback" not in error and "--debug shows the traceback" in error
     assert main(["run", "probe", "--out-root", str(tmp_path / "ok"), "--no-fail"]) == 0
     (done,) = (tmp_path / "ok").iterdir()
     assert json.loads((done / "summary.json").read_text()) == {"value": 1}
+
+
+def test_debug_shows_the_traceback(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(EXPERIMENTS, "probe", _ProbeEntry())  # type: ignore[arg-type]
+    monkeypatch.delenv("MIMETIC_DEBUG", raising=False)
+    with pytest.raises(ValueError, match="horizon: expected >= 1"):
+        main(["run", "probe", "--debug", "--out-root", str(tmp_path)])
+    (folder,) = tmp_path.iterdir()
+    assert json.loads((folder / "summary.json").read_text())["status"] == "failed"

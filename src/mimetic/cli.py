@@ -27,6 +27,7 @@ commands:
                    mistakes, predictability of its labels (mimetic check-expert --list)
   data info FILE   summarise a demonstration store (HDF5, robomimic layout)
   data check FILE  check a demonstration store; exit 1 and list problems if damaged
+  data import|export SOURCE OUT   robomimic files in and out of the store
 
   mimetic COMMAND NAME --help   shows every option of NAME, from its config dataclass.
   Each run writes a run directory (config.json, metrics.csv, summary.json, summary.md,
@@ -35,6 +36,7 @@ commands:
 options:
   -h, --help       show this message
   --version        print the version
+  --debug          (anywhere) show the traceback of an error; also MIMETIC_DEBUG=1
 """
 
 TABLES: dict[str, tuple[str, dict[str, Entry]]] = {
@@ -55,6 +57,8 @@ def _listing(command: str) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args or bool(os.environ.get("MIMETIC_DEBUG"))
+    args = [a for a in args if a != "--debug"]
     if not args or args[0] in ("-h", "--help"):
         print(USAGE)
         for command in TABLES:
@@ -92,11 +96,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         result = entry.load_run()(config)
     except (ValueError, FileNotFoundError, KeyError, ModuleNotFoundError) as error:
         failed = mark_failed(before, error)
-        if os.environ.get("MIMETIC_DEBUG"):
+        if debug:
             raise
         where = "".join(f"\n(run directory {p} marked failed)" for p in failed)
-        print(f"mimetic {command} {name}: {error}{where}\n(MIMETIC_DEBUG=1 shows the "
-              "traceback)", file=sys.stderr)
+        print(f"mimetic {command} {name}: {error}{where}\n(--debug shows the traceback)",
+              file=sys.stderr)
         return 2
     except BaseException as error:  # a bug or an interrupt: mark the run, keep the traceback
         mark_failed(before, error)
