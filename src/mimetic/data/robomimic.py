@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from mimetic.core.fileio import umask_mode
+from mimetic.core.fileio import published
 from mimetic.core.types import Trajectory
 from mimetic.data.store import DemonstrationStore, _temporary, _write_dataset
 
@@ -99,7 +99,7 @@ def import_robomimic(source: str | os.PathLike[str], target: str | os.PathLike[s
                                  f"damaged?): {error}") from error
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = _temporary(target)
-    try:
+    with published(tmp, target):
         store = DemonstrationStore.create(tmp, str(env_args.get("env_name", source.stem)),
                                           env_args.get("env_kwargs", {}), overwrite=True)
         if episodes:
@@ -116,11 +116,6 @@ def import_robomimic(source: str | os.PathLike[str], target: str | os.PathLike[s
                 stored = json.loads(handle["data"].attrs["env_args"])
                 handle["data"].attrs["env_args"] = json.dumps({**stored,
                                                                "type": env_args["type"]})
-        umask_mode(tmp)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return DemonstrationStore(target)
 
 
@@ -137,7 +132,7 @@ def export_robomimic(store_path: str | os.PathLike[str], target: str | os.PathLi
                               "replace it")
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = _temporary(target)
-    try:
+    with published(tmp, target):
         with h5py.File(store.path, "r") as source, h5py.File(tmp, "w") as out:
             data = out.create_group("data")
             total = int(source["data"].attrs["total"])
@@ -162,9 +157,4 @@ def export_robomimic(store_path: str | os.PathLike[str], target: str | os.PathLi
                 masks = out.create_group("mask")
                 for key in source["mask"]:
                     masks.create_dataset(key, data=source["mask"][key][()])
-        umask_mode(tmp)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return target

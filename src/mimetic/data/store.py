@@ -56,7 +56,7 @@ from typing import Any
 
 import numpy as np
 
-from mimetic.core.fileio import umask_mode
+from mimetic.core.fileio import published
 from mimetic.core.types import Trajectory
 from mimetic.data.windows import WindowBatch, WindowSpec, compact, window_indices
 
@@ -173,7 +173,7 @@ class DemonstrationStore:
         h5py = _h5py()
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = _temporary(path)
-        try:
+        with published(tmp, path):
             with h5py.File(tmp, "w") as handle:
                 data = handle.create_group("data")
                 data.attrs["total"] = 0
@@ -183,11 +183,6 @@ class DemonstrationStore:
                 data.attrs["mimetic_format"] = STORE_FORMAT
                 data.attrs["mimetic_format_version"] = STORE_FORMAT_VERSION
             _fsync(tmp)
-            umask_mode(tmp)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
         return cls(path)
 
     # ------------------------------------------------------------------------------- writing
@@ -199,11 +194,11 @@ class DemonstrationStore:
                 raise TypeError(f"trajectories[{index}]: expected a Trajectory, got "
                                 f"{type(trajectory).__name__}")
         _check_label_names(self.path, episodes)
-        self._check_compatible(episodes)
         layout = self.layout()
+        self._check_compatible(episodes, layout)
         h5py = _h5py()
         tmp = _temporary(self.path)
-        try:
+        with published(tmp, self.path):
             shutil.copyfile(self.path, tmp)
             with h5py.File(tmp, "r+") as handle:
                 data = handle["data"]
@@ -213,19 +208,14 @@ class DemonstrationStore:
                 data.attrs["total"] = first + len(episodes)
                 _write_masks(handle, first + len(episodes))
             _fsync(tmp)
-            umask_mode(tmp)
-            os.replace(tmp, self.path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
         return list(range(first, first + len(episodes)))
 
-    def _check_compatible(self, episodes: list[Trajectory]) -> None:
+    def _check_compatible(self, episodes: list[Trajectory], layout: dict[str, Any]) -> None:
         """Refuse episodes whose keys, per-sample shapes or kinds of dtype differ from the
-        file's (its first episode), naming the episode and key; nothing is written."""
-        if len(self) == 0 or not episodes:
+        file's ``layout`` (its first episode), naming the episode and key."""
+        if layout["actions"] is None:  # an empty store takes any first episode
             return
-        layout = self.layout()
+        expected = _by_dataset(layout)
         for index, trajectory in enumerate(episodes):
             where = f"{self.path}: new episode {index}"
             arrays = _episode_arrays(trajectory)
@@ -236,11 +226,9 @@ class DemonstrationStore:
             if sorted(arrays["labels"]) != sorted(layout["labels"]):
                 raise ValueError(f"{where} has labels {sorted(arrays['labels'])}, the store "
                                  f"has {sorted(layout['labels'])}")
-            for group, name in [("obs", k) for k in layout["obs"]] + [("actions", "actions")] \
-                    + [("labels", k) for k in layout["labels"]]:
-                array = arrays[group][name] if group != "actions" else arrays["actions"]
-                shape, dtype = layout[group][name] if group != "actions" else layout["actions"]
-                key = f"obs/{name}" if group == "obs" else name
+            found = _by_dataset(arrays)
+            for key, (shape, dtype) in expected.items():
+                array = found[key]
                 if tuple(array.shape[1:]) != shape:
                     raise ValueError(f"{where}, key {key}: per-sample shape "
                                      f"{tuple(array.shape[1:])}, the store has {shape}")
@@ -341,6 +329,14 @@ def _episode_arrays(trajectory: Trajectory) -> dict[str, Any]:
             "labels": {k: np.asarray(v) for k, v in (trajectory.labels or {}).items()}}
 
 
+def _by_dataset(groups: dict[str, Any]) -> dict[str, Any]:
+    """An episode's arrays (:func:`_episode_arrays`) or a store's layout, keyed by dataset
+    path within the episode group: ``obs/<key>``, ``actions``, ``<label>``."""
+    actions = {} if groups["actions"] is None else {"actions": groups["actions"]}
+    return {**{f"obs/{k}": v for k, v in groups["obs"].items()}, **actions,
+            **groups["labels"]}
+
+
 def _write_episode(data: Any, index: int, trajectory: Trajectory,
                    layout: dict[str, Any] | None = None) -> None:
     """Write one episode; arrays are cast to the dtypes of ``layout`` (the file's) if given."""
@@ -351,20 +347,20 @@ def _write_episode(data: Any, index: int, trajectory: Trajectory,
     group.attrs["array_observations"] = not isinstance(trajectory.observations, dict)
     group.attrs["has_rewards"] = trajectory.rewards is not None
 
-    def typed(array: np.ndarray, kind: str, key: str) -> np.ndarray:
-        if not layout or layout.get(kind) is None:
-            return array
-        stored = layout[kind] if kind == "actions" else layout[kind].get(key)
+    expected = _by_dataset(layout) if layout else {}
+
+    def typed(array: np.ndarray, key: str) -> np.ndarray:
+        stored = expected.get(key)
         return array if stored is None else array.astype(stored[1], copy=False)
 
     obs_group = group.create_group("obs")
     final_group = group.create_group("final_obs")
     for key, values in arrays["obs"].items():
-        values = typed(values, "obs", key)
+        values = typed(values, f"obs/{key}")
         _write_dataset(obs_group, key, values[:length])
         _write_dataset(final_group, key, values[length:])
         _write_next_obs(group, key)
-    _write_dataset(group, "actions", typed(arrays["actions"], "actions", "actions"))
+    _write_dataset(group, "actions", typed(arrays["actions"], "actions"))
     rewards = trajectory.rewards if trajectory.rewards is not None else np.zeros(length)
     _write_dataset(group, "rewards", np.asarray(rewards))
     dones = np.zeros(length, dtype=np.int64)
@@ -372,7 +368,7 @@ def _write_episode(data: Any, index: int, trajectory: Trajectory,
         dones[-1] = 1
     _write_dataset(group, "dones", dones)
     for key, values in arrays["labels"].items():
-        _write_dataset(group, key, typed(values, "labels", key))
+        _write_dataset(group, key, typed(values, key))
     group.attrs["mimetic_labels"] = json.dumps(sorted(arrays["labels"]))
 
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from mimetic.core.fileio import umask_mode
+from mimetic.core.fileio import published
 
 
 def write_video(frames: Sequence[np.ndarray] | np.ndarray, path: str | os.PathLike[str],
@@ -38,7 +38,7 @@ def write_video(frames: Sequence[np.ndarray] | np.ndarray, path: str | os.PathLi
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".mp4", dir=path.parent)
     os.close(fd)
-    try:
+    with published(tmp, path):
         writer = imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=1,
                                     format="FFMPEG")
         try:
@@ -46,11 +46,6 @@ def write_video(frames: Sequence[np.ndarray] | np.ndarray, path: str | os.PathLi
                 writer.append_data(frame)
         finally:
             writer.close()
-        umask_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 
