@@ -41,6 +41,26 @@ def test_bench_prints_and_saves_every_case(tmp_path: Path,
     assert (path / "plots" / "seconds_per_iteration.png").is_file()
 
 
+def test_ours_is_timed_with_one_blas_thread_as_the_reference_is(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """CPU time with two OpenBLAS threads counts their spinning; each library gets one."""
+    from threadpoolctl import threadpool_info
+
+    import mimetic.bench.irl as bench
+
+    seen: list[int] = []
+    timed = bench._sparse_gradient
+
+    def spy(*args: object) -> np.ndarray:
+        seen.extend(pool["num_threads"] for pool in threadpool_info())
+        return timed(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(bench, "_sparse_gradient", spy)
+    run(IrlBenchConfig(sizes=(4,), slips=(0.3,), horizon=5, repeats=1, num_demos=2,
+                       variants=("causal",), dense_max_gb=0.0, out_root=str(tmp_path)))
+    assert seen and set(seen) == {1}
+
+
 def test_bench_skips_the_dense_reference_when_it_would_not_fit(tmp_path: Path) -> None:
     path = run(IrlBenchConfig(sizes=(6,), slips=(0.0,), variants=("causal",), horizon=5,
                               repeats=1, num_demos=2, dense_max_gb=1e-9,

@@ -306,3 +306,53 @@ def test_passes_over_each_layout_equal_the_sparse_matrix(kind: str) -> None:
         expected_visits.append(np.einsum("s,sa,sat->t", expected_visits[-1], policy[t], dense))
     np.testing.assert_allclose(forward_visitation(mdp, policy, start, 3),
                                np.array(expected_visits), rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("kind", ["deterministic", "slip", "shared", "disjoint"])
+@pytest.mark.parametrize("temperature", [None, 1.0, 0.5])
+def test_backups_over_each_layout_equal_a_dense_backward_induction(kind: str,
+                                                                   temperature: float | None
+                                                                   ) -> None:
+    """Soft and hard finite-horizon backups (discount, terminal states, kept Q-values) on each
+    layout -- the slip layout adds its common part after the maximum -- equal the textbook
+    recursion on the dense model."""
+    from scipy.special import logsumexp
+
+    from mimetic.tabular.planning import forward_visitation, soft_value_iteration, value_iteration
+
+    terminal = np.zeros(25, dtype=bool)
+    terminal[[3, 17]] = True
+    initial = np.where(terminal, 0.0, 1.0) / (~terminal).sum()
+    mdp = _random_mdp(kind, seed=4).with_changes(terminal=terminal, discount=0.9, horizon=6,
+                                                 initial_distribution=initial)
+    rng = np.random.default_rng(8)
+    rewards = rng.normal(scale=3.0, size=(6, mdp.num_states))
+    dense = mdp.transitions.toarray().reshape(mdp.num_states, mdp.num_actions, mdp.num_states)
+    values = np.zeros(mdp.num_states)
+    q_expected, policy_expected = [], []
+    for t in range(5, -1, -1):
+        q = rewards[t][:, None] + 0.9 * dense @ values
+        if temperature is None:
+            policy = np.eye(mdp.num_actions)[q.argmax(axis=1)]
+            values = q.max(axis=1)
+        else:
+            values = temperature * logsumexp(q / temperature, axis=1)
+            policy = np.exp(q / temperature - values[:, None] / temperature)
+        values[terminal] = rewards[t][terminal]
+        q_expected.insert(0, q)
+        policy_expected.insert(0, policy)
+    plan = (value_iteration(mdp, rewards) if temperature is None
+            else soft_value_iteration(mdp, rewards, temperature=temperature))
+    np.testing.assert_allclose(plan.values[0], values, rtol=1e-12, atol=1e-12)
+    assert plan.q_values is not None
+    np.testing.assert_allclose(plan.q_values, np.array(q_expected), rtol=1e-12, atol=1e-12)
+    live = ~terminal
+    np.testing.assert_allclose(plan.policy[:, live], np.array(policy_expected)[:, live],
+                               rtol=1e-10, atol=1e-14)
+    start = rng.dirichlet(np.ones(mdp.num_states))
+    expected_visits = [start]
+    for t in range(5):
+        flowing = expected_visits[-1] * live
+        expected_visits.append(np.einsum("s,sa,sat->t", flowing, plan.policy[t], dense))
+    np.testing.assert_allclose(forward_visitation(mdp, plan.policy, start, 6),
+                               np.array(expected_visits), rtol=1e-12, atol=1e-15)

@@ -13,8 +13,10 @@ its buffers to it) sees during one iteration. Building the dense model is not ti
 With ``--reference-python`` (a virtual environment with imitation 1.0.1) the same MDPs of
 ``--reference-sizes`` go to ``benchmarks/mce_reference.py``, which times imitation's MCE IRL
 passes (``mce_partition_fh`` and ``mce_occupancy_measures``, on its dense model) in a process
-with one BLAS thread; ours is timed by CPU time too (the sparse passes use one thread), and
-the table gives the ratio to our causal variant, the same maximum causal entropy model.
+with one BLAS thread; ours is timed by CPU time too, with BLAS held to one thread
+(``threadpoolctl``: with two, OpenBLAS's idle threads spin and add CPU time that buys no wall
+time), and the table gives the ratio to our causal variant, the same maximum causal entropy
+model.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from mimetic.bench.dense_reference import dense_maxent_gradient, dense_transitions
 from mimetic.irl.maxent import (
@@ -114,14 +117,20 @@ def _sparse_gradient(mdp: TabularMDP, theta: np.ndarray, statistics: MaxEntStati
 
 def run(config: IrlBenchConfig) -> Path:
     """Run the benchmark, print the table and write the run directory."""
+    with threadpool_limits(limits=1):  # one BLAS thread, as the reference gets
+        return _run(config)
+
+
+def _run(config: IrlBenchConfig) -> Path:
     run_dir = RunDirectory.create("bench-irl", config.out_root)
     run_dir.write_config(config)
     rows: list[dict[str, Any]] = []
     dense_limit = (config.dense_max_gb if config.dense_max_gb is not None
                    else 0.6 * _physical_memory_gb())
     load_before = os.getloadavg()
-    print(f"MaxEnt IRL gradient iteration, horizon {config.horizon}, 5 actions, CPU seconds "
-          f"({platform.processor() or platform.machine()}, numpy {np.__version__})")
+    print(f"MaxEnt IRL gradient iteration, horizon {config.horizon}, 5 actions, CPU seconds, "
+          f"one BLAS thread ({platform.processor() or platform.machine()}, "
+          f"numpy {np.__version__})")
     cases: list[tuple[int, float, Path]] = []
     scratch = Path(tempfile.mkdtemp(prefix="bench-irl-"))
     header = (f"{'states':>8} {'slip':>5} {'nnz':>9} {'variant':>10} {'sparse s/it':>12} "

@@ -71,6 +71,10 @@ class SuccessorGroups:
     slot: np.ndarray | None = None
     """``(A, S)`` flat index ``k * S + s`` into ``(K, S)`` arrays of each row's deviating
     successor (with ``common`` and ``deviation``, or None)."""
+    target: np.ndarray | None = None
+    """``(A, S)`` the deviating successor's state, ``states.ravel()[slot]`` (slip only)."""
+    common_matrix: sp.csr_array | None = None
+    """``(S, S)`` CSR of the common part, for linear (expectation) passes (slip only)."""
 
     @property
     def rows_per_group(self) -> int:
@@ -113,12 +117,28 @@ def successor_groups(transitions: sp.csr_array, num_actions: int) -> SuccessorGr
         if np.all(np.count_nonzero(deviation, axis=0) <= 1):
             slot = deviation.argmax(axis=0)
             flat = slot * num_states + np.arange(num_states)
+            sources = np.broadcast_to(np.arange(num_states), common.shape)
+            common_matrix = _compact(sp.csr_array(
+                (common.ravel(), (sources.ravel(), states.ravel())),
+                shape=(num_states, num_states)))
             return SuccessorGroups(
                 by=by, states=_readonly(states), weights=_readonly(weights),
                 common=_readonly(common),
                 deviation=_readonly(np.take_along_axis(deviation, slot[None], axis=0)[0]),
-                slot=_readonly(flat))
+                slot=_readonly(flat), target=_readonly(states.ravel()[flat]),
+                common_matrix=common_matrix)
     return SuccessorGroups(by=by, states=_readonly(states), weights=_readonly(weights))
+
+
+def _compact(matrix: sp.csr_array) -> sp.csr_array:
+    """``matrix`` without explicit zeros and with 32-bit indices where they fit (a third less
+    memory traffic per product)."""
+    matrix.sum_duplicates()
+    matrix.eliminate_zeros()
+    if max(matrix.shape) < np.iinfo(np.int32).max and matrix.nnz < np.iinfo(np.int32).max:
+        matrix.indices = matrix.indices.astype(np.int32)
+        matrix.indptr = matrix.indptr.astype(np.int32)
+    return matrix
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
@@ -269,31 +289,34 @@ class TabularMDP:
         return sp.csr_array(self.transitions.T)
 
     @cached_property
-    def forward_operators(self) -> tuple[sp.csr_array | None, sp.csr_array]:
-        """``(shared, by_row)``: ``P^T`` for forward passes over action-major flows ``f``
-        (``f[a, s]`` = mass moving from ``s`` by action ``a``), as
-        ``D' = shared @ sum_a f[a] + by_row @ f.ravel()``. ``by_row`` is ``(S, A S)`` with
-        column ``a S + s`` for row ``(s, a)``; with slip (:class:`SuccessorGroups`) it holds
-        only each row's deviation and ``shared`` ``(S, S)`` the common part, 2.5 times fewer
-        non-zeros on a 5-action gridworld; otherwise ``shared`` is None."""
+    def forward_operator(self) -> sp.csr_array:
+        """``P^T`` for forward passes over action-major flows ``f`` (``f[a, s]`` = mass moving
+        from ``s`` by action ``a``): ``D' = operator @ x``.
+
+        Without slip the operator is ``(S, A S)``, column ``a S + s`` for row ``(s, a)``, and
+        ``x = f.ravel()``. With slip (:class:`SuccessorGroups`) its first ``A S`` columns hold
+        only each row's deviation and ``A S + s`` the common part of state ``s``, so
+        ``x = [f.ravel(), sum_a f[a]]``: 2.5 times fewer non-zeros on a 5-action gridworld.
+        """
         groups = self.successor_groups
         num_states, num_actions = self.num_states, self.num_actions
         if groups.common is None:
             order = (np.arange(num_states)[None, :] * num_actions
                      + np.arange(num_actions)[:, None]).ravel()
-            return None, sp.csr_array(self.transitions[order].T)
-        assert groups.deviation is not None and groups.slot is not None
-        width = groups.states.shape[0]
-        sources = np.broadcast_to(np.arange(num_states), (width, num_states))
-        shared = sp.csr_array((groups.common.ravel(), (groups.states.ravel(), sources.ravel())),
-                              shape=(num_states, num_states))
-        by_row = sp.csr_array((groups.deviation.ravel(),
-                               (groups.states.ravel()[groups.slot].ravel(),
-                                np.arange(num_actions * num_states))),
-                              shape=(num_states, num_actions * num_states))
-        shared.eliminate_zeros()
-        by_row.eliminate_zeros()
-        return shared, by_row
+            operator = sp.csr_array(self.transitions[order].T)
+        else:
+            assert groups.deviation is not None and groups.slot is not None
+            width = groups.states.shape[0]
+            flows = num_actions * num_states
+            sources = np.broadcast_to(np.arange(flows, flows + num_states),
+                                      (width, num_states))
+            rows = np.concatenate([groups.states.ravel()[groups.slot].ravel(),
+                                   groups.states.ravel()])
+            columns = np.concatenate([np.arange(flows), sources.ravel()])
+            weights = np.concatenate([groups.deviation.ravel(), groups.common.ravel()])
+            operator = sp.csr_array((weights, (rows, columns)),
+                                    shape=(num_states, flows + num_states))
+        return _compact(operator)
 
     @cached_property
     def cumulative_transitions(self) -> np.ndarray:

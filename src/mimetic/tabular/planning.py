@@ -123,13 +123,21 @@ def _contract(groups: SuccessorGroups, values: np.ndarray,
     if groups.weights is None:
         return values
     if groups.common is not None:
-        assert groups.deviation is not None and groups.slot is not None
-        shared = np.einsum("kg,kg->g", groups.common, values)
-        result = np.take(values.ravel(), groups.slot, out=out)
-        result *= groups.deviation
+        shared, result = _slip_parts(groups, values, out)
         result += shared
         return result
     return np.einsum("kbg,kg->bg", groups.weights, values, out=out)
+
+
+def _slip_parts(groups: SuccessorGroups, values: np.ndarray,
+                out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The slip layout's two parts, ``(G,)`` ``sum_k common[k, g] values[k, g]`` and ``(A, G)``
+    ``deviation * values[slot]``, whose sum is the contraction."""
+    assert groups.common is not None and groups.deviation is not None
+    shared = np.einsum("kg,kg->g", groups.common, values)
+    # fancy indexing, not np.take(out=): take buffers its output in mode="raise" (3x slower)
+    deviating = values.ravel()[groups.slot]
+    return shared, np.multiply(deviating, groups.deviation, out=out)
 
 
 def row_max(values: np.ndarray) -> np.ndarray:
@@ -228,6 +236,19 @@ def expected_next_values_by_action(mdp: TabularMDP, values: np.ndarray) -> np.nd
     return _contract(groups, values[groups.states])
 
 
+def _expected_next_parts(mdp: TabularMDP, values: np.ndarray
+                         ) -> tuple[np.ndarray | None, np.ndarray]:
+    """:func:`expected_next_values_by_action` as ``base[None] + by_action``: ``base`` ``(S,)``
+    is the slip layout's part shared by every action of a state (None for other layouts,
+    where ``by_action`` is the whole expectation)."""
+    groups = mdp.successor_groups
+    if groups.common_matrix is None:
+        return None, expected_next_values_by_action(mdp, values)
+    deviating = values[groups.target]
+    deviating *= groups.deviation
+    return groups.common_matrix @ values, deviating
+
+
 def _finite_horizon_backup(mdp: TabularMDP, rewards: np.ndarray, discount: float,
                            temperature: float | None, keep_q_values: bool = True) -> Plan:
     """Backward induction over ``T = rewards.shape[0]`` steps; ``temperature=None`` is hard max.
@@ -243,15 +264,17 @@ def _finite_horizon_backup(mdp: TabularMDP, rewards: np.ndarray, discount: float
     for t in range(horizon - 1, -1, -1):
         # The state reward r_t(s) is shared by all actions of s, so it is added to V after the
         # (soft) maximum over actions of the continuation values; the policy does not see it.
-        continuation = expected_next_values_by_action(mdp, values[t + 1])
+        # Likewise the part of E[V'] common to every action of s (slip layouts).
+        base, continuation = _expected_next_parts(mdp, values[t + 1])
         if discount != 1.0:
             continuation *= discount
+        shared = rewards[t] if base is None else rewards[t] + discount * base
         if q_values is not None:
-            np.add(continuation, rewards[t], out=q_values[t])
+            np.add(continuation, shared, out=q_values[t])
         top = np.maximum.reduce(continuation, axis=0)
         local = policy[t]
         if temperature is None:
-            values[t] = rewards[t] + top
+            values[t] = shared + top
             local[:] = 0.0
             np.put_along_axis(local, continuation.argmax(axis=0)[None, :], 1.0, axis=0)
         else:
@@ -261,7 +284,7 @@ def _finite_horizon_backup(mdp: TabularMDP, rewards: np.ndarray, discount: float
             np.exp(local, out=local)
             total = local.sum(axis=0)
             local /= total
-            values[t] = rewards[t] + top + temperature * np.log(total)
+            values[t] = shared + top + temperature * np.log(total)
         if has_terminal:
             values[t][terminal] = rewards[t][terminal]
     return Plan(q_values=None if q_values is None else q_values.transpose(0, 2, 1),
@@ -416,15 +439,16 @@ def forward_visitation(mdp: TabularMDP, policy: np.ndarray, start: np.ndarray,
     live = None if not mdp.terminal_mask.any() else ~mdp.terminal_mask
     per_step = np.empty((horizon, mdp.num_states))
     per_step[0] = start
-    flow = np.empty((mdp.num_actions, mdp.num_states))  # action-major, as the passes make it
-    shared, by_row = mdp.forward_operators
+    operator = mdp.forward_operator
+    flows = mdp.num_actions * mdp.num_states
+    stacked = np.empty(operator.shape[1])  # [f.ravel(), mass] (slip) or f.ravel()
+    flow = stacked[:flows].reshape(mdp.num_actions, mdp.num_states)  # action-major
     for t in range(horizon - 1):
         mass = per_step[t] if live is None else per_step[t] * live
         np.multiply(_policy_at(policy, t).T, mass, out=flow)
-        following = by_row @ flow.ravel()
-        if shared is not None:
-            following += shared @ mass
-        per_step[t + 1] = following
+        if stacked.size > flows:
+            stacked[flows:] = mass
+        per_step[t + 1] = operator @ stacked
     return per_step
 
 
