@@ -77,8 +77,8 @@ def test_bad_input_is_named() -> None:
         fit_promp(demos[:1])
     bad = demos[1][0].copy()
     bad[5, 1] = np.nan
-    with pytest.raises(ValueError, match=r"demonstrations\[1\]: positions: expected finite "
-                                         r"values, got nan at index \(5, 1\)"):
+    with pytest.raises(ValueError, match=r"demonstrations\[1\]: positions: sample 5, "
+                                         r"dimension 1 is nan; expected finite values"):
         fit_promp([demos[0], (bad, demos[1][1])])
     with pytest.raises(ValueError, match=r"demonstrations\[1\]: 1 dimensions, the first has 2"):
         fit_promp([demos[0], (demos[1][0][:, :1], demos[1][1])])

@@ -45,8 +45,8 @@ def test_bad_input_is_named() -> None:
         fit_rhythmic(DEMO, TIMES ** 2)
     bad = DEMO.copy()
     bad[7, 0] = np.inf
-    with pytest.raises(ValueError, match=r"positions: expected finite values, got inf at "
-                                         r"index \(7, 0\)"):
+    with pytest.raises(ValueError, match=r"positions: sample 7, dimension 0 is inf; expected "
+                                         r"finite values"):
         fit_rhythmic(bad, TIMES)
     dmp = fit_rhythmic(DEMO, TIMES, RhythmicDMPConfig(num_basis=20))
     with pytest.raises(ValueError, match="amplitude: expected finite values"):

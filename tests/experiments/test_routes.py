@@ -13,12 +13,21 @@ from mimetic.routes.max_margin import MaxMarginConfig
 from mimetic.routes.maxent import MaxEntRouteConfig
 
 
+def _small_city(tmp_path: Path, iterations: int = 10, batch: int = 30,
+                **changes: object) -> RoutesConfig:
+    """The 8 x 8 synthetic city with short fits (Action runs half the iterations)."""
+    settings: dict[str, object] = dict(
+        network="synthetic", synthetic_size=8, trips=120, min_segments=5,
+        maxent=MaxEntRouteConfig(iterations=iterations, batch_trips=batch),
+        action=ActionRouteConfig(iterations=iterations // 2, batch_trips=batch),
+        max_margin=MaxMarginConfig(iterations=iterations, batch_trips=batch),
+        maps=0, out_root=str(tmp_path), progress=False)
+    settings.update(changes)
+    return RoutesConfig(**settings)  # type: ignore[arg-type]
+
+
 def test_the_table_has_every_model_weights_and_maps(tmp_path: Path) -> None:
-    config = RoutesConfig(network="synthetic", synthetic_size=8, trips=150, min_segments=5,
-                          maxent=MaxEntRouteConfig(iterations=10, batch_trips=30),
-                          action=ActionRouteConfig(iterations=5, batch_trips=30),
-                          max_margin=MaxMarginConfig(iterations=10, batch_trips=30),
-                          maps=2, out_root=str(tmp_path), progress=False)
+    config = _small_city(tmp_path, trips=150, maps=2)
     path = run(config)
     summary = json.loads((path / "summary.json").read_text())
     assert [row["model"] for row in summary["table"]] == list(MODELS)
@@ -62,12 +71,7 @@ def test_worker_processes_give_the_same_tables(tmp_path: Path) -> None:
     table one process gives, figure for figure."""
     tables = []
     for workers in (1, 2):
-        config = RoutesConfig(network="synthetic", synthetic_size=8, trips=120, min_segments=5,
-                              maxent=MaxEntRouteConfig(iterations=5, batch_trips=30),
-                              action=ActionRouteConfig(iterations=3, batch_trips=30),
-                              max_margin=MaxMarginConfig(iterations=5, batch_trips=30),
-                              maps=0, workers=workers, out_root=str(tmp_path / str(workers)),
-                              progress=False)
+        config = _small_city(tmp_path / str(workers), iterations=5, workers=workers)
         summary = json.loads((run(config) / "summary.json").read_text())
         tables.append([summary[name] for name in ("table", "pooled_table", "ceilings")])
     assert tables[0] == tables[1]
@@ -76,12 +80,7 @@ def test_worker_processes_give_the_same_tables(tmp_path: Path) -> None:
 
 
 def test_one_style_gives_one_table_and_the_oracle_ceiling(tmp_path: Path) -> None:
-    config = RoutesConfig(network="synthetic", synthetic_size=8, trips=120, min_segments=5,
-                          style_shares=(1.0, 0.0), ceiling_mixtures=0,
-                          maxent=MaxEntRouteConfig(iterations=10, batch_trips=30),
-                          action=ActionRouteConfig(iterations=5, batch_trips=30),
-                          max_margin=MaxMarginConfig(iterations=10, batch_trips=30),
-                          maps=0, out_root=str(tmp_path), progress=False)
+    config = _small_city(tmp_path, style_shares=(1.0, 0.0), ceiling_mixtures=0)
     summary = json.loads((run(config) / "summary.json").read_text())
     assert [row["model"] for row in summary["ceilings"]] == [
         "oracle: each trip's true style, no noise"]
@@ -92,12 +91,7 @@ def test_one_style_gives_one_table_and_the_oracle_ceiling(tmp_path: Path) -> Non
 
 def test_paired_differences_over_generator_seeds_claim_an_order_only_outside_zero(
         tmp_path: Path) -> None:
-    config = RoutesConfig(network="synthetic", synthetic_size=8, trips=120, min_segments=5,
-                          seeds=(1, 2), ceiling_mixtures=0,
-                          maxent=MaxEntRouteConfig(iterations=8, batch_trips=24),
-                          action=ActionRouteConfig(iterations=4, batch_trips=24),
-                          max_margin=MaxMarginConfig(iterations=8, batch_trips=24),
-                          maps=0, out_root=str(tmp_path), progress=False)
+    config = _small_city(tmp_path, iterations=8, batch=24, seeds=(1, 2), ceiling_mixtures=0)
     path = run(config)
     summary = json.loads((path / "summary.json").read_text())
     assert summary["generator_seeds"] == [0, 1, 2]
@@ -137,11 +131,7 @@ def test_a_maxent_fit_to_maxent_drawn_routes_of_one_style_matches_the_oracle(
 def test_the_generator_panel_has_four_cells_with_their_oracles(tmp_path: Path) -> None:
     from mimetic.experiments.routes import RoutesPanelConfig, run_panel
 
-    routes = RoutesConfig(network="synthetic", synthetic_size=8, trips=120, min_segments=5,
-                          maxent=MaxEntRouteConfig(iterations=6, batch_trips=24),
-                          action=ActionRouteConfig(iterations=3, batch_trips=24),
-                          max_margin=MaxMarginConfig(iterations=6, batch_trips=24),
-                          per_style=False, maps=0, out_root=str(tmp_path), progress=False)
+    routes = _small_city(tmp_path, iterations=6, batch=24, per_style=False)
     summary = json.loads((run_panel(RoutesPanelConfig(routes=routes)) / "summary.json")
                          .read_text())
     assert list(summary["cells"]) == ["perturbed, one style", "perturbed, mixture",
@@ -149,3 +139,10 @@ def test_the_generator_panel_has_four_cells_with_their_oracles(tmp_path: Path) -
     for cell in summary["cells"].values():
         assert set(MODELS) | {"oracle", "best single vector"} == set(cell)
         assert all(0 <= value <= 100 for value in cell.values())
+
+
+def test_a_style_without_training_trips_is_refused_not_scored_as_empty(tmp_path: Path) -> None:
+    """3% local drivers in 120 trips: generator seed 0 puts both local trips in the test set;
+    the per-style table cannot fit their models and says so."""
+    with pytest.raises(ValueError, match="style 'local' has 2 test trips but no training trips"):
+        run(_small_city(tmp_path, iterations=4, style_shares=(0.97, 0.03), ceiling_mixtures=0))

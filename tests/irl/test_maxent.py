@@ -713,22 +713,25 @@ def test_the_log_space_pass_stays_finite_where_the_linear_pass_underflows() -> N
     np.testing.assert_allclose(passes.policy, expected_policy, atol=1e-12)
 
 
-def test_backward_pass_grouped_by_row_matches_dense_reference() -> None:
+@pytest.mark.parametrize("by", ["row", "ragged"])
+def test_backward_pass_grouped_by_row_matches_dense_reference(by: str) -> None:
     """Actions with disjoint successor sets: each state's union is A times a row's width, so
-    the layout groups rows, not states; the pass must still equal the dense log-sum-exp."""
+    the layout groups rows, not states; with one row that reaches every state, rows are kept
+    unpadded (ragged). The pass must still equal the dense log-sum-exp."""
     rng = np.random.default_rng(4)
     num_states, num_actions, width = 30, 4, 3
     rows, columns, values = [], [], []
     for row in range(num_states * num_actions):
-        rows += [row] * width
-        columns += list(rng.choice(num_states, size=width, replace=False))
-        values += list(rng.dirichlet(np.ones(width)))
+        reach = num_states if (by == "ragged" and row == 5) else width
+        rows += [row] * reach
+        columns += list(rng.choice(num_states, size=reach, replace=False))
+        values += list(rng.dirichlet(np.ones(reach)))
     transitions = sp.csr_array((values, (rows, columns)),
                                shape=(num_states * num_actions, num_states))
     mdp = TabularMDP(transitions=transitions, num_actions=num_actions,
                      initial_distribution=np.full(num_states, 1.0 / num_states),
                      features=np.eye(num_states), horizon=7)
-    assert mdp.successor_groups.by == "row"
+    assert mdp.successor_groups.by == by
     reward = rng.normal(scale=300.0, size=num_states)
     expected_log_z, expected_policy = _reference_backward_pass(mdp, reward)
     passes = backward_pass(mdp, reward)
@@ -801,6 +804,14 @@ def test_an_exact_expert_occupancy_measure_gives_the_exact_gradient() -> None:
         occupancy_statistics(mdp, 2 * occupancy)
     with pytest.raises(ValueError, match=r"occupancy: expected shape \(T, S\) = \(8, 25\)"):
         occupancy_statistics(mdp, occupancy[:3])
+    leaking = occupancy.copy()
+    leaking[0] *= 0.5  # the first step is not a distribution: the error names it, not start=
+    with pytest.raises(ValueError, match=r"occupancy\[0\]: expected a distribution .*start="):
+        occupancy_statistics(mdp, leaking)
+    other = gridworld(size=4, slip=0.2, macrocells=4, horizon=8)  # statistics of another MDP
+    with pytest.raises(ValueError, match=r"statistics.expert_features has shape \(25,\), the "
+                                         r"MDP needs \(16,\)"):
+        maxent_irl(other, statistics, progress=False)
 
 
 def test_the_sgd_optimiser_takes_constant_steps_along_the_gradient() -> None:

@@ -134,3 +134,7 @@ def test_scoring_in_one_pass_equals_the_separate_functions() -> None:
                                          predict=False)
     assert all(r is None for r in skipped)
     np.testing.assert_array_equal(again, log_probs)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"routes\[1\]: runs .*, the trip is"):
+        score_action_routes(network, w, origins, destinations, [trips[0], *trips[2:], trips[2]])
+    with pytest.raises(ValueError, match="routes: 39 routes for 40 trips"):
+        score_action_routes(network, w, origins, destinations, trips[1:])

@@ -223,8 +223,9 @@ def test_number_of_actions_must_be_positive() -> None:
 def _random_mdp(kind: str, seed: int = 0, num_states: int = 25, num_actions: int = 4
                 ) -> TabularMDP:
     """'deterministic', 'slip' (epsilon-random actions), 'shared' (every action of a state
-    over the same successors with its own probabilities) or 'disjoint' (each action its own
-    successors: the union is A times a row)."""
+    over the same successors with its own probabilities), 'disjoint' (each action its own
+    successors: the union is A times a row) or 'reset' ('shared' with one action of one
+    state that reaches every state: padding to it would make the layout dense)."""
     rng = np.random.default_rng(seed)
     dense = np.zeros((num_states, num_actions, num_states))
     for s in range(num_states):
@@ -235,8 +236,10 @@ def _random_mdp(kind: str, seed: int = 0, num_states: int = 25, num_actions: int
             elif kind == "slip":
                 dense[s, a, neighbours] += 0.3 / num_actions
                 dense[s, a, neighbours[a]] += 0.7
-            elif kind == "shared":
+            elif kind == "shared" or (kind == "reset" and (s, a) != (0, 0)):
                 dense[s, a, neighbours[:3]] = rng.dirichlet(np.ones(3))
+            elif kind == "reset":
+                dense[s, a] = rng.dirichlet(np.ones(num_states))
             else:
                 dense[s, a, rng.choice(num_states, size=3, replace=False)] = rng.dirichlet(
                     np.ones(3))
@@ -247,13 +250,23 @@ def _random_mdp(kind: str, seed: int = 0, num_states: int = 25, num_actions: int
 
 @pytest.mark.parametrize(("kind", "by", "slip"), [
     ("deterministic", "state", False), ("slip", "state", True), ("shared", "state", False),
-    ("disjoint", "row", False)])
+    ("disjoint", "row", False), ("reset", "ragged", False)])
 def test_successor_groups_rebuild_the_transition_matrix_exactly(kind: str, by: str,
                                                                 slip: bool) -> None:
-    mdp = _random_mdp(kind)
+    mdp = _random_mdp(kind, num_states=60)
     groups = mdp.successor_groups
     assert groups.by == by and (groups.common is not None) == slip
     num_states, num_actions = mdp.num_states, mdp.num_actions
+    padded = groups.states.size if groups.weights is None else groups.weights.size
+    assert padded <= 2 * mdp.nnz  # never much larger than the sparse matrix
+    if by == "ragged":
+        assert groups.starts is not None and groups.weights is not None
+        rows = np.repeat(np.arange(mdp.transitions.shape[0]),
+                         np.diff(groups.starts, append=groups.states.size))
+        rebuilt = np.zeros((mdp.transitions.shape[0], num_states))
+        np.add.at(rebuilt, (rows, groups.states), groups.weights)
+        np.testing.assert_array_equal(rebuilt, mdp.transitions.toarray())
+        return
     width, num_groups = groups.states.shape
     rebuilt = np.zeros((mdp.transitions.shape[0], num_states))
     weights = (np.eye(width)[:, :, None].repeat(num_groups, axis=2) if groups.weights is None
@@ -273,7 +286,7 @@ def test_successor_groups_rebuild_the_transition_matrix_exactly(kind: str, by: s
     np.testing.assert_allclose(rebuilt, mdp.transitions.toarray(), rtol=0, atol=1e-15)
 
 
-@pytest.mark.parametrize("kind", ["deterministic", "slip", "shared", "disjoint"])
+@pytest.mark.parametrize("kind", ["deterministic", "slip", "shared", "disjoint", "reset"])
 def test_passes_over_each_layout_equal_the_sparse_matrix(kind: str) -> None:
     from scipy.special import logsumexp
 
@@ -294,12 +307,12 @@ def test_passes_over_each_layout_equal_the_sparse_matrix(kind: str) -> None:
     with np.errstate(divide="ignore"):
         expected = logsumexp(np.log(dense) + values, axis=2)  # (S, A)
         got = shift + np.log(scaled)
-    got = got.reshape(num_states, num_actions) if mdp.successor_groups.by == "row" else got.T
+    got = got.reshape(num_states, num_actions) if mdp.successor_groups.by != "state" else got.T
     best = expected.max(axis=1, keepdims=True)
     kept = expected > best - 600.0  # rows far below their state's best may underflow to -inf
     np.testing.assert_allclose(got[kept], expected[kept], rtol=1e-12)
     assert np.all(got[~kept] <= best.repeat(num_actions, axis=1)[~kept] - 600.0)
-    policy = rng.dirichlet(np.ones(num_actions), size=(3, num_states))
+    policy = rng.random((3, num_states, num_actions))  # the formula, even for rows not summing to 1
     start = rng.dirichlet(np.ones(num_states))
     expected_visits = [start]
     for t in range(2):
@@ -308,7 +321,7 @@ def test_passes_over_each_layout_equal_the_sparse_matrix(kind: str) -> None:
                                np.array(expected_visits), rtol=1e-12, atol=1e-15)
 
 
-@pytest.mark.parametrize("kind", ["deterministic", "slip", "shared", "disjoint"])
+@pytest.mark.parametrize("kind", ["deterministic", "slip", "shared", "disjoint", "reset"])
 @pytest.mark.parametrize("temperature", [None, 1.0, 0.5])
 def test_backups_over_each_layout_equal_a_dense_backward_induction(kind: str,
                                                                    temperature: float | None

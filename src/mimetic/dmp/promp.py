@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mimetic.dmp.discrete import check_finite
+from mimetic.dmp.discrete import check_demonstration, check_finite
 
 
 @dataclass(frozen=True)
@@ -201,18 +201,7 @@ class ProMP:
 def demonstration_weights(positions: np.ndarray, times: np.ndarray,
                           config: ProMPConfig) -> np.ndarray:
     """``(D N,)`` ridge-regressed weights of one ``(T, D)`` demonstration at ``(T,)`` times."""
-    positions = check_finite("positions", positions)
-    if positions.ndim == 1:
-        positions = positions[:, None]
-    times = check_finite("times", times)
-    if positions.ndim != 2 or times.shape != (positions.shape[0],):
-        raise ValueError(f"positions, times: expected shapes (T, D) and (T,), got "
-                         f"{positions.shape} and {times.shape}")
-    if np.any(np.diff(times) <= 0):
-        raise ValueError("times: expected strictly increasing time stamps")
-    if positions.shape[0] < config.num_basis:
-        raise ValueError(f"positions: {positions.shape[0]} samples are too few for "
-                         f"{config.num_basis} basis functions")
+    positions, times = check_demonstration(positions, times, config.num_basis)
     phase = (times - times[0]) / (times[-1] - times[0])
     features = promp_features(phase, config)
     gram = features.T @ features

@@ -32,6 +32,7 @@ import numpy as np
 
 from mimetic.dmp.discrete import (
     DMPConfig,
+    check_demonstration,
     check_finite,
     spring_damper_ramp,
     spring_damper_transition,
@@ -145,20 +146,11 @@ def fit_rhythmic(positions: np.ndarray, times: np.ndarray,
     times, the sample after the last being the first again (``times[-1] + dt`` is one
     period after ``times[0]``)."""
     config = config or RhythmicDMPConfig()
-    positions = check_finite("positions", positions)
-    if positions.ndim == 1:
-        positions = positions[:, None]
-    times = check_finite("times", times)
-    if positions.ndim != 2 or times.shape != (positions.shape[0],):
-        raise ValueError(f"positions, times: expected shapes (T, D) and (T,), got "
-                         f"{positions.shape} and {times.shape}")
+    positions, times = check_demonstration(positions, times, config.num_basis)
     steps = np.diff(times)
-    if steps.size < 3 or np.any(steps <= 0) or not np.allclose(steps, steps[0], rtol=1e-6):
+    if steps.size < 3 or not np.allclose(steps, steps[0], rtol=1e-6):
         raise ValueError("times: expected at least 4 evenly spaced, increasing time stamps "
                          "(resample one period onto a uniform grid)")
-    if positions.shape[0] < config.num_basis:
-        raise ValueError(f"positions: {positions.shape[0]} samples are too few for "
-                         f"{config.num_basis} basis functions")
     dt = float(steps[0])
     period = dt * positions.shape[0]
     tau = period / (2.0 * np.pi)

@@ -101,7 +101,11 @@ class RoutesConfig:
 def _worker_count(requested: int) -> int:
     import os
 
-    return requested or len(os.sched_getaffinity(0))
+    if requested:
+        return requested
+    if hasattr(os, "sched_getaffinity"):  # the cores this process may use (Linux)
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def _chunks(count: int, workers: int) -> list[np.ndarray]:
@@ -150,7 +154,9 @@ def _score_action(network: Any, w: np.ndarray, routes: list[np.ndarray], workers
     log-probabilities, trips grouped by destination (one cost-to-go each) over ``workers``
     processes."""
     from mimetic.core.parallel import map_jobs
+    from mimetic.routes.features import route_turns
 
+    route_turns(network, routes)  # a bad route is named by its index here, not in a worker's piece
     destinations = np.array([r[-1] for r in routes], dtype=np.int64)
     unique, inverse = np.unique(destinations, return_inverse=True)
     groups = [np.flatnonzero(np.isin(inverse, piece)) for piece in _chunks(len(unique), workers)]
@@ -387,7 +393,12 @@ def _seed_tables(network: Any, trip_config: Any, config: RoutesConfig,
         for k, name in enumerate(style_names):
             own = [train[i] for i in np.flatnonzero(train_styles == k)]
             members = np.flatnonzero(test_styles == k)
-            if not own or not members.size:
+            if members.size and not own:
+                raise ValueError(f"per-style table: style {name!r} has {members.size} test "
+                                 "trips but no training trips to fit its models; raise "
+                                 "--trips or the style's --style-shares, or pass "
+                                 "--no-per-style")
+            if not members.size:
                 continue
             fitted = _fit(network, own, config, timings, prefix=f"{name}_")
             per_style_costs[name] = fitted.costs

@@ -285,7 +285,11 @@ def occupancy_statistics(mdp: TabularMDP, occupancy: np.ndarray,
                          f"({states},), got {measure.shape}")
     initial = np.asarray(initial, dtype=np.float64)
     if initial.shape != (states,) or np.any(initial < 0) or not np.isclose(initial.sum(), 1.0):
-        raise ValueError(f"start: expected a distribution over the {states} states")
+        source = ("start" if start is not None else "occupancy[0]" if measure.ndim == 2
+                  else "mdp.initial_distribution")
+        raise ValueError(f"{source}: expected a distribution over the {states} states (sum 1)"
+                         + ("; pass start= when the measure's first step is not one"
+                            if source == "occupancy[0]" else ""))
     empty = np.zeros(0, dtype=np.int64)
     features = visitation @ mdp.features
     return MaxEntStatistics(
@@ -516,6 +520,24 @@ class MaxEntResult:
         return len(self.log_likelihood)
 
 
+def _check_statistics(mdp: TabularMDP, statistics: MaxEntStatistics) -> None:
+    """Statistics built for another MDP would index or broadcast silently; name the field."""
+    expected = {"expert_features": (mdp.num_features,), "start": (mdp.num_states,),
+                "expert_visitation": (mdp.num_states,)}
+    for name, shape in expected.items():
+        got = np.shape(getattr(statistics, name))
+        if got != shape:
+            raise ValueError(f"demonstrations: statistics.{name} has shape {got}, the MDP "
+                             f"needs {shape}; build them on this MDP "
+                             "(demonstration_statistics or occupancy_statistics)")
+    for name in ("start_states", "step_states"):
+        states = np.asarray(getattr(statistics, name))
+        outside = states[(states < 0) | (states >= mdp.num_states)]
+        if outside.size:
+            raise ValueError(f"demonstrations: statistics.{name} holds state "
+                             f"{int(outside[0])}, outside the MDP's 0 .. {mdp.num_states - 1}")
+
+
 def maxent_irl(mdp: TabularMDP, demonstrations: TrajectorySet | MaxEntStatistics,
                config: MaxEntConfig | None = None, *, theta0: np.ndarray | None = None,
                progress: bool = True) -> MaxEntResult:
@@ -526,6 +548,7 @@ def maxent_irl(mdp: TabularMDP, demonstrations: TrajectorySet | MaxEntStatistics
     config = config or MaxEntConfig()
     statistics = (demonstrations if isinstance(demonstrations, MaxEntStatistics)
                   else demonstration_statistics(mdp, demonstrations, config.start))
+    _check_statistics(mdp, statistics)
     theta = np.zeros(mdp.num_features) if theta0 is None else np.array(theta0, np.float64)
     optimizer: Adam | GradientAscent | ConstantStep = (
         Adam(config.learning_rate) if config.optimizer == "adam"

@@ -232,7 +232,19 @@ def score_action_routes(network: RoadNetwork, w: np.ndarray, origins: np.ndarray
     cost = features @ w
     origins = np.asarray(origins, dtype=np.int64)
     destinations = np.asarray(destinations, dtype=np.int64)
+    if origins.shape != destinations.shape or origins.ndim != 1:
+        raise ValueError(f"origins, destinations: expected two (n,) arrays, got shapes "
+                         f"{origins.shape} and {destinations.shape}")
     if routes is not None:
+        if len(routes) != len(origins):
+            raise ValueError(f"routes: {len(routes)} routes for {len(origins)} trips")
+        for index, given in enumerate(routes):
+            if (len(given) == 0 or given[0] != origins[index]
+                    or given[-1] != destinations[index]):
+                ends = (int(given[0]), int(given[-1])) if len(given) else "empty"
+                raise ValueError(f"routes[{index}]: runs {ends}, the trip is "
+                                 f"({int(origins[index])}, {int(destinations[index])}); pass "
+                                 "each trip's own route")
         taken, offsets = route_turns(network, routes)
         lengths = np.diff(offsets)
     found: list[np.ndarray | None] = [None] * len(origins)

@@ -366,7 +366,7 @@ def sample_routes(model: RouteModel, origins: np.ndarray, destinations: np.ndarr
             z = partitions[:, column]
             here, goal = int(origins[trip]), int(destinations[trip])
             route = [here]
-            while here != goal and len(route) <= max_steps:
+            while here != goal and len(route) < max_steps:
                 successors = indices[indptr[here]:indptr[here + 1]]
                 mass = data[indptr[here]:indptr[here + 1]] * z[successors]
                 total = mass.sum()

@@ -46,12 +46,17 @@ class SuccessorGroups:
 
     A *group* is a set of transition rows that share one shift in log space: all ``A`` rows of
     a state (``by == "state"``: the union of the state's successors over its actions), or each
-    row alone (``by == "row"``, chosen when the union is more than twice as wide as a row, so
-    that the layout never costs more than about twice the sparse matrix). With ``G`` groups,
+    row alone (``by == "row"``). Padded to the widest group, a layout is used only where it
+    holds at most twice the sparse matrix's non-zeros (states first, then rows); otherwise
+    (``by == "ragged"``: rows of very different widths, e.g. one "reset" action that reaches
+    every state) each row's successors are kept unpadded, in CSR order. With ``G`` groups,
     ``K`` successors per group and ``B`` rows per group (``A`` or 1)::
 
         states[k, g]      the k-th successor of group g (padding repeats the first one)
         weights[k, b, g]  P(states[k, g] | row b of group g)  (0 for padding)
+
+    Ragged: ``states`` and ``weights`` are the CSR matrix's ``(nnz,)`` columns and
+    probabilities, and ``starts`` ``(S A,)`` the offset of each row.
 
     For deterministic MDPs ``by == "state"``, ``K == A``, ``states[a, s]`` is the successor
     of ``(s, a)`` and ``weights`` is None (the identity).
@@ -75,10 +80,14 @@ class SuccessorGroups:
     """``(A, S)`` the deviating successor's state, ``states.ravel()[slot]`` (slip only)."""
     common_matrix: sp.csr_array | None = None
     """``(S, S)`` CSR of the common part, for linear (expectation) passes (slip only)."""
+    starts: np.ndarray | None = None
+    """``(S A,)`` first entry of each row (ragged only)."""
 
     @property
     def rows_per_group(self) -> int:
         """``B``: ``A`` when grouped by state, 1 when by row."""
+        if self.by != "state":
+            return 1
         return self.states.shape[0] if self.weights is None else self.weights.shape[1]
 
 
@@ -94,10 +103,15 @@ def successor_groups(transitions: sp.csr_array, num_actions: int) -> SuccessorGr
     keys = (rows // num_actions) * num_states + columns
     unique, where = np.unique(keys, return_inverse=True)
     widths = np.bincount(unique // num_states, minlength=num_states)
-    if int(widths.max()) <= 2 * int(counts.max()):
+    budget = 2 * transitions.nnz  # padded entries allowed
+    if int(widths.max()) * num_rows <= budget:
         by, group, member, members = "state", unique // num_states, unique % num_states, num_actions
         slot_of_entry, block = where, rows % num_actions
         group_of_entry = rows // num_actions
+    elif int(counts.max()) * num_rows > budget:
+        return SuccessorGroups(by="ragged", states=_readonly(columns),
+                               weights=_readonly(transitions.data.copy()),
+                               starts=_readonly(transitions.indptr[:-1].astype(np.int64)))
     else:
         widths = counts
         by, group, member, members = "row", rows, columns, 1

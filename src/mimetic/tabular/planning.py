@@ -107,10 +107,18 @@ def log_expected_exp(groups: SuccessorGroups, log_values: np.ndarray,
     of ``s``, i.e. when ``exp`` of the difference is 0 in float64 anyway. ``out``, a
     ``(B, G)`` array, receives ``scaled`` (except for deterministic MDPs).
 
-    One gather and one ``exp`` of ``K G`` values and a dense contraction of the weights;
+    One gather and one ``exp`` of ``K G`` values and a dense contraction of the weights
+    (ragged layouts: of the ``nnz`` entries, reduced per row; ``G = S A`` and ``B = 1``);
     there is no input-dependent slow path.
     """
     values = log_values[groups.states]
+    if groups.by == "ragged":  # per row over its own successors, no padding
+        assert groups.starts is not None and groups.weights is not None
+        shift = np.maximum.reduceat(values, groups.starts)
+        values -= np.repeat(shift, np.diff(groups.starts, append=values.size))
+        np.exp(values, out=values)
+        values *= groups.weights
+        return shift, np.add.reduceat(values, groups.starts)[None, :]
     shift = np.maximum.reduce(values, axis=0)
     values -= shift
     np.exp(values, out=values)
@@ -231,7 +239,7 @@ def expected_next_values_by_action(mdp: TabularMDP, values: np.ndarray) -> np.nd
     """``(A, S)`` array of ``sum_s' P(s'|s, a) values[s']`` (action-major, so reductions over
     actions run along contiguous memory)."""
     groups = mdp.successor_groups
-    if groups.by == "row":
+    if groups.by != "state":
         return (mdp.transitions @ values).reshape(mdp.num_states, mdp.num_actions).T.copy()
     return _contract(groups, values[groups.states])
 
@@ -446,8 +454,8 @@ def forward_visitation(mdp: TabularMDP, policy: np.ndarray, start: np.ndarray,
     for t in range(horizon - 1):
         mass = per_step[t] if live is None else per_step[t] * live
         np.multiply(_policy_at(policy, t).T, mass, out=flow)
-        if stacked.size > flows:
-            stacked[flows:] = mass
+        if stacked.size > flows:  # the common part moves sum_a f[a] (= mass where pi sums to 1)
+            np.add.reduce(flow, axis=0, out=stacked[flows:])
         per_step[t + 1] = operator @ stacked
     return per_step
 
