@@ -3,12 +3,22 @@
 from __future__ import annotations
 
 import multiprocessing
+import os
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 from tqdm.auto import tqdm
 
 Job = TypeVar("Job")
+
+
+def worker_count(requested: int) -> int:
+    """``requested`` worker processes, or for 0 one per CPU core this process may use."""
+    if requested:
+        return requested
+    if hasattr(os, "sched_getaffinity"):  # Linux: the cores this process is allowed
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def map_jobs(function: Callable[[Job], Any], jobs: Sequence[Job], workers: int,

@@ -98,16 +98,6 @@ class RoutesConfig:
                              f"{self.synthetic_size}, {self.test_trips}, {self.maps}")
 
 
-def _worker_count(requested: int) -> int:
-    import os
-
-    if requested:
-        return requested
-    if hasattr(os, "sched_getaffinity"):  # the cores this process may use (Linux)
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1
-
-
 def _chunks(count: int, workers: int) -> list[np.ndarray]:
     """Contiguous index pieces: one when ``workers <= 1``, else four per worker."""
     pieces = 1 if workers <= 1 else min(count, 4 * workers)
@@ -351,6 +341,7 @@ def _seed_tables(network: Any, trip_config: Any, config: RoutesConfig,
                  timings: dict[str, float]) -> _SeedRun:
     """Trips of ``trip_config.seed``, every fit and the three tables; the per-trip matched
     shares of each table's models in ``shares[table][model]``."""
+    from mimetic.core.parallel import worker_count
     from mimetic.routes.trips import generate_trips
 
     clock = time.perf_counter()
@@ -375,7 +366,7 @@ def _seed_tables(network: Any, trip_config: Any, config: RoutesConfig,
     # the pooled population: one model for every trip, whatever its style
     pooled = _fit(network, train, config, timings)
     clock = time.perf_counter()
-    workers = _worker_count(config.workers)
+    workers = worker_count(config.workers)
     predictions, log_probs = _predict(network, pooled, test, workers)
     pooled_rows = _rows(network, test, predictions, log_probs, test_styles, shares["pooled"])
     _attach_train(pooled_rows, {k: [v] for k, v in

@@ -319,17 +319,13 @@ class TabularMDP:
                      + np.arange(num_actions)[:, None]).ravel()
             operator = sp.csr_array(self.transitions[order].T)
         else:
-            assert groups.deviation is not None and groups.slot is not None
-            width = groups.states.shape[0]
+            assert groups.deviation is not None and groups.target is not None
+            assert groups.common_matrix is not None
             flows = num_actions * num_states
-            sources = np.broadcast_to(np.arange(flows, flows + num_states),
-                                      (width, num_states))
-            rows = np.concatenate([groups.states.ravel()[groups.slot].ravel(),
-                                   groups.states.ravel()])
-            columns = np.concatenate([np.arange(flows), sources.ravel()])
-            weights = np.concatenate([groups.deviation.ravel(), groups.common.ravel()])
-            operator = sp.csr_array((weights, (rows, columns)),
-                                    shape=(num_states, flows + num_states))
+            deviations = sp.csr_array((groups.deviation.ravel(),
+                                       (groups.target.ravel(), np.arange(flows))),
+                                      shape=(num_states, flows))
+            operator = sp.hstack([deviations, groups.common_matrix.T], format="csr")
         return _compact(operator)
 
     @cached_property

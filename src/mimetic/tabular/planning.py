@@ -130,22 +130,13 @@ def _contract(groups: SuccessorGroups, values: np.ndarray,
     """``(B, G)`` ``sum_k weights[k, b, g] values[k, g]`` in the cheapest exact form."""
     if groups.weights is None:
         return values
-    if groups.common is not None:
-        shared, result = _slip_parts(groups, values, out)
-        result += shared
+    if groups.common is not None:  # slip: the common part plus each row's deviation
+        assert groups.deviation is not None
+        # fancy indexing, not np.take(out=): take buffers its output in mode="raise" (3x slower)
+        result = np.multiply(values.ravel()[groups.slot], groups.deviation, out=out)
+        result += np.einsum("kg,kg->g", groups.common, values)
         return result
     return np.einsum("kbg,kg->bg", groups.weights, values, out=out)
-
-
-def _slip_parts(groups: SuccessorGroups, values: np.ndarray,
-                out: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The slip layout's two parts, ``(G,)`` ``sum_k common[k, g] values[k, g]`` and ``(A, G)``
-    ``deviation * values[slot]``, whose sum is the contraction."""
-    assert groups.common is not None and groups.deviation is not None
-    shared = np.einsum("kg,kg->g", groups.common, values)
-    # fancy indexing, not np.take(out=): take buffers its output in mode="raise" (3x slower)
-    deviating = values.ravel()[groups.slot]
-    return shared, np.multiply(deviating, groups.deviation, out=out)
 
 
 def row_max(values: np.ndarray) -> np.ndarray:
