@@ -11,9 +11,9 @@ import mimetic
 
 LAYERS: list[set[str]] = [
     {"core"},                                                   # data types, configs, seeds
-    {"data", "tabular", "nn", "reporting", "evaluation", "control"},  # storage, MDPs, nets, control
+    {"data", "tabular", "nn", "reporting", "control"},         # storage, MDPs, nets, reports
     {"envs", "dmp", "irl", "routes", "policies"},               # worlds, experts, models
-    {"collection", "training"},                                 # rollouts, the training core
+    {"collection", "evaluation", "training"},                   # rollouts, scoring, training
     {"algorithms"},                                             # BC, DAgger (compose the above)
     {"bench", "experiments"},                                   # never import one another
     {"registry"},                                               # the edges: names -> code,

@@ -14,7 +14,8 @@ from mimetic.algorithms.dagger import (
     dagger,
     training_steps,
 )
-from mimetic.collection.rollouts import evaluate, rollout
+from mimetic.collection.rollouts import rollout
+from mimetic.evaluation.episodes import evaluate_policy
 from mimetic.core.seeding import env_seeds, stream
 from mimetic.core.statistics import confidence_interval
 from mimetic.envs.experts import CallableExpert, ReacherExpert
@@ -106,22 +107,23 @@ def test_dagger_aggregates_expert_labels_and_beats_bc_on_reacher() -> None:
                 for seed in env_seeds(stream(0, 9), 15)]
     bc = train_bc(bc_demos, bc_config, progress=False)
     test = env_seeds(stream(0, 10), 5, exclude=result.validation_seeds)
-    bc_return = evaluate(env, lambda o: bc.act(o), test, 50, reset=bc.reset)
-    expert_return = evaluate(env, lambda o: expert.label(o), test, 50)
-    dagger_return = evaluate(env, lambda o: result.best_policy.act(o), test, 50,
-                             reset=result.best_policy.reset)
+    bc_return = evaluate_policy(None, bc, test, horizon=50, envs=[env]).summary()
+    expert_return = evaluate_policy(None, expert.label, test, horizon=50, envs=[env]).summary()
+    dagger_return = evaluate_policy(None, result.best_policy, test, horizon=50,
+                                    envs=[env]).summary()
     assert expert_return["return_mean"] > -6.0  # a random policy scores about -43
     assert dagger_return["return_mean"] > -12.0
     assert dagger_return["return_mean"] >= bc_return["return_mean"] - 1.0
 
 
 def test_parallel_evaluation_in_worker_processes_equals_the_serial_one() -> None:
-    from mimetic.collection.rollouts import evaluate_parallel
+    from functools import partial
 
     expert = ReacherExpert()
     seeds = env_seeds(stream(7), 4)
-    serial = evaluate(gym.make("Reacher-v5"), expert, seeds, 30)
-    parallel = evaluate_parallel("Reacher-v5", expert, seeds, 30, workers=2)
+    make = partial(gym.make, "Reacher-v5")
+    serial = evaluate_policy(make, expert, seeds, horizon=30, batch_size=1).summary()
+    parallel = evaluate_policy(make, expert, seeds, horizon=30, workers=2).summary()
     assert parallel["return_mean"] == pytest.approx(serial["return_mean"], abs=1e-9)
     assert parallel["return_ci95"] == pytest.approx(serial["return_ci95"], abs=1e-9)
 

@@ -1,4 +1,5 @@
-"""Rollouts with dict observations (several cameras + proprioception)."""
+"""Collection rollouts with dict observations (several cameras + proprioception) and the
+expert in the loop."""
 
 from __future__ import annotations
 
@@ -6,8 +7,10 @@ from typing import Any
 
 import gymnasium
 import numpy as np
+import pytest
 
-from mimetic.collection.rollouts import evaluate, rollout, stack_observations
+from mimetic.collection.rollouts import rollout
+from mimetic.core.types import stack_observations
 
 
 class CameraWorld(gymnasium.Env):  # type: ignore[type-arg]
@@ -32,6 +35,11 @@ class CameraWorld(gymnasium.Env):  # type: ignore[type-arg]
         return self._observe(), -abs(1.0 - self.x), False, False, {"success": self.x >= 1.0}
 
 
+class _Expert:
+    def label(self, observation: Any, env: Any = None) -> np.ndarray:
+        return np.array([0.5])
+
+
 def test_stack_observations_of_dicts_and_arrays() -> None:
     stacked = stack_observations([{"a": np.zeros(2), "b": np.ones((3, 3))}] * 4)
     assert stacked["a"].shape == (4, 2) and stacked["b"].shape == (4, 3, 3)
@@ -47,31 +55,13 @@ def test_rollout_with_dict_observations_and_expert_labels() -> None:
     assert observations["camera"].shape == (9, 4, 4, 3)
     assert observations["camera"].dtype == np.uint8
     assert episode.expert_actions is not None and episode.expert_actions.shape == (8, 1)
+    np.testing.assert_array_equal(episode.expert_actions, 0.5)
     assert episode.success
-    score = evaluate(env, lambda o: np.array([-1.0]), [0, 1, 2], 8)
-    assert score["success_rate"] == 0.0 and score["episodes"] == 3.0
 
 
-class _Expert:
-    def label(self, observation: Any, env: Any = None) -> np.ndarray:
-        return np.array([0.5])
-
-
-def test_score_task_in_workers_matches_one_process() -> None:
-    from mimetic.collection.rollouts import score_task
-    from mimetic.envs.tasks import lane_keeping_task
-
-    task = lane_keeping_task()
-    seeds = [11, 12, 13, 14, 15]
-
-    def weak(observation: np.ndarray) -> np.ndarray:
-        return np.array([0.3], np.float32)  # drifts off: absorbing ends
-
-    one = score_task(task, task.expert, seeds, 120, workers=1)
-    two = score_task(task, task.expert, seeds, 120, workers=2)
-    np.testing.assert_array_equal(one.returns, two.returns)
-    np.testing.assert_array_equal(one.costs, two.costs)
-    assert one.costs.shape == (5, 120) and one.success.all()
-    drifting = score_task(task, weak, seeds, 120)
-    assert not drifting.success.any()
-    np.testing.assert_allclose(drifting.costs.sum(axis=1), -drifting.returns)
+def test_the_mixture_executes_the_expert_with_probability_beta() -> None:
+    env = CameraWorld()
+    always = rollout(env, lambda o: np.array([1.0]), 8, seed=0, expert=_Expert(), beta=1.0)
+    np.testing.assert_array_equal(always.trajectory.actions, 0.5)
+    with pytest.raises(ValueError, match="beta > 0 needs an expert"):
+        rollout(env, lambda o: np.array([1.0]), 8, seed=0, beta=0.5)

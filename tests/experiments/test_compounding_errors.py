@@ -17,6 +17,7 @@ from mimetic.experiments.compounding_errors import (
     run,
 )
 from mimetic.policies.bc import BCConfig
+from mimetic.reporting.study import RunOptions
 from mimetic.training.config import TrainerConfig
 
 
@@ -49,7 +50,7 @@ def test_lane_keeping_run_scores_every_learner_on_the_same_test_episodes(
     config = CompoundingErrorsConfig(
         horizons=(10, 20, 40), labels=40, episode_steps=10, dagger_rounds=2,
         training_seeds=2, evaluation_episodes=4, validation_episodes=1, check_episodes=2,
-        learner=tiny(20), out_root=str(tmp_path), progress=False)
+        learner=tiny(20), run=RunOptions(out_root=str(tmp_path), progress=False))
     path = run(config)
     summary = json.loads((path / "summary.json").read_text())
     assert [r["horizon"] for r in summary["rows"]] == [10, 20, 40]
@@ -63,7 +64,10 @@ def test_lane_keeping_run_scores_every_learner_on_the_same_test_episodes(
     # allows, and the expert's own cost grows with T
     costs = [r["expert_cost"] for r in summary["rows"]]
     assert costs == sorted(costs)
-    assert "significant" in summary["significance"]
+    # two training seeds: intervals, but no significance claimed
+    assert "no significance claimed from fewer than 3 seeds" in summary["significance"]
+    assert not any(r["significant"] for r in summary["rows"])
+    assert [c["family"] for c in summary["comparisons"]] == [3, 3, 3]
     assert summary["expert_check"]["verdict"]
     assert (path / summary["plots"][0]).exists()
     assert "epsilon" in (path / "summary.md").read_text()
@@ -72,12 +76,11 @@ def test_lane_keeping_run_scores_every_learner_on_the_same_test_episodes(
 def test_parallel_training_seeds_give_the_same_figures(tmp_path: Path) -> None:
     base = dict(horizons=(10, 20), labels=20, episode_steps=10, dagger_rounds=2,
                 training_seeds=2, evaluation_episodes=3, validation_episodes=1,
-                check_episodes=2, learner=tiny(10), progress=False)
-    one = json.loads((run(CompoundingErrorsConfig(**base, out_root=str(tmp_path / "a")))
-                      / "summary.json").read_text())  # type: ignore[arg-type]
-    two = json.loads((run(CompoundingErrorsConfig(**base, workers=2,  # type: ignore[arg-type]
-                                                  out_root=str(tmp_path / "b")))
-                      / "summary.json").read_text())
+                check_episodes=2, learner=tiny(10))
+    one = json.loads((run(CompoundingErrorsConfig(**base, run=RunOptions(  # type: ignore[arg-type]
+        out_root=str(tmp_path / "a"), progress=False))) / "summary.json").read_text())
+    two = json.loads((run(CompoundingErrorsConfig(**base, run=RunOptions(  # type: ignore[arg-type]
+        workers=2, out_root=str(tmp_path / "b"), progress=False))) / "summary.json").read_text())
     assert one["rows"] == two["rows"]
     assert one["epsilon"] == two["epsilon"]
 
@@ -92,7 +95,7 @@ def test_label_budgets_must_split_evenly() -> None:
 
 
 def test_quick_shrinks_the_run() -> None:
-    quick = CompoundingErrorsConfig(quick=True).effective()
+    quick = CompoundingErrorsConfig(run=RunOptions(quick=True)).effective()
     assert quick.training_seeds == 2 and quick.evaluation_episodes == 10
     assert max(quick.horizons) <= 100
 
@@ -102,7 +105,7 @@ def test_reacher_runs_as_a_secondary_setting(tmp_path: Path) -> None:
     config = CompoundingErrorsConfig(
         env="reacher", horizons=(5, 10), labels=20, episode_steps=10, dagger_rounds=2,
         training_seeds=1, evaluation_episodes=2, validation_episodes=1, check_episodes=2,
-        learner=tiny(10), out_root=str(tmp_path), progress=False)
+        learner=tiny(10), run=RunOptions(out_root=str(tmp_path), progress=False))
     summary = json.loads((run(config) / "summary.json").read_text())
     assert summary["env"] == "Reacher-v5"
 
@@ -112,7 +115,8 @@ def test_carracing_runs_from_frame_and_dashboard(tmp_path: Path) -> None:
     config = CompoundingErrorsConfig(
         env="carracing", horizons=(4, 8), labels=8, episode_steps=4, dagger_rounds=2,
         training_seeds=1, evaluation_episodes=1, validation_episodes=1, check_episodes=2,
-        pixel_learner=tiny(2, 4, keypoints=2), out_root=str(tmp_path), progress=False)
+        pixel_learner=tiny(2, 4, keypoints=2),
+        run=RunOptions(out_root=str(tmp_path), progress=False))
     path = run(config)
     summary = json.loads((path / "summary.json").read_text())
     assert summary["env"] == "CarRacing-v3"

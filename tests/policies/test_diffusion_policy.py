@@ -229,13 +229,13 @@ def test_traced_sampling_gives_the_eager_numbers_and_follows_weight_changes() ->
         return p.sample_chunks(observations, torch.Generator().manual_seed(2))
 
     torch.testing.assert_close(sample(policy), sample(eager), rtol=0, atol=0)
-    assert policy.__dict__["_traced"] is not None
+    assert 3 in policy.__dict__["_traced"]  # a trace for the batch of 3
     shifted = {k: v + 0.01 for k, v in policy.state_dict().items()}
     policy.load_state_dict(shifted)
     eager.load_state_dict(shifted)
     torch.testing.assert_close(sample(policy), sample(eager), rtol=0, atol=0)
     policy.train()
-    assert policy.__dict__["_traced"] is None  # training drops the trace
+    assert policy.__dict__["_traced"] == {}  # training drops the trace
     import copy
     import pickle
 
@@ -243,4 +243,4 @@ def test_traced_sampling_gives_the_eager_numbers_and_follows_weight_changes() ->
     sample(policy)
     clone = pickle.loads(pickle.dumps(policy))
     torch.testing.assert_close(sample(clone), sample(policy), rtol=0, atol=0)
-    assert copy.deepcopy(policy).__dict__["_traced"] is None
+    assert copy.deepcopy(policy).__dict__["_traced"] == {}

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -106,20 +107,21 @@ def test_the_mode_head_switches_between_dense_actions_and_waypoint_chasing() -> 
     policy = build_hydra_policy(data, small(timeout=3), seed=0).eval()
     observation = {"proprio": np.concatenate([[0.0, 0.0, 0.9], DOWN, [0.02, 0.02]]),
                    "object": np.zeros(4)}
-    queries = []
-    original = policy.query
+    queries: list[int] = []
+    original = policy.query_batch
 
-    def counting(obs: dict[str, np.ndarray], deterministic: bool = True,
-                 step: int | None = None) -> tuple[float, np.ndarray, np.ndarray]:
-        queries.append(step)
-        return original(obs, deterministic, step)
+    def counting(obs: dict[str, np.ndarray], steps: np.ndarray, generators: Any,
+                 deterministic: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        queries.extend(int(s) for s in steps)
+        return original(obs, steps, generators, deterministic)
 
-    policy.query = counting  # type: ignore[method-assign]
+    policy.query_batch = counting  # type: ignore[method-assign]
     with torch.no_grad():
         policy.mode_head.bias.fill_(20.0)  # pi^M(m = 1 | s) ~ 1: dense
         policy.mode_head.weight.zero_()
     policy.reset()
-    _, _, dense_action = original(observation)
+    _, _, dense_action = policy.query(observation)
+    queries.clear()
     np.testing.assert_allclose(policy.act(observation), np.clip(dense_action, -1, 1))
     policy.act(observation)
     assert policy.mode_log == [1, 1] and len(queries) == 2  # dense: a query every step
@@ -127,22 +129,22 @@ def test_the_mode_head_switches_between_dense_actions_and_waypoint_chasing() -> 
     with torch.no_grad():
         policy.mode_head.bias.fill_(-20.0)  # waypoint mode
     policy.reset()
+    _, waypoint, _ = policy.query(observation)
     queries.clear()
-    _, waypoint, _ = original(observation)
     first = policy.act(observation)
     assert first.shape == (7,) and first[6] in (-1.0, 1.0)
     for _ in range(4):  # the pose never moves here: chased until the timeout of 3 steps
         policy.act(observation)
     assert policy.mode_log == [0] * 5
     assert queries == [0, 3]  # queried at step 0, and again after the timeout at step 3
-    np.testing.assert_allclose(policy._waypoint, waypoint)
+    np.testing.assert_allclose(policy._waypoints[0], waypoint)
 
     policy.reset()
     queries.clear()
     policy.act(observation)
     at_waypoint = dict(observation)  # once the arm is at w the policy asks again
-    assert policy._waypoint is not None
-    pose = policy._waypoint
+    assert policy._waypoints[0] is not None
+    pose = policy._waypoints[0]
     quaternion = rotvec_to_quaternion(pose[3:6])
     at_waypoint["proprio"] = np.concatenate([pose[:3], quaternion, [0.02, 0.02]])
     policy.act(at_waypoint)

@@ -39,7 +39,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
-from mimetic.collection.rollouts import evaluate, rollout
+from mimetic.collection.rollouts import rollout
 from mimetic.core.configs import check_choices
 from mimetic.core.seeding import (
     SeedLike,
@@ -52,6 +52,7 @@ from mimetic.core.seeding import (
 )
 from mimetic.core.types import Trajectory
 from mimetic.envs.experts import Expert
+from mimetic.evaluation.episodes import evaluate_policy
 from mimetic.policies.bc import BCPolicy
 from mimetic.reporting.runs import RunDirectory
 
@@ -184,8 +185,9 @@ def _act(policy: BCPolicy) -> Callable[[Any], Any]:
 
 def evaluate_on(env: Any, policy: BCPolicy, seeds: Sequence[int], horizon: int
                 ) -> dict[str, float]:
-    """Mean return (95% interval) and success rate of ``policy`` on episodes ``seeds``."""
-    return evaluate(env, _act(policy), seeds, horizon, reset=policy.reset)
+    """Mean return (95% interval) and success rate of ``policy`` on episodes ``seeds``
+    (:func:`~mimetic.evaluation.episodes.evaluate_policy` in ``env``)."""
+    return evaluate_policy(None, policy, seeds, horizon=horizon, envs=[env]).summary()
 
 
 def dagger(env: Any, expert: Expert, config: DAggerConfig | None = None, *,

@@ -40,6 +40,15 @@ TRAJECTORY_FORMAT = "mimetic.trajectories"
 TRAJECTORY_FORMAT_VERSION = 1
 
 
+def stack_observations(observations: Sequence[Any]) -> Any:
+    """Observations (arrays, or dicts of arrays with the same keys) -> one stacked array or
+    dict of stacked arrays (per-step observations of one episode, or one step of many)."""
+    if observations and isinstance(observations[0], Mapping):
+        return {key: np.stack([np.asarray(o[key]) for o in observations])
+                for key in observations[0]}
+    return np.stack([np.asarray(o) for o in observations])
+
+
 def _frozen_array(value: Any, name: str) -> np.ndarray:
     array = np.array(value, copy=True)
     if array.dtype == object:

@@ -19,10 +19,15 @@ values ``T^2 epsilon`` and ``u T epsilon`` with the measured ``epsilon`` and ``u
 A growth exponent is fitted, in log-log, only on the points with ``epsilon * T <= 1`` (at
 most one expected mistake per episode) and positive regret.
 
-Statistics: ``training_seeds`` learners per method, each scored on the same
-``evaluation_episodes`` test episodes (seeds disjoint from every demonstration, DAgger and
-validation seed); means with a two-way bootstrap interval over seeds and episodes, and the
-paired difference BC - DAgger with its interval and a sentence on its significance.
+Statistics (:mod:`mimetic.core.statistics`): ``training_seeds`` learners per method, each
+scored on the same ``evaluation_episodes`` test episodes (seeds disjoint from every
+demonstration, DAgger and validation seed); means with a Student-t interval over the
+per-seed means, and the paired difference BC - DAgger per horizon with a paired t-test,
+Holm-adjusted over the horizons; no significance is claimed from fewer than 3 seeds.
+
+Each training seed is one cell of the study (saved as it finishes; ``--resume RUN_DIR``
+skips the saved ones), and the test episodes run in lockstep batches
+(:func:`mimetic.evaluation.tasks.score_task`).
 
 Tasks (:mod:`mimetic.envs.tasks`): ``lane-keeping`` (default; stationary, recoverable, no
 extra), ``reacher`` (Reacher-v5, extra ``mujoco``) and ``carracing`` (CarRacing-v3 from frame
@@ -40,21 +45,23 @@ import numpy as np
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.dagger import DAggerConfig, DAggerSeeds, dagger, training_steps
-from mimetic.collection.expert_check import ExpertCheckConfig, check_expert, report_lines
-from mimetic.collection.rollouts import rollout, task_costs
+from mimetic.collection.rollouts import rollout
 from mimetic.core.configs import check_choices
 from mimetic.core.extras import ENV_EXTRAS, require
-from mimetic.core.parallel import map_jobs
-from mimetic.core.seeding import derive, env_seeds, numpy_generator, seed_sequence, stream
-from mimetic.core.statistics import crossed_bootstrap_interval, difference_sentence
+from mimetic.core.seeding import derive, env_seeds, seed_sequence, stream
+from mimetic.core.statistics import compare, seed_interval
 from mimetic.envs.lane_keeping import LaneKeepingConfig
 from mimetic.envs.tasks import ImitationTask, imitation_task, mistakes
+from mimetic.evaluation.episodes import replay_actions
+from mimetic.evaluation.expert_check import ExpertCheckConfig, check_expert, report_lines
+from mimetic.evaluation.tasks import expert_policy, score_task
 from mimetic.policies.bc import BCConfig, BCPolicy
 from mimetic.reporting.plots import line_plot
-from mimetic.reporting.runs import RunDirectory
+from mimetic.reporting.study import RunField, RunOptions, Study
+from mimetic.reporting.tables import escape, interval, markdown_table, number
 from mimetic.training.config import TrainerConfig
 
-TEST, CHECK, LEARNERS, BOOTSTRAP = 0, 1, 2, 3
+TEST, CHECK, LEARNERS = 0, 1, 2
 """Children of the experiment's seed (learners: ``(2, r)`` for training seed ``r``)."""
 DEMOS, BC, DAGGER = 0, 1, 2
 """Children of a training seed's stream."""
@@ -99,18 +106,9 @@ class CompoundingErrorsConfig:
     """How every learner is trained on CarRacing (a small keypoint CNN and the dashboard)."""
     steps_per_label: float = 0.0
     """If > 0, learners train for max(steps, steps_per_label * labels) steps."""
-    workers: int = 1
-    """Processes training and scoring the training seeds in parallel (one torch thread
-    each)."""
-    quick: bool = False
-    """A smoke run: 2 training seeds, 10 test episodes, horizons up to 100, 3 check
-    episodes."""
-    seed: int = 0
-    """Root seed of demonstrations, learners, test episodes and the expert check."""
-    out_root: str | None = None
-    """Folder that receives the run directory."""
-    progress: bool = True
-    """Show progress bars."""
+    run: RunField = field(default_factory=RunOptions)
+    """Seed, workers (training seeds in parallel, one torch thread each), --quick (2 training
+    seeds, 10 test episodes, horizons up to 100, 3 check episodes), output, resume."""
 
     def __post_init__(self) -> None:
         check_choices(self)
@@ -123,8 +121,7 @@ class CompoundingErrorsConfig:
         if self.dagger_rounds < 2 or episodes % self.dagger_rounds:
             raise ValueError(f"dagger_rounds: expected >= 2 and dividing the {episodes} "
                              f"episodes of the budget (equal labels), got {self.dagger_rounds}")
-        for name in ("training_seeds", "evaluation_episodes", "validation_episodes",
-                     "workers"):
+        for name in ("training_seeds", "evaluation_episodes", "validation_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
         if self.check_episodes < 2:
@@ -133,10 +130,10 @@ class CompoundingErrorsConfig:
             raise ValueError(f"mistake_tolerance: expected >= 0, got {self.mistake_tolerance}")
 
     def effective(self) -> CompoundingErrorsConfig:
-        """The settings actually run (``quick`` applied)."""
-        if not self.quick:
+        """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
+        if not self.run.quick:
             return self
-        return replace(self, quick=False, training_seeds=min(self.training_seeds, 2),
+        return replace(self, training_seeds=min(self.training_seeds, 2),
                        evaluation_episodes=min(self.evaluation_episodes, 10),
                        horizons=tuple(h for h in self.horizons if h <= 100) or self.horizons,
                        check_episodes=min(self.check_episodes, 3))
@@ -159,7 +156,7 @@ class SeedOutcome:
 
 
 def _training_seeds(config: CompoundingErrorsConfig, index: int) -> tuple[list[int], Any]:
-    cell = stream(seed_sequence(config.seed), LEARNERS, index)
+    cell = stream(seed_sequence(config.run.seed), LEARNERS, index)
     episodes = config.labels // config.episode_steps
     demo_seeds = env_seeds(stream(cell, DEMOS), episodes)
     dagger_seeds = DAggerSeeds(derive(stream(cell, DAGGER), 0))
@@ -174,16 +171,12 @@ def _seed_outcome(arguments: tuple[CompoundingErrorsConfig, ImitationTask, int, 
                   ) -> SeedOutcome:
     """Train BC and DAgger for training seed ``index`` and score them on ``test_seeds``."""
     config, task, index, test_seeds = arguments
-    import torch
-
-    torch.set_num_threads(1)
     horizon = max(config.horizons)
     learner = config.pixel_learner if task.name == "carracing" else config.learner
     tolerance = config.mistake_tolerance or task.mistake_tolerance
     seen, cell = _training_seeds(config, index)
     episodes = config.labels // config.episode_steps
     train_env = task.make_env(config.episode_steps)
-    env = task.make_env(horizon)
     try:
         demo_seeds = env_seeds(stream(cell, DEMOS), episodes)
         demos = [rollout(train_env, lambda o: task.expert.label(o, train_env),
@@ -199,41 +192,30 @@ def _seed_outcome(arguments: tuple[CompoundingErrorsConfig, ImitationTask, int, 
             validation_episodes=config.validation_episodes, learner=learner,
             steps_per_label=config.steps_per_label), seed=stream(cell, DAGGER), progress=False)
         policies["dagger"] = result.policies[-1]  # the learner trained on every label
-
-        expert_costs, expert_episodes = [], []
-        for seed in test_seeds:
-            episode = rollout(env, lambda o: task.expert.label(o, env), horizon, seed,
-                              probe=task.state_cost)
-            expert_costs.append(task_costs(task, env, episode, horizon))
-            expert_episodes.append(episode.trajectory)
-        costs: dict[str, np.ndarray] = {}
-        epsilon_expert: dict[str, float] = {}
-        epsilon_own: dict[str, float] = {}
-        for name, policy in policies.items():
-            rows, own = [], []
-            for seed in test_seeds:
-                policy.reset()
-                episode = rollout(env, policy.act, horizon, seed, expert=task.expert,
-                                  probe=task.state_cost)
-                rows.append(task_costs(task, env, episode, horizon))
-                assert episode.expert_actions is not None
-                own.append(mistakes(episode.trajectory.actions, episode.expert_actions,
-                                    tolerance))
-            costs[name] = np.array(rows)
-            epsilon_own[name] = float(np.concatenate(own).mean())
-            on_expert = []
-            for trajectory in expert_episodes:
-                policy.reset()
-                actions = np.array([policy.act(trajectory.observation(t))
-                                    for t in range(len(trajectory))])
-                on_expert.append(mistakes(actions, trajectory.actions, tolerance))
-            epsilon_expert[name] = float(np.concatenate(on_expert).mean())
-        return SeedOutcome(expert_costs=np.array(expert_costs), costs=costs,
-                           epsilon_expert=epsilon_expert, epsilon_own=epsilon_own,
-                           excluded=seen)
     finally:
         train_env.close()
-        env.close()
+    expert = score_task(task, expert_policy(task), test_seeds, horizon, keep_trajectories=True)
+    assert expert.evaluation is not None
+    expert_episodes = [e.trajectory for e in expert.evaluation.episodes
+                       if e.trajectory is not None]
+    costs: dict[str, np.ndarray] = {}
+    epsilon_expert: dict[str, float] = {}
+    epsilon_own: dict[str, float] = {}
+    for name, policy in policies.items():
+        scores = score_task(task, policy, test_seeds, horizon, expert_labels=True,
+                            keep_trajectories=True)
+        assert scores.evaluation is not None
+        own = [mistakes(e.trajectory.actions, e.expert_actions, tolerance)
+               for e in scores.evaluation.episodes
+               if e.trajectory is not None and e.expert_actions is not None]
+        costs[name] = scores.costs
+        epsilon_own[name] = float(np.concatenate(own).mean())
+        on_expert = replay_actions(policy, expert_episodes)
+        epsilon_expert[name] = float(np.concatenate([
+            mistakes(actions, trajectory.actions, tolerance)
+            for actions, trajectory in zip(on_expert, expert_episodes, strict=True)]).mean())
+    return SeedOutcome(expert_costs=expert.costs, costs=costs, epsilon_expert=epsilon_expert,
+                       epsilon_own=epsilon_own, excluded=seen)
 
 
 def task_of(config: CompoundingErrorsConfig) -> ImitationTask:
@@ -274,42 +256,40 @@ def run(config: CompoundingErrorsConfig) -> Path:
     config = config.effective()
     require(*ENV_EXTRAS.get(config.env, ()), what=f"compounding-errors --env {config.env}")
     task = task_of(config)
-    run_dir = RunDirectory.create("compounding-errors", config.out_root)
-    run_dir.write_config(config)
-    root = seed_sequence(config.seed)
-    horizon = max(config.horizons)
-    report = check_expert(task, ExpertCheckConfig(
-        env=config.env, episodes=config.check_episodes, horizon=horizon,
-        perturbation_steps=(1, 2, 3, 4, 5), progress=config.progress), seed=stream(root, CHECK))
+    study = Study.start("compounding-errors", config)
+    report = study.cell("expert-check", _expert_check, (config, task, study.stream(CHECK)))
     seen = [s for index in range(config.training_seeds)
             for s in _training_seeds(config, index)[0]]
-    test_seeds = env_seeds(stream(root, TEST), config.evaluation_episodes, exclude=seen)
+    test_seeds = env_seeds(study.stream(TEST), config.evaluation_episodes, exclude=seen)
     jobs = [(config, task, index, test_seeds) for index in range(config.training_seeds)]
-    outcomes: list[SeedOutcome] = map_jobs(_seed_outcome, jobs, config.workers, "training seeds",
-                                           config.progress)
+    outcomes: list[SeedOutcome] = study.cells(
+        _seed_outcome, jobs, [f"seed-{index}" for index in range(config.training_seeds)],
+        "training seeds")
     for outcome in outcomes[1:]:
         if not np.array_equal(outcome.expert_costs, outcomes[0].expert_costs):
             raise RuntimeError("the expert's test episodes differ between processes; the "
                                "environment is not reproducible from its seed")
-
-    summary = summarise(config, task, report, outcomes, test_seeds,
-                        numpy_generator(stream(root, BOOTSTRAP)))
-    summary["plots"] = [str(_plot(run_dir, task, summary).relative_to(run_dir.path))]
-    run_dir.write_summary(summary)
+    summary = summarise(config, task, report, outcomes, test_seeds)
+    summary["plots"] = [study.relative(_plot(study, task, summary))]
     for row in summary["rows"]:
-        run_dir.log("horizons", row["horizon"], **{k: v for k, v in row.items()
-                                                   if isinstance(v, float)})
-    run_dir.flush_metrics()
-    lines = _markdown(task, report, summary)
-    run_dir.write_markdown("\n".join(lines) + "\n")
-    print("\n".join(_console(task, report, summary)))
-    return run_dir.path
+        study.run_dir.log("horizons", row["horizon"], **{k: v for k, v in row.items()
+                                                         if isinstance(v, float)})
+    return study.finish(summary, _markdown(task, report, summary),
+                        _console(task, report, summary))
+
+
+def _expert_check(job: tuple[CompoundingErrorsConfig, ImitationTask, Any]) -> Any:
+    config, task, seed = job
+    return check_expert(task, ExpertCheckConfig(
+        env=config.env, episodes=config.check_episodes, horizon=max(config.horizons),
+        perturbation_steps=(1, 2, 3, 4, 5), run=RunOptions(progress=config.run.progress)),
+        seed=seed)
 
 
 def summarise(config: CompoundingErrorsConfig, task: ImitationTask, report: Any,
-              outcomes: list[SeedOutcome], test_seeds: list[int],
-              generator: np.random.Generator) -> dict[str, Any]:
-    """Rows per horizon, epsilons, bounds, exponents and the significance sentences."""
+              outcomes: list[SeedOutcome], test_seeds: list[int]) -> dict[str, Any]:
+    """Rows per horizon (seed intervals), epsilons, bounds, exponents and the paired
+    comparisons (Holm over the horizons)."""
     horizons = np.array(sorted(config.horizons), dtype=np.float64)
     expert = outcomes[0].expert_costs
     epsilon = {
@@ -320,6 +300,7 @@ def summarise(config: CompoundingErrorsConfig, task: ImitationTask, report: Any,
                    for name in METHODS for where in ("expert", "own")}
     u = report.u
     rows: list[dict[str, Any]] = []
+    differences = {}
     for horizon in horizons.astype(int):
         row: dict[str, Any] = {"horizon": int(horizon),
                                "expert_cost": float(expert[:, :horizon].sum(axis=1).mean())}
@@ -328,34 +309,36 @@ def summarise(config: CompoundingErrorsConfig, task: ImitationTask, report: Any,
             per_seed = np.stack([o.costs[name][:, :horizon].sum(axis=1)
                                  - expert[:, :horizon].sum(axis=1) for o in outcomes])
             regrets[name] = per_seed
-            mean, low, high = crossed_bootstrap_interval(per_seed, generator)
-            row.update({f"{name}_regret": mean, f"{name}_low": low, f"{name}_high": high,
+            found = seed_interval(per_seed)
+            row.update({f"{name}_regret": found.mean, f"{name}_low": found.low,
+                        f"{name}_high": found.high,
                         f"{name}_epsilon_T": epsilon[name] * horizon})
-        mean, low, high = crossed_bootstrap_interval(regrets["bc"] - regrets["dagger"],
-                                                     generator)
-        row.update({"difference": mean, "difference_low": low, "difference_high": high,
-                    "significant": bool(low > 0 or high < 0),
-                    "bc_bound": float(horizon**2 * epsilon["bc"]),
+        differences[("BC", f"DAgger at T = {horizon}")] = regrets["bc"] - regrets["dagger"]
+        row.update({"bc_bound": float(horizon**2 * epsilon["bc"]),
                     "dagger_bound": float(u * horizon * epsilon["dagger"])})
         rows.append(row)
+    comparisons = compare(differences, what="regret")
+    for row, comparison in zip(rows, comparisons, strict=True):
+        row.update({"difference": comparison.interval.mean,
+                    "difference_low": comparison.interval.low,
+                    "difference_high": comparison.interval.high,
+                    "p_holm": comparison.p_adjusted, "significant": comparison.significant})
     exponents = {}
     for name in METHODS:
         value, note = fitted_exponent(horizons, np.array([r[f"{name}_regret"] for r in rows]),
                                       epsilon[name])
         exponents[name] = {"exponent": value, "note": note}
-    last = rows[-1]
     return {"experiment": "compounding-errors", "env": task.title, "labels": config.labels,
             "training_seeds": config.training_seeds,
             "evaluation_episodes": config.evaluation_episodes, "test_seeds": test_seeds,
             "mistake_tolerance": config.mistake_tolerance or task.mistake_tolerance,
             "epsilon": epsilon, **diagnostics, "u": u, "expert_check": report.to_json(),
             "rows": rows, "exponents": exponents,
-            "significance": difference_sentence(
-                "BC", "DAgger", last["difference"], last["difference_low"],
-                last["difference_high"], what=f"regret over T = {last['horizon']} steps")}
+            "comparisons": [c.to_json() for c in comparisons],
+            "significance": comparisons[-1].sentence()}
 
 
-def _plot(run_dir: RunDirectory, task: ImitationTask, summary: dict[str, Any]) -> Path:
+def _plot(study: Study, task: ImitationTask, summary: dict[str, Any]) -> Path:
     rows = summary["rows"]
     grid = [float(r["horizon"]) for r in rows]
     series = {name: (grid, [max(r[f"{key}_regret"], 1e-3) for r in rows])
@@ -363,7 +346,7 @@ def _plot(run_dir: RunDirectory, task: ImitationTask, summary: dict[str, Any]) -
     series["T^2 epsilon_BC"] = (grid, [max(r["bc_bound"], 1e-3) for r in rows])
     series["u T epsilon_DAgger"] = (grid, [max(r["dagger_bound"], 1e-3) for r in rows])
     return line_plot(
-        run_dir.plot_path("regret_vs_horizon"), series,
+        study.plot_path("regret_vs_horizon"), series,
         errors={"BC (measured)": [(r["bc_high"] - r["bc_low"]) / 2 for r in rows],
                 "DAgger (measured)": [(r["dagger_high"] - r["dagger_low"]) / 2 for r in rows]},
         xlabel="horizon T", ylabel="J_T(pi) - J_T(pi*) (steps of cost; floor 1e-3)",
@@ -399,29 +382,31 @@ def _console(task: ImitationTask, report: Any, summary: dict[str, Any]) -> list[
 
 def _markdown(task: ImitationTask, report: Any, summary: dict[str, Any]) -> list[str]:
     eps = summary["epsilon"]
-    lines = ["# compounding-errors", "", f"Task: {task.title}. {summary['labels']} expert "
-             f"labels per learner at every T; {summary['training_seeds']} training seeds per "
-             f"method, each scored on the same {summary['evaluation_episodes']} test "
-             f"episodes as the expert. Intervals: 95%, two-way bootstrap over seeds and "
-             f"episodes.", "", "## The expert", "", *report_lines(report, task.title), "",
-             "## Regret against the horizon", "",
-             f"epsilon (mistake: an action off the expert's by more than "
-             f"{summary['mistake_tolerance']}): BC {eps['bc']:.4f} on the expert's states "
-             f"({summary['bc_epsilon_own']:.4f} on its own), DAgger {eps['dagger']:.4f} on "
-             f"its own states ({summary['dagger_epsilon_expert']:.4f} on the expert's); u = "
-             f"{summary['u']:.2f}.", "",
-             "| T | expert cost | BC regret | DAgger regret | BC - DAgger | eps*T (BC / "
-             "DAgger) | T^2 eps | u T eps |", "|---|---|---|---|---|---|---|---|"]
-    for r in summary["rows"]:
-        lines.append(
-            f"| {r['horizon']} | {r['expert_cost']:.2f} | {r['bc_regret']:.2f} "
-            f"[{r['bc_low']:.2f}, {r['bc_high']:.2f}] | {r['dagger_regret']:.2f} "
-            f"[{r['dagger_low']:.2f}, {r['dagger_high']:.2f}] | {r['difference']:+.2f} "
-            f"[{r['difference_low']:+.2f}, {r['difference_high']:+.2f}]"
-            f"{' *' if r['significant'] else ''} | {r['bc_epsilon_T']:.2f} / "
-            f"{r['dagger_epsilon_T']:.2f} | {r['bc_bound']:.2f} | {r['dagger_bound']:.2f} |")
-    lines += ["", "(* the interval excludes 0.)", "",
-              f"Growth exponent of the regret: BC {_exponent_text(summary, 'bc')}; DAgger "
-              f"{_exponent_text(summary, 'dagger')}.", "", summary["significance"], "",
-              f"![regret]({summary['plots'][0]})"]
+    rows = [[r["horizon"], number(r["expert_cost"]),
+             interval({"mean": r["bc_regret"], "low": r["bc_low"], "high": r["bc_high"]}),
+             interval({"mean": r["dagger_regret"], "low": r["dagger_low"],
+                       "high": r["dagger_high"]}),
+             interval({"mean": r["difference"], "low": r["difference_low"],
+                       "high": r["difference_high"]}, signed=True)
+             + (" (significant)" if r["significant"] else ""),
+             f"{r['bc_epsilon_T']:.2f} / {r['dagger_epsilon_T']:.2f}", number(r["bc_bound"]),
+             number(r["dagger_bound"])] for r in summary["rows"]]
+    lines = ["# compounding-errors", "", escape(
+        f"Task: {task.title}. {summary['labels']} expert labels per learner at every T; "
+        f"{summary['training_seeds']} training seeds per method, each scored on the same "
+        f"{summary['evaluation_episodes']} test episodes as the expert. Intervals: 95% "
+        "Student t over the per-seed means; BC - DAgger by a paired t-test over the seeds, "
+        "Holm-adjusted over the horizons (no significance from fewer than 3 seeds)."),
+        "", "## The expert", "", *report_lines(report, task.title), "",
+        "## Regret against the horizon", "", escape(
+        f"epsilon (mistake: an action off the expert's by more than "
+        f"{summary['mistake_tolerance']}): BC {eps['bc']:.4f} on the expert's states "
+        f"({summary['bc_epsilon_own']:.4f} on its own), DAgger {eps['dagger']:.4f} on "
+        f"its own states ({summary['dagger_epsilon_expert']:.4f} on the expert's); u = "
+        f"{summary['u']:.2f}."), "",
+        *markdown_table(["T", "expert cost", "BC regret", "DAgger regret", "BC - DAgger",
+                         "eps*T (BC / DAgger)", "T^2 eps", "u T eps"], rows),
+        "", escape(f"Growth exponent of the regret: BC {_exponent_text(summary, 'bc')}; "
+                   f"DAgger {_exponent_text(summary, 'dagger')}."),
+        "", escape(summary["significance"]), "", f"![regret]({summary['plots'][0]})"]
     return lines

@@ -45,8 +45,8 @@ from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.diffusion import DiffusionLearnerConfig, train_diffusion
 from mimetic.collection.rollouts import Episode, rollout
 from mimetic.core.configs import check_choices
+from mimetic.core.executor import map_jobs
 from mimetic.core.extras import require
-from mimetic.core.parallel import map_jobs
 from mimetic.core.seeding import env_seeds, numpy_generator, seed_sequence, stream
 from mimetic.core.statistics import crossed_bootstrap_summary, difference_sentence
 from mimetic.core.types import Trajectory

@@ -24,7 +24,7 @@ from tqdm.auto import tqdm
 from mimetic.data.lasa import LasaShape, load_lasa
 from mimetic.dmp.discrete import DMP, DMPConfig, RegressionCache, fit, integrate, obstacle_avoidance
 from mimetic.dmp.promp import ProMP, ProMPConfig, fit_promp
-from mimetic.evaluation.trajectory import dtw_distance, rmse
+from mimetic.dmp.metrics import dtw_distance, rmse
 from mimetic.reporting.runs import RunDirectory
 
 

@@ -29,8 +29,8 @@ import numpy as np
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.hydra import HydraLearnerConfig, relabel, train_hydra
 from mimetic.core.configs import check_choices
+from mimetic.core.executor import map_jobs
 from mimetic.core.extras import require
-from mimetic.core.parallel import map_jobs
 from mimetic.core.seeding import env_seeds, numpy_generator, seed_sequence, stream
 from mimetic.core.statistics import crossed_bootstrap_summary, difference_sentence
 from mimetic.core.types import Trajectory

@@ -64,8 +64,8 @@ from mimetic.algorithms.irl_continuous import (
 )
 from mimetic.collection.rollouts import Episode, rollout
 from mimetic.core.configs import check_choices
+from mimetic.core.executor import map_jobs
 from mimetic.core.extras import require
-from mimetic.core.parallel import map_jobs
 from mimetic.core.seeding import env_seed, env_seeds, numpy_generator, stream
 from mimetic.core.statistics import (
     confidence_interval,

@@ -116,7 +116,7 @@ def _cheapest(network: Any, segment_cost: np.ndarray, turn_cost: np.ndarray,
               routes: list[np.ndarray], workers: int = 1) -> list[np.ndarray]:
     """Each trip's cheapest route under the costs; the demonstrated route's cost bounds each
     search (the same cheapest cost, a few times faster), on ``workers`` processes."""
-    from mimetic.core.parallel import map_jobs
+    from mimetic.core.executor import map_jobs
     from mimetic.routes.trips import route_costs, segment_graph
 
     graph = segment_graph(network, segment_cost, turn_cost)
@@ -143,7 +143,7 @@ def _score_action(network: Any, w: np.ndarray, routes: list[np.ndarray], workers
     """The Action row: most probable routes (when ``predict``) and the demonstrated routes'
     log-probabilities, trips grouped by destination (one cost-to-go each) over ``workers``
     processes."""
-    from mimetic.core.parallel import map_jobs
+    from mimetic.core.executor import map_jobs
     from mimetic.routes.features import route_turns
 
     route_turns(network, routes)  # a bad route is named by its index here, not in a worker's piece
@@ -341,7 +341,7 @@ def _seed_tables(network: Any, trip_config: Any, config: RoutesConfig,
                  timings: dict[str, float]) -> _SeedRun:
     """Trips of ``trip_config.seed``, every fit and the three tables; the per-trip matched
     shares of each table's models in ``shares[table][model]``."""
-    from mimetic.core.parallel import worker_count
+    from mimetic.core.executor import worker_count
     from mimetic.routes.trips import generate_trips
 
     clock = time.perf_counter()

@@ -7,8 +7,8 @@ behaviour cloning (Pomerleau 1989), ``L(theta) = -E_(s,a)~D [log pi_theta(a|s)]`
 * :class:`CategoricalHead` -- discrete actions, cross-entropy.
 
 Each has ``loss(features, actions) -> scalar`` and ``act(features, deterministic,
-generator) -> actions``; sampling draws from the caller's ``torch.Generator``, never from
-torch's global one.
+generator) -> actions``; sampling draws from the caller's ``torch.Generator`` (or one per
+row, :mod:`mimetic.nn.random`), never from torch's global one.
 """
 
 from __future__ import annotations
@@ -16,6 +16,8 @@ from __future__ import annotations
 import torch
 from torch import distributions as D
 from torch import nn
+
+from mimetic.nn.random import Generators, categorical, normal
 
 
 class DeterministicHead(nn.Module):
@@ -27,7 +29,7 @@ class DeterministicHead(nn.Module):
         return ((self.linear(features) - actions) ** 2).sum(-1).mean()
 
     def act(self, features: torch.Tensor, deterministic: bool = True,
-            generator: torch.Generator | None = None) -> torch.Tensor:
+            generator: Generators = None) -> torch.Tensor:
         return self.linear(features)
 
 
@@ -46,11 +48,11 @@ class GaussianHead(nn.Module):
         return -self.distribution(features).log_prob(actions).mean()
 
     def act(self, features: torch.Tensor, deterministic: bool = True,
-            generator: torch.Generator | None = None) -> torch.Tensor:
+            generator: Generators = None) -> torch.Tensor:
         dist = self.distribution(features)
         if deterministic:
             return dist.mean
-        noise = torch.randn(dist.mean.shape, generator=generator, device=features.device)
+        noise = normal(dist.mean.shape, generator, features.device, dist.mean.dtype)
         return dist.mean + dist.stddev * noise
 
 
@@ -74,7 +76,7 @@ class GMMHead(nn.Module):
         return -self.distribution(features).log_prob(actions).mean()
 
     def act(self, features: torch.Tensor, deterministic: bool = True,
-            generator: torch.Generator | None = None) -> torch.Tensor:
+            generator: Generators = None) -> torch.Tensor:
         dist = self.distribution(features)
         logits = dist.mixture_distribution.logits  # type: ignore[attr-defined]
         components = dist.component_distribution  # type: ignore[attr-defined]
@@ -82,9 +84,21 @@ class GMMHead(nn.Module):
         if deterministic:
             # the mean of the most likely mode (the mixture mean can fall between modes)
             return components.mean[rows, logits.argmax(-1)]
-        mode = torch.multinomial(torch.softmax(logits, -1), 1, generator=generator)[:, 0]
-        mean, std = components.mean[rows, mode], components.stddev[rows, mode]
-        return mean + std * torch.randn(mean.shape, generator=generator, device=features.device)
+        if isinstance(generator, torch.Generator) or generator is None:
+            mode = categorical(torch.softmax(logits, -1), generator)
+            mean, std = components.mean[rows, mode], components.stddev[rows, mode]
+            return mean + std * normal(mean.shape, generator, features.device, mean.dtype)
+        # one generator per row: each row draws its mode, then its noise, from its own
+        # generator (the order a batch of one uses), so a row's sample ignores its neighbours
+        probabilities = torch.softmax(logits, -1)
+        out = []
+        for index, row_generator in enumerate(generator):
+            mode = categorical(probabilities[index:index + 1], row_generator)
+            mean = components.mean[index:index + 1, mode[0]]
+            std = components.stddev[index:index + 1, mode[0]]
+            out.append(mean + std * normal(mean.shape, row_generator, features.device,
+                                           mean.dtype))
+        return torch.cat(out) if out else components.mean[:, 0]
 
 
 class CategoricalHead(nn.Module):
@@ -96,8 +110,8 @@ class CategoricalHead(nn.Module):
         return nn.functional.cross_entropy(self.linear(features), actions.long().reshape(-1))
 
     def act(self, features: torch.Tensor, deterministic: bool = True,
-            generator: torch.Generator | None = None) -> torch.Tensor:
+            generator: Generators = None) -> torch.Tensor:
         logits = self.linear(features)
         if deterministic:
             return logits.argmax(-1)
-        return torch.multinomial(torch.softmax(logits, -1), 1, generator=generator)[:, 0]
+        return categorical(torch.softmax(logits, -1), generator)

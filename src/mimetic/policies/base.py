@@ -3,7 +3,18 @@ built from.
 
 ``act(obs) -> action`` chooses an action for one observation, ``reset()`` starts a new episode
 (clearing step counters, observation histories or action-chunk queues, which live inside the
-policy). Trainable policies add ``loss(batch) -> (loss, metrics)`` on a
+policy).
+
+The batch interface (:class:`BatchPolicy`) runs ``n`` episodes in lockstep with one network
+call per step: ``reset(n, generators)`` starts ``n`` episodes, episode ``i`` drawing its
+samples from its own stream ``generators[i]`` (an int or a ``SeedSequence``), and
+``act_batch(observations, episodes)`` acts for the rows of a stacked observation (key ->
+``(B, ...)``), row ``j`` belonging to episode ``episodes[j]``; episodes that ended are simply
+left out of later calls. Because each episode owns its stream and its state, its actions do
+not depend on which other episodes share the batch (up to the floating-point rounding of
+batched matrix products). ``act(obs)`` is ``act_batch`` of a batch of one.
+
+Trainable policies add ``loss(batch) -> (loss, metrics)`` on a
 :class:`~mimetic.data.windows.WindowBatch` of tensors. Optimisation, distributed training and
 logging stay outside the policy, in :mod:`mimetic.training`.
 
@@ -16,7 +27,7 @@ from a checkpoint.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, runtime_checkable
 
@@ -34,6 +45,53 @@ class Policy(Protocol):
     def reset(self, *, seed: int | None = None) -> None:
         """Start a new episode; ``seed`` re-seeds the policy's own random generator."""
         ...
+
+
+EpisodeSeed = int | np.random.SeedSequence
+"""An episode's random stream for a policy: an int (``torch.Generator.manual_seed``) or a
+``SeedSequence``."""
+
+
+@runtime_checkable
+class BatchPolicy(Protocol):
+    """A policy that acts for many episodes at once (see the module docstring)."""
+
+    def reset(self, n: int = 1, generators: Sequence[EpisodeSeed] | None = None) -> None:
+        """Start ``n`` episodes; episode ``i`` samples from ``generators[i]``."""
+        ...
+
+    def act_batch(self, observations: Any, episodes: Sequence[int] | None = None
+                  ) -> np.ndarray:
+        """``(B, *action_shape)`` actions for the rows of ``observations`` (key -> ``(B,
+        ...)`` or one ``(B, D)`` array), row ``j`` of episode ``episodes[j]`` (default: all
+        ``n`` episodes in order)."""
+        ...
+
+
+def batch_of_one(observation: Any) -> Any:
+    """One observation (array, or dict of arrays) as a batch of one."""
+    if isinstance(observation, Mapping):
+        return {key: np.asarray(value)[None] for key, value in observation.items()}
+    return np.asarray(observation)[None]
+
+
+def episode_rows(episodes: Sequence[int] | None, batch: int, count: int) -> np.ndarray:
+    """The episode index of each of ``batch`` rows: ``episodes`` checked (distinct, in
+    ``0 .. count - 1``, one per row), or all ``count`` episodes in order when None."""
+    if episodes is None:
+        if batch != count:
+            raise ValueError(f"observations: {batch} rows for {count} episodes; pass "
+                             "episodes= (the episode of each row) or reset(n) first")
+        return np.arange(count)
+    rows = np.asarray(episodes, dtype=np.int64).reshape(-1)
+    if rows.size != batch:
+        raise ValueError(f"episodes: expected one per row ({batch}), got {rows.size}")
+    if rows.size and (rows.min() < 0 or rows.max() >= count):
+        raise ValueError(f"episodes: expected indices in 0 .. {count - 1} (reset(n={count})), "
+                         f"got {rows.tolist()}")
+    if len(set(rows.tolist())) != rows.size:
+        raise ValueError(f"episodes: expected distinct episodes, got {rows.tolist()}")
+    return rows
 
 
 @runtime_checkable
@@ -97,6 +155,36 @@ class PolicySpec:
                 raise ValueError(f"observation[{key!r}]: contains NaN or infinite values")
             checked[key] = value
         return checked
+
+    def check_batch(self, observations: Mapping[str, Any]) -> tuple[dict[str, np.ndarray], int]:
+        """A batch of observations (key -> ``(B, ...)``) checked like
+        :meth:`check_observation`, and ``B``; errors name the key (and the row for NaN)."""
+        checked: dict[str, np.ndarray] = {}
+        batch = None
+        for key, shape in self.observation_shapes.items():
+            if key not in observations:
+                raise KeyError(f"observation: missing key {key!r}; the policy was trained on "
+                               f"{sorted(self.observation_shapes)}")
+            value = np.asarray(observations[key])
+            if value.shape[1:] != shape or value.ndim != len(shape) + 1:
+                raise ValueError(f"observation[{key!r}]: expected per-sample shape {shape} in "
+                                 f"a batch (B, *{shape}), got {value.shape}")
+            if batch is None:
+                batch = value.shape[0]
+            elif value.shape[0] != batch:
+                raise ValueError(f"observation[{key!r}]: {value.shape[0]} rows, other keys "
+                                 f"have {batch}")
+            if len(shape) == 3:
+                if value.dtype != np.uint8:
+                    raise ValueError(f"observation[{key!r}]: expected a uint8 image (0-255), "
+                                     f"got {value.dtype}; convert with "
+                                     "(image * 255).astype(np.uint8)")
+            elif not np.all(np.isfinite(value)):
+                row = int(np.flatnonzero(~np.isfinite(value.reshape(len(value), -1)).all(1))[0])
+                raise ValueError(f"observation[{key!r}]: row {row} contains NaN or infinite "
+                                 "values")
+            checked[key] = value
+        return checked, int(batch or 0)
 
     def to_json(self) -> dict[str, Any]:
         return {"observation_shapes": {k: list(v) for k, v in self.observation_shapes.items()},

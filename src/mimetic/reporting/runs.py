@@ -72,6 +72,12 @@ def created_count() -> int:
     return len(_CREATED)
 
 
+def register_created(path: str | os.PathLike[str]) -> None:
+    """Count an existing run directory this process reopened (a resumed study) as created,
+    so the command's report and failure marking reach it."""
+    _CREATED.append(Path(path))
+
+
 def created_since(since: int) -> list[Path]:
     """The run directories this process created after the first ``since``."""
     return list(_CREATED[since:])

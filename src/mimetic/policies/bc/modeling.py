@@ -15,7 +15,7 @@ Symbols: ``s`` -> ``batch.observations`` (key -> ``(B, 1, ...)``), ``a`` ->
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import ClassVar
 
 import numpy as np
@@ -27,7 +27,8 @@ from mimetic.data.windows import WindowBatch, WindowSpec
 from mimetic.nn.encoders import ObservationEncoder
 from mimetic.nn.heads import CategoricalHead, DeterministicHead, GaussianHead, GMMHead
 from mimetic.nn.init import initialize, untouched_global_generator
-from mimetic.policies.base import PolicySpec
+from mimetic.nn.random import episode_generators
+from mimetic.policies.base import EpisodeSeed, PolicySpec, batch_of_one, episode_rows
 from mimetic.policies.bc.configuration import BCConfig
 
 
@@ -109,8 +110,8 @@ class BCPolicy(nn.Module):
                 "gmm": lambda: GMMHead(width, size, modes),
                 "categorical": lambda: CategoricalHead(width, size),
             }[config.head]()
-        self._t = 0
         self._generator = torch.Generator()
+        self.reset()
 
     @property
     def horizon(self) -> int:
@@ -162,29 +163,46 @@ class BCPolicy(nn.Module):
 
     # ------------------------------------------------------------------------- interface
     @torch.no_grad()
-    def act(self, observation: Mapping[str, np.ndarray] | np.ndarray,
-            deterministic: bool = True) -> np.ndarray:
-        """One action for one observation (unbatched); advances the policy's step.
-        ``deterministic=False`` samples from the policy's own generator (see :meth:`reset`)."""
-        obs = observation if isinstance(observation, Mapping) else {"obs": observation}
+    def act_batch(self, observations: Mapping[str, np.ndarray] | np.ndarray,
+                  episodes: Sequence[int] | None = None, deterministic: bool = True
+                  ) -> np.ndarray:
+        """``(B, *action_shape)`` actions for a batch of observations (key -> ``(B, ...)``),
+        row ``j`` of episode ``episodes[j]`` (see :class:`~mimetic.policies.base.BatchPolicy`);
+        advances those episodes' steps. ``deterministic=False`` samples each row from its
+        episode's generator (see :meth:`reset`)."""
+        obs = observations if isinstance(observations, Mapping) else {"obs": observations}
         device: torch.device = self.head.linear.weight.device  # type: ignore[union-attr,assignment]
-        checked = self.spec.check_observation(obs)
-        inputs = {k: torch.from_numpy(np.array(v)[None]) for k, v in checked.items()}
+        checked, batch = self.spec.check_batch(obs)
+        rows = episode_rows(episodes, batch, len(self._t))
+        inputs = {k: torch.from_numpy(np.array(v)) for k, v in checked.items()}
         if device.type != "cpu":
             inputs = {k: v.to(device) for k, v in inputs.items()}
-        steps = torch.tensor([self._t], device=device) if self.config.time_input else None
+        steps = (torch.from_numpy(self._t[rows]).to(device) if self.config.time_input
+                 else None)
         features = self._features(inputs, steps)
-        self._t += 1
-        generator = self._generator if device.type == "cpu" else None
-        out = self.head.act(features, deterministic, generator)  # type: ignore[operator]
+        self._t[rows] += 1
+        generators = [self._generators[e] for e in rows]
+        out = self.head.act(features, deterministic, generators)  # type: ignore[operator]
         if self.action_standardizer is None:
-            return np.asarray(out[0].cpu().numpy())
-        action = self.action_standardizer.inverse(out)[0].cpu().numpy().astype(np.float64)
-        return action.reshape(self.spec.action_shape)
+            return np.asarray(out.cpu().numpy())
+        actions = self.action_standardizer.inverse(out).cpu().numpy().astype(np.float64)
+        return actions.reshape(batch, *self.spec.action_shape)
 
-    def reset(self, *, seed: int | None = None) -> None:
-        """A new episode: the step counter restarts; ``seed`` re-seeds the policy's own
-        sampling generator (torch's global generator is never touched)."""
-        self._t = 0
+    def act(self, observation: Mapping[str, np.ndarray] | np.ndarray,
+            deterministic: bool = True) -> np.ndarray:
+        """One action for one observation (unbatched), of episode 0; advances its step.
+        ``deterministic=False`` samples from the episode's generator (see :meth:`reset`)."""
+        return self.act_batch(batch_of_one(observation), [0], deterministic)[0]
+
+    def reset(self, n: int = 1, generators: Sequence[EpisodeSeed] | None = None, *,
+              seed: int | None = None) -> None:
+        """Start ``n`` episodes: step counters restart; episode ``i`` samples from a
+        generator seeded by ``generators[i]`` (``seed``: the one episode's). Without either,
+        every episode draws from the policy's own generator, continuing its stream (torch's
+        global generator is never touched)."""
         if seed is not None:
+            if n != 1 or generators is not None:
+                raise ValueError("seed: one episode's seed; pass generators= for n episodes")
             self._generator.manual_seed(int(seed))
+        self._t = np.zeros(n, dtype=np.int64)
+        self._generators = episode_generators(n, generators, self._generator)

@@ -30,7 +30,7 @@ repeat its last action (as the paper's) and the loss covers them (as the paper's
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -41,7 +41,8 @@ from mimetic.data.normalization import NormalizationStats
 from mimetic.data.windows import WindowBatch, WindowSpec
 from mimetic.nn.encoders import KeypointEncoder
 from mimetic.nn.init import initialize, untouched_global_generator
-from mimetic.policies.base import PolicySpec
+from mimetic.nn.random import Generators, episode_generators, normal
+from mimetic.policies.base import EpisodeSeed, PolicySpec, batch_of_one, episode_rows
 from mimetic.policies.diffusion.configuration import DiffusionConfig
 from mimetic.policies.diffusion.networks import ConditionalUnet1D, MLPDenoiser
 from mimetic.policies.diffusion.schedulers import (
@@ -142,9 +143,8 @@ class DiffusionPolicy(nn.Module):
         self.sampler: Sampler = config.sampler
         self.inference_steps = config.inference_steps
         self._generator = torch.Generator()
-        self.__dict__["_traced"] = None  # not a sub-module: never in the state dict
-        self._history: deque[dict[str, np.ndarray]] = deque(maxlen=config.observation_horizon)
-        self._queue: deque[np.ndarray] = deque()
+        self.__dict__["_traced"] = {}  # batch size -> trace; not a sub-module, not saved
+        self.reset()
 
     @property
     def window(self) -> WindowSpec:
@@ -172,33 +172,37 @@ class DiffusionPolicy(nn.Module):
         if not 1 <= steps <= self.config.train_steps:
             raise ValueError(f"steps: expected 1 .. {self.config.train_steps}, got {steps}")
         self.sampler, self.inference_steps = sampler, steps
-        self._queue.clear()
+        for queue in self._queues:
+            queue.clear()
         return self
 
     def train(self, mode: bool = True) -> DiffusionPolicy:
-        self.__dict__["_traced"] = None  # rebuilt lazily for the next sampling
+        self.__dict__["_traced"] = {}  # rebuilt lazily for the next sampling
         return super().train(mode)
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
-        state["_traced"] = None  # a TorchScript trace does not pickle; it is rebuilt
+        state["_traced"] = {}  # a TorchScript trace does not pickle; it is rebuilt
         return state
 
     def _sampling_denoiser(self, sample: torch.Tensor, steps: torch.Tensor,
                            condition: torch.Tensor) -> Any:
-        """The denoiser, or (in evaluation mode, with ``trace_sampling``) its trace, which
-        shares the parameters (so EMA updates and loaded weights reach it)."""
+        """The denoiser, or (in evaluation mode, with ``trace_sampling``) its trace for this
+        batch size, which shares the parameters (so EMA updates and loaded weights reach
+        it)."""
         if self.training or not self.config.trace_sampling:
             return self.denoiser
-        if self.__dict__["_traced"] is None:
+        traces = self.__dict__["_traced"]
+        batch = int(sample.shape[0])
+        if batch not in traces:
             import warnings
 
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", torch.jit.TracerWarning)
                 warnings.simplefilter("ignore", DeprecationWarning)  # torch 2.13 (pinned)
-                self.__dict__["_traced"] = torch.jit.trace(
+                traces[batch] = torch.jit.trace(
                     self.denoiser, (sample, steps, condition), check_trace=False)
-        return self.__dict__["_traced"]
+        return traces[batch]
 
     # --------------------------------------------------------------------------- network
     def condition(self, observations: Mapping[str, torch.Tensor]) -> torch.Tensor:
@@ -237,14 +241,14 @@ class DiffusionPolicy(nn.Module):
 
     @torch.no_grad()
     def sample_chunks(self, observations: Mapping[str, torch.Tensor],
-                      generator: torch.Generator | None = None) -> torch.Tensor:
+                      generator: Generators = None) -> torch.Tensor:
         """Action chunks ``(B, T_p, *action_shape)`` in data units for raw observation
         histories (key -> ``(B, T_o, ...)`` tensors), denoised from ``x_K`` drawn from
-        ``generator`` by the current sampler."""
+        ``generator`` (or row ``i`` from ``generator[i]``) by the current sampler."""
         condition = self.condition(observations)
         batch = condition.shape[0]
-        noise = torch.randn((batch, self.config.prediction_horizon, self.action_dim),
-                            generator=generator, device=condition.device)
+        noise = normal((batch, self.config.prediction_horizon, self.action_dim), generator,
+                       condition.device)
 
         first = torch.zeros(batch, dtype=torch.long, device=condition.device)
         denoiser = self._sampling_denoiser(noise, first, condition)
@@ -261,29 +265,52 @@ class DiffusionPolicy(nn.Module):
 
     # ------------------------------------------------------------------------- interface
     @torch.no_grad()
-    def act(self, observation: Mapping[str, np.ndarray] | np.ndarray) -> np.ndarray:
-        """The next action of the current chunk; a new chunk is sampled (from the policy's
-        own generator, see :meth:`reset`) every ``T_a`` steps. The first observation of an
-        episode stands in for the ``T_o - 1`` before it (as the training windows do)."""
-        obs = observation if isinstance(observation, Mapping) else {"obs": observation}
-        checked = self.spec.check_observation(obs)
-        if not self._history:
-            self._history.extend([checked] * self.config.observation_horizon)
-        else:
-            self._history.append(checked)
-        if not self._queue:
+    def act_batch(self, observations: Mapping[str, np.ndarray] | np.ndarray,
+                  episodes: Sequence[int] | None = None) -> np.ndarray:
+        """``(B, *action_shape)``: for each row (of episode ``episodes[j]``) the next action of
+        its episode's current chunk. The rows whose queue is empty get new chunks in one
+        batched denoising, each from its episode's generator (see :meth:`reset`); the first
+        observation of an episode stands in for the ``T_o - 1`` before it (as the training
+        windows do)."""
+        obs = observations if isinstance(observations, Mapping) else {"obs": observations}
+        checked, batch = self.spec.check_batch(obs)
+        rows = episode_rows(episodes, batch, len(self._queues))
+        horizon = self.config.observation_horizon
+        for j, episode in enumerate(rows):
+            frame = {key: value[j] for key, value in checked.items()}
+            history = self._histories[episode]
+            if not history:
+                history.extend([frame] * horizon)
+            else:
+                history.append(frame)
+        need = [j for j, episode in enumerate(rows) if not self._queues[episode]]
+        if need:
             device = self.alpha_bar.device
-            inputs = {key: torch.from_numpy(np.stack([h[key] for h in self._history])[None]
-                                            ).to(device) for key in self.shapes}
-            generator = self._generator if device.type == "cpu" else None
-            chunk = self.sample_chunks(inputs, generator)[0].cpu().numpy().astype(np.float64)
-            self._queue.extend(chunk[: self.config.action_horizon])
-        return self._queue.popleft()
+            inputs = {key: torch.from_numpy(np.stack([
+                np.stack([h[key] for h in self._histories[rows[j]]]) for j in need])).to(device)
+                for key in self.shapes}
+            chunks = self.sample_chunks(inputs, [self._generators[rows[j]] for j in need])
+            chunks_np = chunks.cpu().numpy().astype(np.float64)
+            for j, chunk in zip(need, chunks_np, strict=True):
+                self._queues[rows[j]].extend(chunk[: self.config.action_horizon])
+        return np.stack([self._queues[episode].popleft() for episode in rows])
 
-    def reset(self, *, seed: int | None = None) -> None:
-        """A new episode: the action queue and the observation history are cleared; ``seed``
-        re-seeds the policy's own sampling generator."""
-        self._queue.clear()
-        self._history.clear()
+    def act(self, observation: Mapping[str, np.ndarray] | np.ndarray) -> np.ndarray:
+        """The next action of episode 0's current chunk (:meth:`act_batch` of one row)."""
+        return self.act_batch(batch_of_one(observation), [0])[0]
+
+    def reset(self, n: int = 1, generators: Sequence[EpisodeSeed] | None = None, *,
+              seed: int | None = None) -> None:
+        """Start ``n`` episodes: action queues and observation histories are cleared;
+        episode ``i`` samples its chunks from a generator seeded by ``generators[i]``
+        (``seed``: the one episode's). Without either, every episode draws from the policy's
+        own generator, continuing its stream."""
         if seed is not None:
+            if n != 1 or generators is not None:
+                raise ValueError("seed: one episode's seed; pass generators= for n episodes")
             self._generator.manual_seed(int(seed))
+        horizon = self.config.observation_horizon
+        self._histories: list[deque[dict[str, np.ndarray]]] = [
+            deque(maxlen=horizon) for _ in range(n)]
+        self._queues: list[deque[np.ndarray]] = [deque() for _ in range(n)]
+        self._generators = episode_generators(n, generators, self._generator)

@@ -41,6 +41,8 @@ from typing import Literal
 import numpy as np
 import torch
 
+from mimetic.nn.random import Generators, normal
+
 Sampler = Literal["ddpm", "ddim", "dpm-solver++"]
 
 
@@ -163,7 +165,7 @@ NoisePredictor = Callable[[torch.Tensor, int], torch.Tensor]
 
 
 def denoise(predict: NoisePredictor, noise: torch.Tensor, alpha_bar: torch.Tensor,
-            sampler: Sampler, steps: int, generator: torch.Generator | None = None,
+            sampler: Sampler, steps: int, generator: Generators = None,
             clip: float | None = 1.0) -> torch.Tensor:
     """``x_0`` from ``x_K = noise`` by ``steps`` steps of ``sampler``.
 
@@ -174,7 +176,8 @@ def denoise(predict: NoisePredictor, noise: torch.Tensor, alpha_bar: torch.Tenso
         sampler: ``"ddpm"`` (ancestral; with ``steps < K`` strided over the "leading"
             steps, as diffusers' ``DDPMScheduler.set_timesteps`` does), ``"ddim"`` or
             ``"dpm-solver++"``.
-        generator: draws DDPM's noise ``z`` (the other samplers are deterministic).
+        generator: draws DDPM's noise ``z`` (the other samplers are deterministic); one
+            generator per row keeps each row's draws independent of the batch.
         clip: ``x_0_hat`` is clipped to ``[-clip, clip]`` at every step (None: no clipping).
     """
     train_steps = int(alpha_bar.shape[0])
@@ -183,8 +186,8 @@ def denoise(predict: NoisePredictor, noise: torch.Tensor, alpha_bar: torch.Tenso
         visited = ddim_timesteps(train_steps, steps)
         for index, step in enumerate(visited):
             following = visited[index + 1] if index + 1 < len(visited) else -1
-            z = (torch.randn(sample.shape, generator=generator, device=sample.device,
-                             dtype=sample.dtype) if step > 0 else None)
+            z = (normal(sample.shape, generator, sample.device, sample.dtype)
+                 if step > 0 else None)
             sample = ddpm_step(predict(sample, step), step, sample, alpha_bar, z,
                                previous=following, clip=clip)
         return sample

@@ -22,7 +22,8 @@ At test time (:meth:`HydraPolicy.act`) the mode head chooses: in dense mode ``pi
 is executed; in waypoint mode ``w`` is decoded and the waypoint controller
 (:func:`~mimetic.control.waypoints.waypoint_action`) drives the arm toward it until it
 is reached (position and rotation tolerances) or ``timeout`` steps pass, and the policy then
-queries the network again. ``mode_log`` records the mode of every executed step.
+queries the network again. ``mode_logs[i]`` records the mode of every executed step of
+episode ``i``.
 
 Symbols: ``s`` -> ``batch.observations``, ``a`` -> ``batch.actions`` ``(B, 1, 7)``, ``w`` ->
 ``batch.labels["waypoints"]`` ``(B, 1, 7)``, ``m`` -> ``batch.labels["modes"]`` ``(B, 1)``.
@@ -30,7 +31,7 @@ Symbols: ``s`` -> ``batch.observations``, ``a`` -> ``batch.actions`` ``(B, 1, 7)
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import ClassVar
 
 import numpy as np
@@ -48,7 +49,8 @@ from mimetic.data.windows import WindowBatch, WindowSpec
 from mimetic.nn.encoders import ObservationEncoder
 from mimetic.nn.heads import GaussianHead, GMMHead
 from mimetic.nn.init import initialize, untouched_global_generator
-from mimetic.policies.base import PolicySpec
+from mimetic.nn.random import Generators, episode_generators
+from mimetic.policies.base import EpisodeSeed, PolicySpec, batch_of_one, episode_rows
 from mimetic.policies.bc.modeling import Standardizer, observation_standardizers
 from mimetic.policies.hydra.configuration import HydraConfig
 
@@ -151,10 +153,7 @@ class HydraPolicy(nn.Module):
             self.waypoint_head = head()
             self.mode_head = nn.Linear(net.features, 1)
         self._generator = torch.Generator()
-        self._waypoint: np.ndarray | None = None
-        self._chase = 0
-        self._t = 0
-        self.mode_log: list[int] = []
+        self.reset()
 
     @property
     def action_shape(self) -> tuple[int, ...]:
@@ -216,48 +215,100 @@ class HydraPolicy(nn.Module):
 
     # ------------------------------------------------------------------------- interface
     @torch.no_grad()
+    def query_batch(self, observations: Mapping[str, np.ndarray], steps: np.ndarray,
+                    generators: Generators, deterministic: bool = True
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One network query for a batch (key -> ``(B, ...)``, checked): ``pi^M(m = 1 | s)``
+        ``(B,)``, absolute waypoints ``w`` ``(B, 7)`` and dense actions ``a`` ``(B, 7)``;
+        ``steps`` ``(B,)`` is each row's step (for time-input policies), and samples are
+        drawn from ``generators`` (one per row, or one for all)."""
+        inputs = {k: torch.from_numpy(np.array(v)) for k, v in observations.items()}
+        features = self._features(inputs, torch.from_numpy(np.asarray(steps, dtype=np.int64)))
+        dense = torch.sigmoid(self.mode_head(features))[:, 0].numpy().astype(np.float64)
+        actions = self.action_standardizer.inverse(
+            self.action_head.act(features, deterministic, generators))  # type: ignore[operator]
+        relative = self.waypoint_head.act(features, deterministic,  # type: ignore[operator]
+                                          generators).numpy()
+        poses = np.asarray(observations[self.config.pose_key], dtype=np.float64)[:, :7]
+        waypoints = np.stack([absolute_waypoint(pose, r)
+                              for pose, r in zip(poses, relative, strict=True)])
+        return dense, waypoints, actions.numpy().astype(np.float64)
+
     def query(self, observation: Mapping[str, np.ndarray], deterministic: bool = True,
               step: int | None = None) -> tuple[float, np.ndarray, np.ndarray]:
-        """One network query: ``pi^M(m = 1 | s)``, the absolute waypoint ``w`` and the dense
-        action ``a`` for one observation (at ``step`` of the episode, for time-input
-        policies; default the policy's current step)."""
-        checked = self.spec.check_observation(observation)
-        inputs = {k: torch.from_numpy(np.array(v)[None]) for k, v in checked.items()}
-        features = self._features(inputs, torch.tensor([self._t if step is None else step]))
-        dense = float(torch.sigmoid(self.mode_head(features))[0, 0])
-        generator = self._generator
-        action = self.action_standardizer.inverse(
-            self.action_head.act(features, deterministic, generator))  # type: ignore[operator]
-        relative = self.waypoint_head.act(features, deterministic,  # type: ignore[operator]
-                                          generator)[0].numpy()
-        pose = np.asarray(checked[self.config.pose_key][:7], dtype=np.float64)
-        return dense, absolute_waypoint(pose, relative), action[0].numpy().astype(np.float64)
+        """:meth:`query_batch` for one observation (at ``step``, default episode 0's current
+        step), sampling from episode 0's generator."""
+        checked, _ = self.spec.check_batch(batch_of_one(observation))
+        dense, waypoints, actions = self.query_batch(
+            checked, np.array([self._t[0] if step is None else step]), [self._generators[0]],
+            deterministic)
+        return float(dense[0]), waypoints[0], actions[0]
+
+    def act_batch(self, observations: Mapping[str, np.ndarray],
+                  episodes: Sequence[int] | None = None, deterministic: bool = True
+                  ) -> np.ndarray:
+        """``(B, 7)`` actions: for each row (of episode ``episodes[j]``) the controller's step
+        toward its episode's waypoint while it is being chased, else a fresh query; the rows
+        that query the network do so in one batch (module docstring)."""
+        checked, batch = self.spec.check_batch(observations)
+        rows = episode_rows(episodes, batch, len(self._t))
+        controller = self.config.controller
+        poses = np.asarray(checked[self.config.pose_key], dtype=np.float64)[:, :7]
+        steps = self._t[rows].copy()
+        self._t[rows] += 1
+        need = []
+        for j, episode in enumerate(rows):
+            waypoint = self._waypoints[episode]
+            if waypoint is not None and (
+                    bool(waypoint_reached(poses[j, :3], poses[j, 3:7], waypoint, controller))
+                    or self._chases[episode] >= controller.timeout):
+                self._waypoints[episode] = None
+            if self._waypoints[episode] is None:
+                need.append(j)
+        out = np.zeros((batch, 7))
+        dense_rows = set()
+        if need:
+            dense, waypoints, actions = self.query_batch(
+                {k: v[need] for k, v in checked.items()}, steps[need],
+                [self._generators[rows[j]] for j in need], deterministic)
+            for position, j in enumerate(need):
+                episode = rows[j]
+                if dense[position] > self.config.mode_threshold:
+                    self.mode_logs[episode].append(1)
+                    out[j] = np.clip(actions[position], -1.0, 1.0)
+                    dense_rows.add(j)
+                else:
+                    self._waypoints[episode], self._chases[episode] = waypoints[position], 0
+        for j, episode in enumerate(rows):
+            if j in dense_rows:
+                continue
+            self._chases[episode] += 1
+            self.mode_logs[episode].append(0)
+            out[j] = waypoint_action(poses[j, :3], poses[j, 3:7], self._waypoints[episode],
+                                     controller)
+        return out
 
     def act(self, observation: Mapping[str, np.ndarray], deterministic: bool = True
             ) -> np.ndarray:
-        """The action for one observation: the controller's step toward the current
-        waypoint while it is being chased, else a fresh query (module docstring)."""
-        pose = np.asarray(observation[self.config.pose_key], dtype=np.float64)[:7]
-        controller = self.config.controller
-        step, self._t = self._t, self._t + 1
-        if self._waypoint is not None and (
-                bool(waypoint_reached(pose[:3], pose[3:7], self._waypoint, controller))
-                or self._chase >= controller.timeout):
-            self._waypoint = None
-        if self._waypoint is None:
-            dense, waypoint, action = self.query(observation, deterministic, step)
-            if dense > self.config.mode_threshold:
-                self.mode_log.append(1)
-                return np.clip(action, -1.0, 1.0)
-            self._waypoint, self._chase = waypoint, 0
-        self._chase += 1
-        self.mode_log.append(0)
-        return np.asarray(waypoint_action(pose[:3], pose[3:7], self._waypoint, controller))
+        """The action for one observation of episode 0 (:meth:`act_batch` of one row)."""
+        return self.act_batch(batch_of_one(observation), [0], deterministic)[0]
 
-    def reset(self, *, seed: int | None = None) -> None:
-        """A new episode: no waypoint is being chased, the mode log restarts; ``seed``
-        re-seeds the policy's own sampling generator."""
-        self._waypoint, self._chase, self._t = None, 0, 0
-        self.mode_log = []
+    @property
+    def mode_log(self) -> list[int]:
+        """The mode of every executed step of episode 0 (1 dense, 0 waypoint)."""
+        return self.mode_logs[0]
+
+    def reset(self, n: int = 1, generators: Sequence[EpisodeSeed] | None = None, *,
+              seed: int | None = None) -> None:
+        """Start ``n`` episodes: no waypoint is being chased, the mode logs restart;
+        episode ``i`` samples from a generator seeded by ``generators[i]`` (``seed``: the one
+        episode's; neither: the policy's own generator, continuing its stream)."""
         if seed is not None:
+            if n != 1 or generators is not None:
+                raise ValueError("seed: one episode's seed; pass generators= for n episodes")
             self._generator.manual_seed(int(seed))
+        self._waypoints: list[np.ndarray | None] = [None] * n
+        self._chases = [0] * n
+        self._t = np.zeros(n, dtype=np.int64)
+        self.mode_logs: list[list[int]] = [[] for _ in range(n)]
+        self._generators = episode_generators(n, generators, self._generator)

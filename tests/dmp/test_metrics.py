@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mimetic.evaluation.trajectory import dtw_distance, rmse
+from mimetic.dmp.metrics import dtw_distance, rmse
 
 
 def _reference_dtw(a: np.ndarray, b: np.ndarray) -> float:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mimetic.collection.expert_check import (
+from mimetic.evaluation.expert_check import (
     ExpertCheckConfig,
     check_expert,
     label_disagreement,
@@ -17,6 +17,7 @@ from mimetic.collection.expert_check import (
 )
 from mimetic.envs.lane_keeping import LaneKeepingExpert
 from mimetic.envs.tasks import lane_keeping_task
+from mimetic.reporting.study import RunOptions
 
 
 def test_labels_that_are_a_function_of_the_features_agree_with_their_neighbours() -> None:
@@ -32,7 +33,7 @@ def test_labels_that_are_a_function_of_the_features_agree_with_their_neighbours(
 
 def test_the_lane_keeper_recovers_and_is_a_teacher() -> None:
     report = check_expert(lane_keeping_task(), ExpertCheckConfig(
-        episodes=3, horizon=400, perturbation_steps=(1, 3, 5), progress=False))
+        episodes=3, horizon=400, perturbation_steps=(1, 3, 5), run=RunOptions(progress=False)))
     assert report.is_teacher and report.teacher_recovery >= 0.9
     assert report.u >= 0 and "can teach" in report.verdict()
     assert {p.steps for p in report.perturbations} == {1, 3, 5}
@@ -48,7 +49,7 @@ def test_an_expert_that_cannot_recover_is_not_a_teacher() -> None:
                                expert=LaneKeepingExpert(heading_gain=0.01, max_approach=0.05))
     report = check_expert(weak, ExpertCheckConfig(
         episodes=3, horizon=300, perturbation_steps=(4, 5), kinds=("lock",),
-        progress=False))
+        run=RunOptions(progress=False)))
     assert not report.is_teacher
     assert "NOT a DAgger teacher" in report.verdict()
     assert report.extra_cost["lock"][5] > 10
@@ -56,14 +57,14 @@ def test_an_expert_that_cannot_recover_is_not_a_teacher() -> None:
 
 def test_a_horizon_too_short_to_recover_in_says_so() -> None:
     report = check_expert(lane_keeping_task(), ExpertCheckConfig(
-        episodes=2, horizon=20, perturbation_steps=(1,), progress=False))
+        episodes=2, horizon=20, perturbation_steps=(1,), run=RunOptions(progress=False)))
     assert not report.perturbations and not report.is_teacher
     assert "not measured" in report.verdict()
 
 
 def test_run_writes_a_summary_and_a_plot(tmp_path: Path) -> None:
-    path = run(ExpertCheckConfig(quick=True, horizon=150, out_root=str(tmp_path),
-                                 progress=False))
+    path = run(ExpertCheckConfig(horizon=150, run=RunOptions(
+        quick=True, out_root=str(tmp_path), progress=False)))
     summary = json.loads((path / "summary.json").read_text())
     assert summary["is_teacher"] in (True, False)
     assert set(summary["recovery"]["lock"]) == {"1", "5", "10"}

@@ -25,19 +25,20 @@ kind and length ``k <= 5`` is reported as **not a DAgger teacher**.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from mimetic.core.configs import check_choices
 from mimetic.core.extras import ENV_EXTRAS, require
 from mimetic.core.seeding import SeedLike, env_seeds, numpy_generator, seed_sequence, stream
 from mimetic.core.statistics import confidence_interval
 from mimetic.envs.tasks import ImitationTask, episode_costs, imitation_task
+from mimetic.evaluation.episodes import EachEpisode, EpisodeResult, evaluate_policy, expert_actor
 from mimetic.reporting.plots import line_plot
-from mimetic.reporting.runs import RunDirectory
+from mimetic.reporting.study import RunField, RunOptions, Study
 
 PerturbationKind = Literal["lock", "random"]
 EPISODES, PERTURBATIONS, RANDOM_POLICY, NEIGHBOURS = 0, 1, 2, 3
@@ -70,14 +71,8 @@ class ExpertCheckConfig:
     """Least recovery rate, for every kind and k <= 5, of a DAgger teacher."""
     neighbour_points: int = 2000
     """Query states per set for the nearest-neighbour label test."""
-    seed: int = 0
-    """Root seed of the episodes, perturbations and random policy."""
-    quick: bool = False
-    """A smoke run: 3 episodes, k in (1, 5, 10)."""
-    out_root: str | None = None
-    """Folder that receives the run directory."""
-    progress: bool = True
-    """Show progress bars."""
+    run: RunField = field(default_factory=RunOptions)
+    """Seed, --quick (3 episodes, k in (1, 5, 10)), output folder, progress."""
 
     def __post_init__(self) -> None:
         check_choices(self)
@@ -195,34 +190,6 @@ class ExpertReport:
         return out
 
 
-def _cost_trace(task: ImitationTask, env: Any, horizon: int, seed: int, actions: list[Any],
-                expert_after: int) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray],
-                                             bool]:
-    """Replay ``actions`` from ``reset(seed)``, then let the expert drive up to
-    ``expert_after`` steps in all; returns the cost per step (to ``expert_after``), the
-    observations and labels of the expert's steps, and whether it ended in absorption."""
-    observation, _ = env.reset(seed=seed)
-    costs: list[float] = []
-    states: list[np.ndarray] = []
-    labels: list[np.ndarray] = []
-    terminated = False
-    for step in range(expert_after):
-        if step < len(actions):
-            action = actions[step]
-        else:
-            action = np.asarray(task.expert.label(observation, env))
-            states.append(task.features(observation))
-            labels.append(action.astype(np.float64).reshape(-1))
-        observation, _, terminated, truncated, _ = env.step(action)
-        costs.append(task.state_cost(env))
-        if terminated or truncated:
-            break
-    absorbing = task.absorbing_cost(env) if terminated else 0.0
-    trace = episode_costs(np.array(costs), terminated or len(costs) == expert_after,
-                          absorbing, expert_after)
-    return trace, states, labels, bool(terminated and absorbing > 0)
-
-
 def label_disagreement(features: np.ndarray, labels: np.ndarray, groups: np.ndarray,
                        queries: np.ndarray, generator: np.random.Generator) -> np.ndarray:
     """Per action dimension: mean ``|label_i - label_nn(i)|`` over the query indices, the
@@ -248,59 +215,90 @@ def label_disagreement(features: np.ndarray, labels: np.ndarray, groups: np.ndar
     return near / np.where(spread > 1e-12, spread, 1.0)
 
 
+class _Scripted:
+    """One perturbation window's actor: the episode's expert actions up to the perturbation,
+    the forced actions, then the expert (its policy seed indexes ``scripts``)."""
+
+    def __init__(self, expert: Any, scripts: list[list[np.ndarray]], env: Any,
+                 index: int) -> None:
+        self.expert, self.script, self.env, self.step = expert, scripts[index], env, 0
+
+    def __call__(self, observation: Any) -> Any:
+        step, self.step = self.step, self.step + 1
+        if step < len(self.script):
+            return self.script[step]
+        return self.expert.label(observation, self.env)
+
+
+def _scripted(expert: Any, scripts: list[list[np.ndarray]], env: Any, index: int) -> _Scripted:
+    return _Scripted(expert, scripts, env, index)
+
+
+class _RandomActor:
+    def __init__(self, task: ImitationTask, env: Any, seed: int) -> None:
+        self.task, self.env = task, env
+        self.generator = np.random.default_rng(seed)
+
+    def __call__(self, observation: Any) -> Any:
+        return self.task.random_action(self.env, self.generator)
+
+
+def _random_actor(task: ImitationTask, env: Any, seed: int) -> _RandomActor:
+    return _RandomActor(task, env, seed)
+
+
+def _costs(episode: EpisodeResult, horizon: int) -> np.ndarray:
+    """``(horizon,)`` cost per step; after a termination, its absorbing cost."""
+    absorbing = episode.final["absorbing"] if episode.terminated else 0.0
+    return episode_costs(episode.probes["cost"], True, absorbing, horizon)
+
+
 def check_expert(task: ImitationTask, config: ExpertCheckConfig | None = None,
                  seed: SeedLike | None = None) -> ExpertReport:
     """Measure ``task``'s expert (see the module docstring). ``seed`` overrides the config's
-    root seed (e.g. an experiment's stream)."""
+    root seed (e.g. an experiment's stream). Every set of episodes (the expert's, the random
+    policy's, the perturbation windows of each length) runs batched through
+    :func:`~mimetic.evaluation.episodes.evaluate_policy`."""
     config = config or ExpertCheckConfig(env=task.name)  # type: ignore[arg-type]
-    root = seed_sequence(config.seed if seed is None else seed)
+    root = seed_sequence(config.run.seed if seed is None else seed)
     horizon = config.horizon or task.default_horizon
-    episodes = 3 if config.quick else config.episodes
-    lengths = (1, 5, 10) if config.quick else config.perturbation_steps
+    episodes = 3 if config.run.quick else config.episodes
+    lengths = (1, 5, 10) if config.run.quick else config.perturbation_steps
     start = round(config.start * horizon)
     seeds = env_seeds(stream(root, EPISODES), episodes)
-    env = task.make_env(horizon)
-    perturb_generator = numpy_generator(stream(root, PERTURBATIONS))
-    random_generator = numpy_generator(stream(root, RANDOM_POLICY))
-    returns, costs, random_returns = [], [], []
+    make_env = partial(task.make_env, horizon)
+    probes = {"cost": task.state_cost}
+    final = {"absorbing": task.absorbing_cost}
+    progress = config.run.progress
+    expert = evaluate_policy(make_env, EachEpisode(partial(expert_actor, task.expert)), seeds,
+                             horizon=horizon, probes=probes, final_probes=final,
+                             keep_trajectories=True, progress=progress,
+                             desc=f"check-expert {task.name}: the expert")
+    random_streams = [stream(root, RANDOM_POLICY, index) for index in range(episodes)]
+    randomly = evaluate_policy(make_env, EachEpisode(partial(_random_actor, task)), seeds,
+                               horizon=horizon, policy_seeds=random_streams)
     features: list[np.ndarray] = []
     labels: list[np.ndarray] = []
     groups: list[int] = []
     origin: list[int] = []  # 0: the expert's own states, 1: recovery windows
-    perturbations: list[Perturbation] = []
+    baselines = []
+    for index, episode in enumerate(expert.episodes):
+        trajectory = episode.trajectory
+        assert trajectory is not None
+        for t in range(len(trajectory)):
+            features.append(task.features(trajectory.observation(t)))
+            labels.append(np.asarray(trajectory.actions[t], dtype=np.float64).reshape(-1))
+            groups.append(index)
+            origin.append(0)
+        baselines.append(_costs(episode, horizon))
+
+    # the forced actions, drawn in the order (episode, length, kind) from one stream
+    perturb_generator = numpy_generator(stream(root, PERTURBATIONS))
+    space_env = task.make_env(horizon)
+    windows: dict[int, list[tuple[int, str, list[np.ndarray]]]] = {}
     try:
-        for index, episode_seed in enumerate(tqdm(seeds, desc=f"check-expert {task.name}",
-                                                  disable=not config.progress)):
-            observation, _ = env.reset(seed=episode_seed)
-            actions: list[np.ndarray] = []
-            total, step_costs = 0.0, []
-            terminated = False
-            for _ in range(horizon):
-                action = np.asarray(task.expert.label(observation, env))
-                features.append(task.features(observation))
-                labels.append(action.astype(np.float64).reshape(-1))
-                groups.append(index)
-                origin.append(0)
-                actions.append(action)
-                observation, reward, terminated, truncated, _ = env.step(action)
-                total += float(reward)
-                step_costs.append(task.state_cost(env))
-                if terminated or truncated:
-                    break
-            absorbing = task.absorbing_cost(env) if terminated else 0.0
-            returns.append(total)
-            baseline = episode_costs(np.array(step_costs), True, absorbing, horizon)
-            costs.append(float(baseline.sum()))
-            observation, _ = env.reset(seed=episode_seed)
-            total = 0.0
-            for _ in range(horizon):
-                observation, reward, terminated, truncated, _ = env.step(
-                    task.random_action(env, random_generator))
-                total += float(reward)
-                if terminated or truncated:
-                    break
-            random_returns.append(total)
-            if len(actions) <= start:
+        for index, episode in enumerate(expert.episodes):
+            if episode.length <= start:
                 continue  # the episode ended before the perturbation would begin
             for steps in lengths:
                 end = min(horizon, start + steps + config.recovery_steps)
@@ -312,20 +310,40 @@ def check_expert(task: ImitationTask, config: ExpertCheckConfig | None = None,
                             len(task.lock_actions)))]
                         forced = [lock] * steps
                     else:
-                        forced = [task.random_action(env, perturb_generator)
+                        forced = [task.random_action(space_env, perturb_generator)
                                   for _ in range(steps)]
-                    trace, states, window_labels, absorbed = _cost_trace(
-                        task, env, horizon, episode_seed, [*actions[:start], *forced], end)
-                    recovered = not absorbed and float(trace[-config.settle_steps:].sum()) == 0
-                    extra = float(trace[start:].sum() - baseline[start:end].sum())
-                    perturbations.append(Perturbation(episode_seed, kind, steps, recovered,
-                                                      extra))
-                    features.extend(states)
-                    labels.extend(window_labels)
-                    groups.extend([index] * len(states))
-                    origin.extend([1] * len(states))
+                    trajectory = episode.trajectory
+                    assert trajectory is not None
+                    prefix = [np.asarray(a) for a in trajectory.actions[:start]]
+                    windows.setdefault(steps, []).append((index, kind, [*prefix, *forced]))
     finally:
-        env.close()
+        space_env.close()
+    perturbations: list[Perturbation] = []
+    for steps, planned in windows.items():
+        end = min(horizon, start + steps + config.recovery_steps)
+        scripts = [script for _, _, script in planned]
+        replayed = evaluate_policy(
+            make_env, EachEpisode(partial(_scripted, task.expert, scripts)),
+            [seeds[index] for index, _, _ in planned], horizon=end,
+            policy_seeds=list(range(len(planned))), probes=probes, final_probes=final,
+            keep_trajectories=True)
+        for (index, kind, script), window in zip(planned, replayed.episodes, strict=True):
+            trace = _costs(window, end)
+            absorbed = window.terminated and window.final["absorbing"] > 0
+            recovered = not absorbed and float(trace[-config.settle_steps:].sum()) == 0
+            extra = float(trace[start:].sum() - baselines[index][start:end].sum())
+            perturbations.append(Perturbation(seeds[index], kind, steps, recovered, extra))
+            trajectory = window.trajectory
+            assert trajectory is not None
+            for t in range(len(script), len(trajectory)):
+                features.append(task.features(trajectory.observation(t)))
+                labels.append(np.asarray(trajectory.actions[t], dtype=np.float64).reshape(-1))
+                groups.append(index)
+                origin.append(1)
+    order = {(seed_, kind, steps): n for n, (seed_, kind, steps) in enumerate(
+        (seeds[i], kind, steps) for i in range(episodes) for steps in lengths
+        for kind in config.kinds)}
+    perturbations.sort(key=lambda p: order[(p.seed, p.kind, p.steps)])
 
     disagreement: dict[str, list[float]] = {}
     feature_array, label_array = np.array(features), np.array(labels)
@@ -350,10 +368,11 @@ def check_expert(task: ImitationTask, config: ExpertCheckConfig | None = None,
                                                                       for p in chosen]))
                 extra_cost.setdefault(kind, {})[steps] = float(np.mean([p.extra_cost
                                                                         for p in chosen]))
+    costs = np.array([float(b.sum()) for b in baselines])
     return ExpertReport(task=task.name, horizon=horizon, seeds=seeds,
-                        expert_return=confidence_interval(np.array(returns)),
-                        expert_cost=confidence_interval(np.array(costs)),
-                        random_return=confidence_interval(np.array(random_returns)),
+                        expert_return=confidence_interval(expert.returns),
+                        expert_cost=confidence_interval(costs),
+                        random_return=confidence_interval(randomly.returns),
                         perturbations=perturbations, disagreement=disagreement,
                         threshold=config.teacher_threshold, recovery=recovery,
                         extra_cost=extra_cost)
@@ -390,22 +409,18 @@ def run(config: ExpertCheckConfig) -> Path:
     """``mimetic check-expert ENV``: measure, print and write a run directory."""
     require(*ENV_EXTRAS.get(config.env, ()), what=f"check-expert {config.env}")
     task = imitation_task(config.env)
-    run_dir = RunDirectory.create(f"check-expert-{task.name}", config.out_root)
-    run_dir.write_config(config)
+    study = Study.start(f"check-expert-{task.name}", config)
     report = check_expert(task, config)
     summary: dict[str, Any] = {"experiment": "check-expert", **report.to_json()}
     if report.recovery:
         series = {f"recovered ({kind})": ([float(k) for k in rates],
                                           list(rates.values()))
                   for kind, rates in report.recovery.items()}
-        plot = line_plot(run_dir.plot_path("recovery_vs_steps"), series,
+        plot = line_plot(study.plot_path("recovery_vs_steps"), series,
                          xlabel="forced steps k", ylabel="fraction recovered",
                          title=f"{task.title}: expert recovery after k forced steps")
-        summary["plots"] = [str(plot.relative_to(run_dir.path))]
-    run_dir.write_summary(summary)
+        summary["plots"] = [study.relative(plot)]
     lines = [f"# check-expert {task.name}", "", *report_lines(report, task.title)]
     if "plots" in summary:
         lines += ["", f"![recovery]({summary['plots'][0]})"]
-    run_dir.write_markdown("\n".join(lines) + "\n")
-    print("\n".join(report_lines(report, task.title)))
-    return run_dir.path
+    return study.finish(summary, lines, report_lines(report, task.title))
