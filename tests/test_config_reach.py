@@ -54,10 +54,15 @@ def tracked(config: Any, reads: set[str], path: str = "") -> Any:
 
 
 def with_changes(config: Any, **changes: Any) -> Any:
-    """``config`` with dotted fields (``dagger__learner__trainer__steps``) replaced."""
+    """``config`` with dotted fields (``dagger__learner__trainer__steps``) replaced; a run
+    option given flat (``seed``, ``workers``) goes to the config's ``run`` section, as the
+    command line's flat flags do."""
     grouped: dict[str, dict[str, Any]] = {}
     direct = {}
+    names = {f.name for f in dataclasses.fields(config)}
     for key, value in changes.items():
+        if key.partition("__")[0] not in names and "run" in names:
+            key = f"run__{key}"
         head, _, rest = key.partition("__")
         if rest:
             grouped.setdefault(head, {})[rest] = value
@@ -331,9 +336,10 @@ def test_every_config_field_reaches_the_code(command: str, name: str, tmp_path: 
         folder = tmp_path / f"run{index}"
         folder.mkdir()
         changes = build(folder)
-        if "out_root" in {f.name for f in dataclasses.fields(default)}:
+        fields = {f.name for f in dataclasses.fields(default)}
+        if "out_root" in fields or "run" in fields:
             changes = {"out_root": str(folder / "out"), **changes}
-        if "progress" in {f.name for f in dataclasses.fields(default)}:
+        if "progress" in fields or "run" in fields:
             changes = {"progress": False, **changes}
         config = tracked(with_changes(default, **changes), reads)
         entry.load_run()(config)

@@ -30,12 +30,16 @@ commands:
   data import|export SOURCE OUT [--format robomimic|zarr|minari|lerobot]
                    robomimic, diffusion_policy zarr, Minari and LeRobot datasets in and
                    out of the store (import detects the format of zarr/Minari/LeRobot dirs)
+  sweep EXPERIMENT --grid KEY=JSON_LIST [--grid ...] [--random N] [OPTIONS]
+                   run an experiment over a grid of settings: one run directory per cell,
+                   one combined table (mimetic sweep --help)
   report RUN...    an HTML report of one run (RUN/report.html) or of several side by side
 
   mimetic COMMAND NAME --help   shows every option of NAME, from its config dataclass.
   Each run writes a run directory (config.json, provenance.json, metrics.csv,
   summary.json, summary.md, plots/, report.html) under ./runs or $MIMETIC_RUNS;
-  --out-root changes it.
+  --out-root changes it. A study saves each finished cell (cells/); --resume RUN_DIR
+  finishes an interrupted one.
 
 options:
   -h, --help       show this message
@@ -76,6 +80,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _data(rest)
     if command == "report":
         return _report(rest)
+    if command == "sweep":
+        return _sweep(rest, debug)
     if command not in TABLES:
         print(f"mimetic: unknown command {command!r}; expected one of "
               f"{', '.join(TABLES)}\n\n{USAGE}", file=sys.stderr)
@@ -95,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     entry = table[name]
     before = created_count()
     try:
-        default = entry.load_config()
+        default = _resumed_default(entry.load_config(), rest[1:])
         config = _parse_options(type(default), default, rest[1:], f"mimetic {command} {name}",
                                 entry.summary)
         if config is None:
@@ -121,6 +127,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     for report in reports:
         print(f"report: {report}")
     return 0
+
+
+def _resume_argument(args: Sequence[str]) -> str | None:
+    """The RUN_DIR of ``--resume RUN_DIR`` (or ``--resume=RUN_DIR``) in ``args``, if any."""
+    for index, arg in enumerate(args):
+        if arg == "--resume" and index + 1 < len(args):
+            return args[index + 1]
+        if arg.startswith("--resume="):
+            return arg.partition("=")[2]
+    return None
+
+
+def _resumed_default(default: object, args: Sequence[str]) -> object:
+    """With ``--resume RUN_DIR``, the configuration stored in RUN_DIR (the flags given
+    beside it apply on top; the study refuses those that would change its figures)."""
+    import dataclasses
+
+    from mimetic.reporting.study import RunOptions, stored_config
+
+    folder = _resume_argument(args)
+    options = getattr(default, "run", None)
+    if folder is None or not isinstance(options, RunOptions):
+        return default
+    stored = stored_config(type(default), folder)
+    return dataclasses.replace(stored, run=dataclasses.replace(stored.run, resume=folder))
 
 
 def _with_extra(error: BaseException) -> str:
@@ -150,6 +181,91 @@ def _write_reports(since: int) -> list[Path]:
             print(f"mimetic: could not write {folder / 'report.html'}: {error}",
                   file=sys.stderr)
     return written
+
+
+_SWEEP_USAGE = """usage: mimetic sweep EXPERIMENT --grid KEY=JSON_LIST [--grid KEY=JSON_LIST ...]
+                     [--random N] [--sweep-seed S] [--resume SWEEP_DIR] [OPTIONS]
+  Runs EXPERIMENT once per point of the grid (the product of the lists), each cell in its
+  own run directory under one sweep directory, then writes the combined table.
+  KEY: a dotted option of the experiment's config (mimetic run EXPERIMENT --help lists
+       them with dashes: --learner.trainer.steps is KEY learner.trainer.steps); run
+       options may be named flat (seed=[0,1,2]).
+  JSON_LIST: the values, e.g. '[500, 1000]'; a tuple option takes a list per value:
+       'horizons=[[25, 50], [25, 100]]'.
+  --random N       N cells drawn without replacement from the grid (--sweep-seed S)
+  --resume DIR     finish an interrupted sweep (finished cells are kept, an interrupted
+                   cell resumes its saved cells)
+  OPTIONS          options of EXPERIMENT applied to every cell (--workers, --quick, ...)
+  Every cell's options are checked before the first cell runs."""
+
+
+def _sweep(rest: list[str], debug: bool) -> int:
+    """``mimetic sweep EXPERIMENT --grid KEY=JSON_LIST ...``."""
+    from mimetic.reporting.runs import created_count, mark_failed
+    from mimetic.reporting.study import RunOptions
+    from mimetic.reporting.sweep import parse_grid, run_sweep
+
+    if not rest or rest[0] in ("-h", "--help"):
+        print(_SWEEP_USAGE + "\n\n" + _listing("run"))
+        return 0 if rest else 2
+    name, args = rest[0], rest[1:]
+    if name not in EXPERIMENTS:
+        print(f"mimetic sweep: unknown experiment {name!r}; expected one of "
+              f"{', '.join(EXPERIMENTS)}", file=sys.stderr)
+        return 2
+    grid_specs: list[str] = []
+    values: dict[str, str] = {}
+    passed: list[str] = []
+    items = iter(args)
+    for arg in items:
+        flag, eq, inline = arg.partition("=")
+        if flag in ("--grid", "--random", "--sweep-seed", "--resume"):
+            value = inline if eq else next(items, None)
+            if value is None:
+                print(f"mimetic sweep: {flag} needs a value\n{_SWEEP_USAGE}", file=sys.stderr)
+                return 2
+            if flag == "--grid":
+                grid_specs.append(value)
+            else:
+                values[flag] = value
+        else:
+            passed.append(arg)
+    entry = EXPERIMENTS[name]
+    before = created_count()
+    try:
+        default = entry.load_config()
+        if not isinstance(getattr(default, "run", None), RunOptions):
+            raise ValueError(f"{name} has no run options and cannot be swept")
+        base = _parse_options(type(default), default, passed, f"mimetic sweep {name}",
+                              entry.summary)
+        if base is None:
+            return 2
+        try:
+            random = int(values.get("--random", "0"))
+            seed = int(values.get("--sweep-seed", "0"))
+        except ValueError:
+            raise ValueError("--random and --sweep-seed: expected integers") from None
+        folder = run_sweep(name, entry.load_run(), base, parse_grid(grid_specs), random,
+                           seed, values.get("--resume"))
+    except (ValueError, FileNotFoundError, KeyError, ImportError) as error:
+        failed = mark_failed(before, error)
+        _write_reports(before)
+        if debug:
+            raise
+        where = "".join(f"\n(run directory {p} marked failed)" for p in failed)
+        print(f"mimetic sweep {name}: {_with_extra(error)}{where}\n"
+              "(mimetic sweep --help shows the grammar; --debug the traceback)",
+              file=sys.stderr)
+        return 2
+    except BaseException as error:
+        mark_failed(before, error)
+        _write_reports(before)
+        raise
+    for report in _write_reports(before):
+        if report.parent == folder:
+            print(f"report: {report}")
+    print(f"sweep directory: {folder}")
+    return 0
 
 
 _REPORT_USAGE = """usage: mimetic report RUN [RUN...] [--out FILE.html]

@@ -107,7 +107,7 @@ EXPERIMENTS: dict[str, Entry] = {
         "the learned reward, learned-vs-true cost correlation, over seeds (--quick)."),
 }
 
-_CHECK = "mimetic.collection.expert_check"
+_CHECK = "mimetic.evaluation.expert_check"
 EXPERTS: dict[str, Entry] = {
     "lane-keeping": Entry(f"{_CHECK}:lane_keeping_check", f"{_CHECK}:run",
                           "The stabilising lane keeper (mimetic.envs.lane_keeping)."),

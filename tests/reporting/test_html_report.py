@@ -6,6 +6,7 @@ import json
 import math
 import os
 import shutil
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,9 @@ from mimetic.reporting.html import (
     write_run_report,
 )
 from mimetic.reporting.runs import RunDirectory
+
+sys.path.insert(0, str(Path(__file__).parent))
+from report_check import report_problems  # noqa: E402
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 
@@ -113,6 +117,41 @@ def test_comparison_marks_differing_rows(tmp_path: Path) -> None:
     page = comparison_report([first, second])
     assert 'data-key="0:methods.dagger.mean"' in page and 'data-key="1:methods.dagger.mean"' in page
     assert "algorithm.learning_rate" in page and "<th>seed</th>" not in page  # only differing
+
+
+def test_runs_with_different_keys_compare_without_a_traceback(tmp_path: Path) -> None:
+    """Two runs whose summaries hold different rows (e.g. other --horizons) compare: a value
+    one run lacks is an empty cell, never a JSON error."""
+    first = _make_run(tmp_path, "a", 0.1, video=False)
+    second = _make_run(tmp_path, "b", 0.2, video=False)
+    extra = json.loads((second / "summary.json").read_text())
+    extra["rows"] = [{"horizon": 400, "bc_regret": 3.0}]
+    (second / "summary.json").write_text(json.dumps(extra))
+    config = json.loads((second / "config.json").read_text())
+    config["horizons"] = [25, 400]
+    (second / "config.json").write_text(json.dumps(config))
+    page = comparison_report([first, second])
+    assert 'data-key="1:rows.0.horizon"' in page and 'data-key="0:rows.0.horizon"' in page
+    assert "horizons" in page
+
+
+def test_a_figure_outside_plots_is_embedded_too(tmp_path: Path) -> None:
+    run = _make_run(tmp_path, "figures", 0.1, video=False)
+    shutil.copy(run / "plots" / "loss.png", run / "root_figure.png")
+    assert report_problems(run) == []
+    assert "root_figure.png" in run_report(run)
+
+
+def test_the_check_catches_markdown_that_does_not_render_as_written(tmp_path: Path) -> None:
+    from mimetic.reporting.tables import escape, markdown_table
+
+    run = _make_run(tmp_path, "text", 0.1, video=False)
+    raw = "fitted where epsilon*T <= 1 ... epsilon*T is small"
+    (run / "summary.md").write_text(f"# text\n\n{raw}\n")
+    assert any("epsilon*T <= 1" in p for p in report_problems(run))  # italics ate the stars
+    table = markdown_table(["eps*T", "a|b"], [["x_1 * y", "<b>bold?</b>"]])
+    (run / "summary.md").write_text("\n".join(["# text", "", escape(raw), "", *table]) + "\n")
+    assert report_problems(run) == []
 
 
 def test_report_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

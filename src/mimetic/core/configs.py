@@ -66,10 +66,12 @@ def from_dict(cls: type[Any], data: Any) -> Any:
     if unknown:
         raise ValueError(f"{cls.__name__}: unknown field(s) {unknown}; expected some of "
                          f"{sorted(names)}")
-    return cls(**{name: _from_json(hints[name], value) for name, value in data.items()})
+    return cls(**{name: value_from_json(hints[name], value) for name, value in data.items()})
 
 
-def _from_json(annotation: Any, value: Any) -> Any:
+def value_from_json(annotation: Any, value: Any) -> Any:
+    """``value`` (JSON) as the type ``annotation`` asks: nested dataclasses rebuilt, lists
+    as tuples where the type is a tuple (nested lists of lists as tuples of tuples)."""
     origin = get_origin(annotation)
     if dataclasses.is_dataclass(annotation) and isinstance(annotation, type):
         return from_dict(annotation, value)
@@ -77,12 +79,12 @@ def _from_json(annotation: Any, value: Any) -> Any:
         if value is None:
             return None
         members = [m for m in get_args(annotation) if m is not type(None)]
-        return _from_json(members[0], value) if len(members) == 1 else value
+        return value_from_json(members[0], value) if len(members) == 1 else value
     if origin is tuple and isinstance(value, list):
         args = get_args(annotation)
         if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_from_json(args[0], v) for v in value)
-        return tuple(_from_json(a, v) for a, v in zip(args, value, strict=True))
+            return tuple(value_from_json(args[0], v) for v in value)
+        return tuple(value_from_json(a, v) for a, v in zip(args, value, strict=True))
     return value
 
 

@@ -269,14 +269,14 @@ def check_expert(task: ImitationTask, config: ExpertCheckConfig | None = None,
     make_env = partial(task.make_env, horizon)
     probes = {"cost": task.state_cost}
     final = {"absorbing": task.absorbing_cost}
-    progress = config.run.progress
+    progress, workers = config.run.progress, config.run.workers
     expert = evaluate_policy(make_env, EachEpisode(partial(expert_actor, task.expert)), seeds,
                              horizon=horizon, probes=probes, final_probes=final,
-                             keep_trajectories=True, progress=progress,
+                             keep_trajectories=True, progress=progress, workers=workers,
                              desc=f"check-expert {task.name}: the expert")
     random_streams = [stream(root, RANDOM_POLICY, index) for index in range(episodes)]
     randomly = evaluate_policy(make_env, EachEpisode(partial(_random_actor, task)), seeds,
-                               horizon=horizon, policy_seeds=random_streams)
+                               horizon=horizon, policy_seeds=random_streams, workers=workers)
     features: list[np.ndarray] = []
     labels: list[np.ndarray] = []
     groups: list[int] = []
@@ -326,7 +326,8 @@ def check_expert(task: ImitationTask, config: ExpertCheckConfig | None = None,
             make_env, EachEpisode(partial(_scripted, task.expert, scripts)),
             [seeds[index] for index, _, _ in planned], horizon=end,
             policy_seeds=list(range(len(planned))), probes=probes, final_probes=final,
-            keep_trajectories=True)
+            keep_trajectories=True, workers=workers, progress=progress,
+            desc=f"check-expert {task.name}: {steps}-step perturbations")
         for (index, kind, script), window in zip(planned, replayed.episodes, strict=True):
             trace = _costs(window, end)
             absorbed = window.terminated and window.final["absorbing"] > 0

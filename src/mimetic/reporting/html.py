@@ -9,7 +9,8 @@ run directory. It shows
 * ``summary.md`` (the experiment's own prose and tables) and every scalar of
   ``summary.json`` in a table whose cells carry the JSON path in ``data-key``;
 * a line plot per logged series of ``metrics.csv`` (one panel per metric);
-* every figure in ``plots/`` and every mp4 video in the run directory;
+* every figure (PNG) and every mp4 video in the run directory that ``summary.md`` did not
+  already show;
 * the configuration and the provenance record (``config.json``, ``provenance.json``).
 
 A comparison puts runs in columns: the summary scalars, the configuration values that differ,
@@ -289,6 +290,15 @@ def _videos(path: Path, budget: list[int]) -> str:
     return "".join(parts)
 
 
+def _pictures(path: Path) -> list[Path]:
+    """Every PNG of a run directory (``plots/`` first), outside hidden folders and saved
+    cells."""
+    found = [p for p in path.rglob("*.png")
+             if not any(part.startswith(".") or part == "cells"
+                        for part in p.relative_to(path).parts)]
+    return sorted(found, key=lambda p: (p.parent.name != "plots", p.relative_to(path).as_posix()))
+
+
 def _markdown(record: RunRecord) -> tuple[str, set[str]]:
     """summary.md as HTML with its images embedded; also the image paths it showed."""
     import markdown
@@ -351,9 +361,8 @@ def run_report(path: str | os.PathLike[str], *,
     """The HTML of one run's report (see the module docstring)."""
     record = read_run(path)
     described, shown = _markdown(record)
-    figures = sorted(p for p in (record.path / "plots").glob("*.png")
-                     if p.relative_to(record.path).as_posix() not in shown) \
-        if (record.path / "plots").is_dir() else []
+    figures = [p for p in _pictures(record.path)
+               if p.relative_to(record.path).as_posix() not in shown]
     body = [f"<h1>{html.escape(record.name)}</h1>",
             f"<p>Status: {_status(record)}</p>",
             f'<p class="note">{_provenance_line(record.provenance)}</p>']
@@ -389,7 +398,8 @@ def write_run_report(path: str | os.PathLike[str]) -> Path:
 
 
 def _row(label: str, values: Sequence[Any], key: str) -> str:
-    present = [json.dumps(v, sort_keys=True) for v in values]
+    present = ["" if v is _MISSING else json.dumps(v, sort_keys=True, default=str)
+               for v in values]
     differs = len(set(present)) > 1
     cells = "".join(_cell(f"{index}:{key}", v) if v is not _MISSING else
                     f'<td data-key="{index}:{html.escape(key)}"></td>'
@@ -416,7 +426,8 @@ def comparison_report(paths: Sequence[str | os.PathLike[str]]) -> str:
         rows = []
         for key in keys:
             values = [found.get(key, _MISSING) for found in leaves]
-            if only_differing and len({json.dumps(v, sort_keys=True, default=str)
+            if only_differing and len({"" if v is _MISSING else
+                                       json.dumps(v, sort_keys=True, default=str)
                                        for v in values}) < 2:
                 continue
             rows.append(_row(key, values, key))
