@@ -158,6 +158,10 @@ BENCHMARKS: dict[str, Entry] = {
         "mimetic.bench.pusht:PushTBenchConfig", "mimetic.bench.pusht:run",
         "mimetic's Push-T (pymunk 7) vs gym-pusht 0.1.8 on the same actions: one-step and "
         "open-loop agreement, seconds per step (--reference-python: a venv with gym-pusht)."),
+    "eval": Entry(
+        "mimetic.bench.evaluation:EvalBenchConfig", "mimetic.bench.evaluation:run",
+        "Evaluation episodes per second, one at a time against one lockstep batch, for "
+        "Diffusion Policy (point mass, Push-T), BC (lane keeping) and HYDRA (Lift)."),
     "irl-continuous": Entry(
         "mimetic.bench.irl_continuous:IrlContinuousBenchConfig",
         "mimetic.bench.irl_continuous:run",

@@ -11,7 +11,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "reporting"))
 
-from report_check import report_problems  # noqa: E402
+from report_check import report_problems
 
 
 @pytest.fixture(autouse=True)

@@ -28,7 +28,7 @@ from mimetic.reporting.html import (
 from mimetic.reporting.runs import RunDirectory
 
 sys.path.insert(0, str(Path(__file__).parent))
-from report_check import report_problems  # noqa: E402
+from report_check import report_problems
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 

@@ -62,11 +62,11 @@ def test_a_resumed_run_refuses_another_configuration_or_experiment(tmp_path: Pat
     config = Small(run=RunOptions(out_root=str(tmp_path), progress=False))
     path = small_run(config)
     other = replace(config, values=(1, 2, 4), run=replace(config.run, resume=str(path)))
-    with pytest.raises(ValueError, match="differs from the stored one in values"):
+    with pytest.raises(ValueError, match=r"differs from the stored one in values"):
         small_run(other)
     with pytest.raises(ValueError, match="a run of 'small', not 'big'"):
         Study.start("big", replace(config, run=replace(config.run, resume=str(path))))
-    with pytest.raises(FileNotFoundError, match="no study.json"):
+    with pytest.raises(FileNotFoundError, match=r"no study\.json"):
         Study.start("small", replace(config, run=replace(config.run,
                                                          resume=str(tmp_path / "none"))))
 
@@ -79,7 +79,7 @@ def test_a_cell_saved_for_another_configuration_is_refused(tmp_path: Path) -> No
     record["config_digest"] = config_digest(replace(config, values=(9,)))
     cell.write_bytes(pickle.dumps(record))
     (path / "summary.json").unlink()
-    with pytest.raises(ValueError, match="v1.pkl: saved for another configuration"):
+    with pytest.raises(ValueError, match=r"v1\.pkl: saved for another configuration"):
         small_run(replace(config, run=replace(config.run, resume=str(path))))
     with pytest.raises(ValueError, match="cell key"):
         Study.start("small", config).cell_path("../escape")

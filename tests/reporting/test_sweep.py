@@ -67,9 +67,9 @@ def test_settings_reach_nested_and_tuple_fields_and_run_options() -> None:
     config = with_setting(config, "sizes", [4, 5, 6])
     config = with_setting(config, "seed", 7)
     assert config.inner.rate == 0.25 and config.sizes == (4, 5, 6) and config.run.seed == 7
-    with pytest.raises(ValueError, match="unknown option 'stepz'.*steps"):
+    with pytest.raises(ValueError, match=r"unknown option 'stepz'.*steps"):
         with_setting(Toy(), "stepz", 1)
-    with pytest.raises(ValueError, match="expected int, got 2.5"):
+    with pytest.raises(ValueError, match=r"expected int, got 2\.5"):
         with_setting(Toy(), "steps", 2.5)
     with pytest.raises(ValueError, match="resumes with"):
         with_setting(Toy(), "run.resume", "x")

@@ -56,7 +56,7 @@ def limit_threads(threads: int = 1) -> Iterator[None]:
         raise ValueError(f"threads: expected >= 1, got {threads}")
     torch: Any = None
     with contextlib.suppress(ImportError):
-        import torch  # type: ignore[no-redef]
+        import torch
     previous = torch.get_num_threads() if torch is not None else None
     if torch is not None:
         torch.set_num_threads(threads)
@@ -71,7 +71,10 @@ def limit_threads(threads: int = 1) -> Iterator[None]:
 class Executor(Protocol):
     """What a fan-out needs: ``map`` in order, with a callback per finished job."""
 
-    workers: int
+    @property
+    def workers(self) -> int:
+        """Processes (or remote workers) jobs are spread over."""
+        ...
 
     def map(self, function: Callable[[Job], Result], jobs: Sequence[Job], desc: str = "",
             progress: bool = True,

@@ -295,7 +295,7 @@ def check_expert(task: ImitationTask, config: ExpertCheckConfig | None = None,
     # the forced actions, drawn in the order (episode, length, kind) from one stream
     perturb_generator = numpy_generator(stream(root, PERTURBATIONS))
     space_env = task.make_env(horizon)
-    windows: dict[int, list[tuple[int, str, list[np.ndarray]]]] = {}
+    windows: dict[int, list[tuple[int, PerturbationKind, list[np.ndarray]]]] = {}
     try:
         for index, episode in enumerate(expert.episodes):
             if episode.length <= start:
@@ -341,9 +341,9 @@ def check_expert(task: ImitationTask, config: ExpertCheckConfig | None = None,
                 labels.append(np.asarray(trajectory.actions[t], dtype=np.float64).reshape(-1))
                 groups.append(index)
                 origin.append(1)
-    order = {(seed_, kind, steps): n for n, (seed_, kind, steps) in enumerate(
-        (seeds[i], kind, steps) for i in range(episodes) for steps in lengths
-        for kind in config.kinds)}
+    planned_order = [(seeds[i], kind, steps) for i in range(episodes) for steps in lengths
+                     for kind in config.kinds]
+    order: dict[tuple[int, str, int], int] = {key: n for n, key in enumerate(planned_order)}
     perturbations.sort(key=lambda p: order[(p.seed, p.kind, p.steps)])
 
     disagreement: dict[str, list[float]] = {}

@@ -69,7 +69,7 @@ def episode_generators(n: int, seeds: Sequence[int | object] | None,
         raise ValueError(f"generators: expected one per episode ({n}), got {len(listed)}")
     out = []
     for seed in listed:
-        value = (int(seed) if isinstance(seed, (int, np.integer))  # type: ignore[arg-type]
+        value = (int(seed) if isinstance(seed, (int, np.integer))
                  else torch_seed(seed))  # type: ignore[arg-type]
         out.append(torch.Generator().manual_seed(value))
     return out

@@ -277,7 +277,7 @@ class Study:
         found, value = self.load_cell(key)
         if found:
             self.cells_loaded += 1
-            return value  # type: ignore[no-any-return]
+            return value
         result = function(job)
         self.save_cell(key, result)
         self.cells_computed += 1

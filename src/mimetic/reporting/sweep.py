@@ -270,7 +270,7 @@ def write_sweep_summary(folder: Path, experiment: str, cells: Sequence[SweepCell
     """The combined table and report of a sweep's cells."""
     from mimetic.reporting.html import comparison_report
 
-    rows = []
+    rows: list[dict[str, Any]] = []
     leaves = []
     for cell in cells:
         state, run_dir = _cell_state(folder / "cells" / f"{cell.index:03d}")

@@ -286,10 +286,18 @@ class DiffusionPolicy(nn.Module):
         need = [j for j, episode in enumerate(rows) if not self._queues[episode]]
         if need:
             device = self.alpha_bar.device
+            generators = [self._generators[rows[j]] for j in need]
+            padded = list(need)
+            if self.config.trace_sampling and not self.training and len(need) > 1:
+                # a trace per batch size: pad to a power of two (rows of a throwaway stream)
+                # so that episodes leaving the batch do not trace every size from N down
+                size = 1 << (len(need) - 1).bit_length()
+                padded += [need[0]] * (size - len(need))
+                generators += [torch.Generator() for _ in range(size - len(need))]
             inputs = {key: torch.from_numpy(np.stack([
-                np.stack([h[key] for h in self._histories[rows[j]]]) for j in need])).to(device)
-                for key in self.shapes}
-            chunks = self.sample_chunks(inputs, [self._generators[rows[j]] for j in need])
+                np.stack([h[key] for h in self._histories[rows[j]]]) for j in padded])
+                ).to(device) for key in self.shapes}
+            chunks = self.sample_chunks(inputs, generators)[:len(need)]
             chunks_np = chunks.cpu().numpy().astype(np.float64)
             for j, chunk in zip(need, chunks_np, strict=True):
                 self._queues[rows[j]].extend(chunk[: self.config.action_horizon])
