@@ -172,3 +172,27 @@ def test_bad_inputs_are_refused_before_an_episode_runs() -> None:
     with pytest.raises(ValueError, match="render_mode='rgb_array'"):
         evaluate_policy(partial(LaneKeepingEnv, max_episode_steps=5), Recording(), [1],
                         horizon=5, render=1)
+
+
+def test_diffusion_policy_episodes_match_one_at_a_time_on_the_point_mass() -> None:
+    """DDIM is deterministic given its initial noise, and each episode's noise comes from its
+    own stream: batched returns equal the one-at-a-time ones."""
+    from mimetic.algorithms.diffusion import DiffusionLearnerConfig, train_diffusion
+    from mimetic.policies.diffusion import DiffusionConfig
+
+    env = PointMassEnv(max_episode_steps=40)
+    demos = [rollout(env, TwoWayExpert(seed=s), 40, s).trajectory for s in range(4)]
+    policy = train_diffusion(demos, DiffusionLearnerConfig(
+        DiffusionConfig(prediction_horizon=4, action_horizon=2, down_dims=(8, 16), groups=4,
+                        step_embedding=8, inference_steps=2),
+        TrainerConfig(steps=20, batch_size=16, checkpoint_every=0)), seed=0, progress=False)
+    policy.set_sampler("ddim", 2)
+    seeds = env_seeds(stream(0, 5), 5)
+    make = partial(PointMassEnv, max_episode_steps=40)
+    batched = evaluate_policy(make, policy, seeds, horizon=40, keep_trajectories=True)
+    for seed, episode in zip(seeds, batched.episodes, strict=True):
+        policy.reset(seed=seed)
+        alone = rollout(env, policy.act, 40, seed).trajectory
+        assert episode.trajectory is not None
+        np.testing.assert_allclose(episode.trajectory.actions, alone.actions, atol=1e-6)
+        assert episode.episode_return == pytest.approx(float(np.sum(alone.rewards)), abs=1e-9)

@@ -228,8 +228,13 @@ def test_traced_sampling_gives_the_eager_numbers_and_follows_weight_changes() ->
     def sample(p: DiffusionPolicy) -> torch.Tensor:
         return p.sample_chunks(observations, torch.Generator().manual_seed(2))
 
-    torch.testing.assert_close(sample(policy), sample(eager), rtol=0, atol=0)
-    assert 3 in policy.__dict__["_traced"]  # a trace for the batch of 3
+    for use in range(3):  # eager twice, traced from the third sampling of a batch size on
+        torch.testing.assert_close(sample(policy), sample(eager), rtol=0, atol=0)
+        assert (3 in policy.__dict__["_traced"]) == (use == 2)
+    big = {"obs": torch.zeros(17, 1, 1)}
+    for _ in range(3):  # beyond 16 rows the eager network is as fast: never traced
+        policy.sample_chunks(big, torch.Generator().manual_seed(2))
+    assert 17 not in policy.__dict__["_traced"]
     shifted = {k: v + 0.01 for k, v in policy.state_dict().items()}
     policy.load_state_dict(shifted)
     eager.load_state_dict(shifted)
@@ -240,7 +245,8 @@ def test_traced_sampling_gives_the_eager_numbers_and_follows_weight_changes() ->
     import pickle
 
     policy.eval()
-    sample(policy)
+    for _ in range(3):
+        sample(policy)
     clone = pickle.loads(pickle.dumps(policy))
     torch.testing.assert_close(sample(clone), sample(policy), rtol=0, atol=0)
     assert copy.deepcopy(policy).__dict__["_traced"] == {}

@@ -54,6 +54,12 @@ from mimetic.policies.diffusion.schedulers import (
 )
 
 
+TRACE_MAX_BATCH = 16
+"""Largest batch sampled through a TorchScript trace (larger ones run the eager network)."""
+TRACE_AFTER = 3
+"""A batch size is traced on its third sampling (see ``_sampling_denoiser``)."""
+
+
 class RangeScaler(nn.Module):
     """``x -> 2 (x - min) / (max - min) - 1`` and back, with the statistics as buffers; a
     dimension whose range is below ``eps`` maps to 0 (a constant input carries nothing)."""
@@ -178,6 +184,7 @@ class DiffusionPolicy(nn.Module):
 
     def train(self, mode: bool = True) -> DiffusionPolicy:
         self.__dict__["_traced"] = {}  # rebuilt lazily for the next sampling
+        self.__dict__["_trace_uses"] = {}
         return super().train(mode)
 
     def __getstate__(self) -> dict[str, Any]:
@@ -188,13 +195,25 @@ class DiffusionPolicy(nn.Module):
     def _sampling_denoiser(self, sample: torch.Tensor, steps: torch.Tensor,
                            condition: torch.Tensor) -> Any:
         """The denoiser, or (in evaluation mode, with ``trace_sampling``) its trace for this
-        batch size, which shares the parameters (so EMA updates and loaded weights reach
-        it)."""
+        batch size, which shares the parameters (so EMA updates and loaded weights reach it).
+
+        A trace removes Python's per-operation overhead, which dominates small batches (a
+        batch of one: ~3x faster); from :data:`TRACE_MAX_BATCH` rows on the arithmetic
+        dominates and the eager network is as fast. Tracing costs about a second, so a batch
+        size is traced only once it has been sampled :data:`TRACE_AFTER` times (episodes
+        leaving a batch pass through many sizes once). Trace and eager network give the same
+        numbers."""
         if self.training or not self.config.trace_sampling:
             return self.denoiser
-        traces = self.__dict__["_traced"]
         batch = int(sample.shape[0])
+        if batch > TRACE_MAX_BATCH:
+            return self.denoiser
+        traces = self.__dict__["_traced"]
         if batch not in traces:
+            uses = self.__dict__.setdefault("_trace_uses", {})
+            uses[batch] = uses.get(batch, 0) + 1
+            if uses[batch] < TRACE_AFTER:
+                return self.denoiser
             import warnings
 
             with warnings.catch_warnings():
@@ -288,9 +307,10 @@ class DiffusionPolicy(nn.Module):
             device = self.alpha_bar.device
             generators = [self._generators[rows[j]] for j in need]
             padded = list(need)
-            if self.config.trace_sampling and not self.training and len(need) > 1:
+            if self.config.trace_sampling and not self.training and \
+                    1 < len(need) <= TRACE_MAX_BATCH:
                 # a trace per batch size: pad to a power of two (rows of a throwaway stream)
-                # so that episodes leaving the batch do not trace every size from N down
+                # so that episodes leaving the batch do not trace every size from 16 down
                 size = 1 << (len(need) - 1).bit_length()
                 padded += [need[0]] * (size - len(need))
                 generators += [torch.Generator() for _ in range(size - len(need))]
