@@ -9,14 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mimetic.envs.lane_keeping import LaneKeepingExpert
+from mimetic.envs.tasks import lane_keeping_task
 from mimetic.evaluation.expert_check import (
     ExpertCheckConfig,
     check_expert,
     label_disagreement,
     run,
 )
-from mimetic.envs.lane_keeping import LaneKeepingExpert
-from mimetic.envs.tasks import lane_keeping_task
 from mimetic.reporting.study import RunOptions
 
 
