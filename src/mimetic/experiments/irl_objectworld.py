@@ -20,8 +20,15 @@ Wulfmeier et al. report that deep MaxEnt beats linear MaxEnt on ObjectWorld, mos
 the continuous features and many demonstrations; ``--features discrete`` runs the other set.
 
 Seeds are streams (``mimetic.core.seeding``): seed ``s`` gives the world ``stream(s, WORLD,
-world.seed)``, the demonstrations ``stream(s, DEMOS)`` and the network's initial weights
-``stream(s, NETWORK, deep.seed)``.
+run.seed)`` (the run's ``--seed`` picks the family of placements; with ``worlds='fixed'`` it
+is the one placement), the demonstrations ``stream(s, DEMOS)`` and the network's initial
+weights ``stream(s, NETWORK, deep.seed)``.
+
+Each (seed, number of demonstrations, method) is one cell of the study: saved as it finishes,
+skipped on ``--resume RUN_DIR``, run on ``--workers`` processes. Statistics
+(:mod:`mimetic.core.statistics`): a Student-t interval over the seeds; deep minus linear
+MaxEnt paired by seed with a t-test, Holm-adjusted over the numbers of demonstrations, and
+no significance claimed from fewer than 3 seeds.
 """
 
 from __future__ import annotations
@@ -33,11 +40,10 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import tyro
-from tqdm.auto import tqdm
 
 from mimetic.core.configs import check_choices
 from mimetic.core.seeding import env_seed, stream
-from mimetic.core.statistics import confidence_interval, difference_sentence
+from mimetic.core.statistics import compare, seed_interval
 from mimetic.core.types import TrajectorySet
 from mimetic.irl.apprenticeship import ApprenticeshipConfig, apprenticeship_learning
 from mimetic.irl.deep_maxent import DeepMaxEntConfig, deep_maxent_irl
@@ -49,7 +55,9 @@ from mimetic.irl.metrics import (
     reward_correlation,
 )
 from mimetic.reporting.plots import interval_plot, line_plot, reward_heatmaps
-from mimetic.reporting.runs import RunDirectory, to_jsonable
+from mimetic.reporting.runs import to_jsonable
+from mimetic.reporting.study import RunField, RunOptions, Study
+from mimetic.reporting.tables import escape, interval, markdown_table
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.objectworld import ObjectWorldConfig, objectworld
 from mimetic.tabular.planning import policy_value
@@ -63,13 +71,22 @@ WORLD, DEMOS, NETWORK = 0, 1, 2
 
 
 @dataclass(frozen=True)
+class StudyWorldConfig(ObjectWorldConfig):
+    """The ObjectWorld of the study: every setting but the placement's seed, which is the
+    run's ``--seed`` (``run.seed``; with per-seed worlds a child of each experiment seed)."""
+
+    seed: tyro.conf.Suppress[int] = 0
+    """Not an option here (must be 0): the object placement comes from ``run.seed``."""
+
+
+@dataclass(frozen=True)
 class IrlObjectWorldConfig:
     """Linear MaxEnt, deep MaxEnt and apprenticeship learning on ObjectWorld."""
 
-    world: Annotated[ObjectWorldConfig, Flat] = field(default_factory=lambda: ObjectWorldConfig(
+    world: Annotated[StudyWorldConfig, Flat] = field(default_factory=lambda: StudyWorldConfig(
         size=32, num_objects=32, features="continuous"))
-    """The ObjectWorld (size, objects, colours, slip, features, horizon, ...); its seed is the
-    object placement's (with worlds='per-seed', a child of each experiment seed)."""
+    """The ObjectWorld (size, objects, colours, slip, features, horizon, ...); the object
+    placement's seed is the run seed (--seed)."""
     demonstrator: DemonstratorConfig = field(default_factory=DemonstratorConfig)
     """Who demonstrates."""
     demo_counts: tuple[int, ...] = (2, 4, 8, 16, 32, 64)
@@ -88,15 +105,16 @@ class IrlObjectWorldConfig:
     apprenticeship: ApprenticeshipConfig = field(default_factory=lambda: ApprenticeshipConfig(
         method="projection", epsilon=0.01))
     """Apprenticeship learning settings; its value difference is that of the mixture."""
-    quick: bool = False
-    """A smoke run: an 8 x 8 world, 2 seeds, 2 demonstration counts, few iterations."""
-    progress: bool = True
-    """Show progress bars."""
-    out_root: str | None = None
-    """Folder that receives the run directory (default ./runs or $MIMETIC_RUNS)."""
+    run: RunField = field(default_factory=RunOptions)
+    """Seed (of the object placements), workers (the (seed, demonstrations, method) cells in
+    parallel, one thread each), --quick (an 8 x 8 world, 2 seeds, 2 demonstration counts,
+    few iterations), output, resume."""
 
     def __post_init__(self) -> None:
         check_choices(self)
+        if self.world.seed != 0:
+            raise ValueError(f"world.seed: irl-objectworld places its objects from the run seed "
+                             f"(--seed, run.seed); expected 0, got {self.world.seed}")
         if not self.demo_counts or min(self.demo_counts) < 1:
             raise ValueError(f"demo_counts: expected positive counts, got {self.demo_counts}")
         if len(set(self.seeds)) < 2 or min(self.seeds) < 0:
@@ -114,14 +132,14 @@ class IrlObjectWorldConfig:
                              f"{self.maxent.variant!r} and {self.deep.variant!r}")
 
     def effective(self) -> IrlObjectWorldConfig:
-        """The settings actually run (``quick`` shrinks them)."""
-        if not self.quick:
+        """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
+        if not self.run.quick:
             return self
         world = replace(self.world, size=min(self.world.size, 8),
                         num_objects=min(self.world.num_objects, 8),
                         horizon=min(self.world.horizon or 12, 12))
         return replace(
-            self, quick=False, world=world, demo_counts=(2, 8), seeds=self.seeds[:2],
+            self, world=world, demo_counts=(2, 8), seeds=self.seeds[:2],
             maxent=replace(self.maxent, max_iterations=min(self.maxent.max_iterations, 30)),
             deep=replace(self.deep, max_iterations=min(self.deep.max_iterations, 30)),
             apprenticeship=replace(self.apprenticeship, max_iterations=min(
@@ -132,13 +150,20 @@ class IrlObjectWorldConfig:
 def seed_world_config(config: IrlObjectWorldConfig, seed: int) -> ObjectWorldConfig:
     """The settings of the ObjectWorld of experiment seed ``seed`` (its object placement)."""
     if config.worlds == "fixed":
-        return config.world
-    return replace(config.world, seed=env_seed(stream(seed, WORLD, config.world.seed)))
+        return replace(config.world, seed=config.run.seed)
+    return replace(config.world, seed=env_seed(stream(seed, WORLD, config.run.seed)))
 
 
 def seed_world(config: IrlObjectWorldConfig, seed: int) -> TabularMDP:
     """The ObjectWorld of experiment seed ``seed``."""
     return objectworld(seed_world_config(config, seed))
+
+
+def seed_demonstrations(config: IrlObjectWorldConfig, mdp: TabularMDP,
+                        seed: int) -> TrajectorySet:
+    """Experiment seed ``seed``'s pool of ``max(demo_counts)`` demonstrations."""
+    return demonstrations(mdp, max(config.demo_counts), env_seed(stream(seed, DEMOS)),
+                          config.demonstrator)
 
 
 def evaluate(method: Method, mdp: TabularMDP, demos: TrajectorySet,
@@ -167,85 +192,101 @@ def evaluate(method: Method, mdp: TabularMDP, demos: TrajectorySet,
     return metrics, result, learned
 
 
+@dataclass(frozen=True)
+class MethodOutcome:
+    """One cell: a method's measures on one seed's first ``count`` demonstrations."""
+
+    metrics: dict[str, float]
+    """Value difference, reward correlation, seconds."""
+    learned: np.ndarray
+    """(S,) the learned state reward."""
+    curves: dict[str, list[float]]
+    """MaxEnt's per-iteration log-likelihood, objective and gradient norm (empty for
+    apprenticeship learning)."""
+
+
+def _method_cell(job: tuple[IrlObjectWorldConfig, int, int, Method]) -> MethodOutcome:
+    config, seed, count, method = job
+    mdp = seed_world(config, seed)
+    pool = seed_demonstrations(config, mdp, seed)
+    metrics, result, learned = evaluate(method, mdp, pool[:count], config, seed)
+    curves = ({} if method == "apprenticeship" else {
+        "log_likelihood": list(result.log_likelihood), "objective": list(result.objective),
+        "gradient_norm": list(result.gradient_norm)})
+    return MethodOutcome(metrics, np.asarray(learned), curves)
+
+
 # ---------------------------------------------------------------------------- experiment
 def run(config: IrlObjectWorldConfig) -> Path:
     """Run the experiment; returns the run directory."""
     name = "irl-objectworld"
     started = time.perf_counter()
     settings = config.effective()
-    run_dir = RunDirectory.create(name, settings.out_root)
-    run_dir.write_config(config)
+    study = Study.start(name, settings)
     counts = sorted(set(settings.demo_counts))
     seeds = list(dict.fromkeys(settings.seeds))
-    values: dict[str, dict[int, list[dict[str, float]]]] = {
-        m: {n: [] for n in counts} for m in settings.methods}
     random_gaps, expert_values = [], []
-    shown: dict[str, Any] = {}
-    shown_world: TabularMDP | None = None
-    bar = tqdm(total=len(seeds) * len(counts), desc=name, disable=not settings.progress)
-    for index, seed in enumerate(seeds):
+    for seed in seeds:
         mdp = seed_world(settings, seed)
         assert mdp.reward is not None
-        pool = demonstrations(mdp, counts[-1], env_seed(stream(seed, DEMOS)),
-                              settings.demonstrator)
-        if index == 0:
-            shown_world = mdp
-            pool.save(run_dir.file("artifacts/demonstrations.npz"), metadata={
-                "world": {"kind": "objectworld",
-                          **to_jsonable(seed_world_config(settings, seed))},
-                "seed": seed, "demonstrator": to_jsonable(settings.demonstrator)})
         expert = optimal_value(mdp, mdp.reward)
         uniform = np.full((mdp.num_states, mdp.num_actions), 1.0 / mdp.num_actions)
         expert_values.append(expert)
         random_gaps.append(expert - policy_value(mdp, mdp.reward, uniform))
-        for count in counts:
-            for method in settings.methods:
-                metrics, result, learned = evaluate(method, mdp, pool[:count], settings, seed)
-                values[method][count].append(metrics)
-                run_dir.log(f"sweep/{method}", count, seed=seed, **metrics)
-                if index == 0 and count == counts[-1]:
-                    shown[method] = (result, learned)
-            bar.set_postfix(seed=seed, demos=count, refresh=False)
-            bar.update()
-    bar.close()
-    assert shown_world is not None and shown_world.reward is not None
+    shown_world = seed_world(settings, seeds[0])
+    assert shown_world.reward is not None
+    seed_demonstrations(settings, shown_world, seeds[0]).save(
+        study.run_dir.file("artifacts/demonstrations.npz"), metadata={
+            "world": {"kind": "objectworld",
+                      **to_jsonable(seed_world_config(settings, seeds[0]))},
+            "seed": seeds[0], "demonstrator": to_jsonable(settings.demonstrator)})
+
+    cells = [(seed, count, method) for seed in seeds for count in counts
+             for method in settings.methods]
+    outcomes = dict(zip(cells, study.cells(
+        _method_cell, [(settings, *cell) for cell in cells],
+        [f"seed-{seed}/demos-{count}/{method}" for seed, count, method in cells], name),
+        strict=True))
+    for (seed, count, method), outcome in outcomes.items():
+        study.run_dir.log(f"sweep/{method}", count, seed=seed, **outcome.metrics)
+    shown: dict[str, MethodOutcome] = {
+        method: outcomes[(seeds[0], counts[-1], method)] for method in settings.methods}
     for method in ("maxent", "deep-maxent"):
         if method in shown:
-            result = shown[method][0]
-            run_dir.log_series(method, log_likelihood=result.log_likelihood,
-                               objective=result.objective, gradient_norm=result.gradient_norm)
-    run_dir.flush_metrics()
+            study.run_dir.log_series(method, **shown[method].curves)
+    study.run_dir.flush_metrics()
 
-    results = {method: {str(n): _interval([m["value_difference"] for m in per[n]])
-                        | {"reward_correlation": float(np.mean(
-                            [m["reward_correlation"] for m in per[n]])),
-                           "seconds": float(np.mean([m["seconds"] for m in per[n]]))}
-                        for n in counts} for method, per in values.items()}
+    def per_seed(method: Method, count: int, key: str) -> np.ndarray:
+        return np.array([outcomes[(seed, count, method)].metrics[key] for seed in seeds])
+
+    results = {method: {str(n): _interval(per_seed(method, n, "value_difference"))
+                        | {"reward_correlation": float(per_seed(method, n,
+                                                                "reward_correlation").mean()),
+                           "seconds": float(per_seed(method, n, "seconds").mean())}
+                        for n in counts} for method in settings.methods}
     comparison = {}
-    if "maxent" in values and "deep-maxent" in values:
-        for n in counts:
-            differences = [d["value_difference"] - m["value_difference"] for d, m in
-                           zip(values["deep-maxent"][n], values["maxent"][n], strict=True)]
-            interval = _interval(differences)
-            comparison[str(n)] = interval | {
-                "significant": bool(interval["low"] > 0 or interval["high"] < 0),
-                "sentence": difference_sentence(
-                    "deep-maxent", "maxent", interval["mean"], interval["low"],
-                    interval["high"], what="expected value difference, paired over seeds")}
+    if "maxent" in settings.methods and "deep-maxent" in settings.methods:
+        differences = {("deep-maxent", f"maxent at {n} demonstrations"):
+                       per_seed("deep-maxent", n, "value_difference")
+                       - per_seed("maxent", n, "value_difference") for n in counts}
+        found = compare(differences, what="expected value difference, paired over seeds")
+        comparison = {str(n): {**c.to_json(), "values": differences[(c.a, c.b)].tolist()}
+                      for n, c in zip(counts, found, strict=True)}
     world = settings.world
     summary: dict[str, Any] = {
         "experiment": name,
-        "quick": config.quick,
+        "quick": settings.run.quick,
         "world": {"size": world.size, "states": shown_world.num_states,
                   "actions": shown_world.num_actions, "features": shown_world.num_features,
                   "feature_set": world.features, "objects": world.num_objects,
                   "colours": world.num_colours, "slip": world.slip, "horizon": world.horizon,
-                  "discount": world.discount, "worlds": settings.worlds},
+                  "discount": world.discount, "worlds": settings.worlds,
+                  "placement_seed": settings.run.seed},
         "demonstrator": settings.demonstrator.kind,
         "seeds": seeds,
         "demo_counts": counts,
         "methods": list(settings.methods),
-        "variant": settings.deep.variant if "deep-maxent" in values else
+        "variant": settings.deep.variant if "deep-maxent" in settings.methods else
         settings.maxent.variant,
         "expert_value": float(np.mean(expert_values)),
         "random_policy_value_difference": float(np.mean(random_gaps)),
@@ -253,31 +294,31 @@ def run(config: IrlObjectWorldConfig) -> Path:
         "deep_minus_linear": comparison,
         "seconds": time.perf_counter() - started,
     }
-    summary["plots"] = _plots(run_dir, shown_world, shown, summary)
-    run_dir.write_summary(summary)
-    run_dir.write_markdown(_markdown(summary))
-    np.savez(run_dir.file("artifacts/rewards.npz"), true=shown_world.reward,
-             **{method.replace("-", "_"): learned for method, (_, learned) in shown.items()})
-    _print_table(summary)
-    return run_dir.path
+    summary["plots"] = _plots(study, shown_world, shown, summary)
+    learned: dict[str, Any] = {method.replace("-", "_"): outcome.learned
+                               for method, outcome in shown.items()}
+    np.savez(study.run_dir.file("artifacts/rewards.npz"), true=shown_world.reward, **learned)
+    return study.finish(summary, _markdown(summary), _console(summary))
 
 
-def _interval(values: list[float]) -> dict[str, Any]:
-    mean, half = confidence_interval(np.asarray(values))
-    return {"mean": mean, "low": mean - half, "high": mean + half, "values": values}
+def _interval(values: np.ndarray) -> dict[str, Any]:
+    """Mean and 95% Student-t interval over the seeds, with the per-seed values."""
+    found = seed_interval(values)
+    return {"mean": found.mean, "low": found.low, "high": found.high, "seeds": found.seeds,
+            "values": values.tolist()}
 
 
 _LABELS = {"maxent": "MaxEnt (linear)", "deep-maxent": "deep MaxEnt",
            "apprenticeship": "apprenticeship (mixture)"}
 
 
-def _plots(run_dir: RunDirectory, mdp: TabularMDP, shown: dict[str, Any],
+def _plots(study: Study, mdp: TabularMDP, shown: dict[str, MethodOutcome],
            summary: dict[str, Any]) -> list[str]:
     assert mdp.layout is not None and mdp.reward is not None
     counts = summary["demo_counts"]
     per_method = summary["value_difference"]
     paths = [interval_plot(
-        run_dir.plot_path("value_difference_vs_demos"),
+        study.plot_path("value_difference_vs_demos"),
         {_LABELS[m]: (counts, [per_method[m][str(n)]["mean"] for n in counts],
                       [per_method[m][str(n)]["low"] for n in counts],
                       [per_method[m][str(n)]["high"] for n in counts]) for m in per_method},
@@ -285,67 +326,71 @@ def _plots(run_dir: RunDirectory, mdp: TabularMDP, shown: dict[str, Any],
         title=f"ObjectWorld {mdp.layout[0]} x {mdp.layout[1]}, {summary['world']['feature_set']}"
               f" features",
         note=f"mean and 95% interval over {len(summary['seeds'])} seeds")]
-    paths.append(reward_heatmaps(run_dir.plot_path("rewards"), mdp.layout, {
-        "true reward": mdp.reward, **{_LABELS[m]: learned for m, (_, learned) in shown.items()}},
+    paths.append(reward_heatmaps(study.plot_path("rewards"), mdp.layout, {
+        "true reward": mdp.reward, **{_LABELS[m]: o.learned for m, o in shown.items()}},
         title=f"true vs learned reward, seed {summary['seeds'][0]}, {counts[-1]} "
               f"demonstrations"))
-    curves = {_LABELS[m]: (range(len(shown[m][0].log_likelihood)), shown[m][0].log_likelihood)
+    curves = {_LABELS[m]: (range(len(shown[m].curves["log_likelihood"])),
+                           shown[m].curves["log_likelihood"])
               for m in ("maxent", "deep-maxent") if m in shown}
     if curves:
-        paths.append(line_plot(run_dir.plot_path("log_likelihood"), curves,
+        paths.append(line_plot(study.plot_path("log_likelihood"), curves,
                                xlabel="iteration", ylabel="log-likelihood per demonstration",
                                title=f"seed {summary['seeds'][0]}, {counts[-1]} "
                                      f"demonstrations"))
-    return [str(p.relative_to(run_dir.path)) for p in paths]
+    return [study.relative(p) for p in paths]
 
 
 def _cell(entry: dict[str, Any]) -> str:
-    return f"{entry['mean']:.2f} [{entry['low']:.2f}, {entry['high']:.2f}]"
+    return interval(entry)
 
 
-def _markdown(summary: dict[str, Any]) -> str:
+def _markdown(summary: dict[str, Any]) -> list[str]:
     world = summary["world"]
     methods = summary["methods"]
     lines = [
         f"# {summary['experiment']}", "",
-        f"ObjectWorld {world['size']} x {world['size']} ({world['objects']} objects, "
-        f"{world['colours']} colours, {world['slip']:.0%} slip, horizon {world['horizon']}), "
-        f"{world['feature_set']} features ({world['features']}), {world['worlds']} worlds; "
-        f"{summary['demonstrator']} demonstrator; MaxEnt variant {summary['variant']}. "
-        f"Expected value difference (lower is better) over seeds {summary['seeds']}: mean "
-        f"and 95% interval. A uniform random policy's is "
-        f"{summary['random_policy_value_difference']:.2f}; the expert's value "
-        f"{summary['expert_value']:.2f}.", "",
-        "| demonstrations | " + " | ".join(methods) + " |",
-        "|---|" + "---|" * len(methods),
+        escape(f"ObjectWorld {world['size']} x {world['size']} ({world['objects']} objects, "
+               f"{world['colours']} colours, {world['slip']:.0%} slip, horizon "
+               f"{world['horizon']}), {world['feature_set']} features ({world['features']}), "
+               f"{world['worlds']} worlds; {summary['demonstrator']} demonstrator; MaxEnt "
+               f"variant {summary['variant']}. Expected value difference (lower is better) "
+               f"over seeds {summary['seeds']}: mean and 95% Student-t interval over the "
+               f"seeds. A uniform random policy's is "
+               f"{summary['random_policy_value_difference']:.2f}; the expert's value "
+               f"{summary['expert_value']:.2f}."), "",
+        *markdown_table(["demonstrations", *methods], [
+            [n, *(_cell(summary["value_difference"][m][str(n)]) for m in methods)]
+            for n in summary["demo_counts"]]),
     ]
-    for n in summary["demo_counts"]:
-        lines.append(f"| {n} | " + " | ".join(
-            _cell(summary["value_difference"][m][str(n)]) for m in methods) + " |")
     if summary["deep_minus_linear"]:
         lines += ["", "Deep minus linear MaxEnt, per number of demonstrations (negative: deep "
-                  "MaxEnt's value difference is lower):", ""]
-        lines += [f"- {n} demonstrations: {entry['sentence']}"
+                  "MaxEnt's value difference is lower; paired t-tests over the seeds, "
+                  "Holm-adjusted over the numbers of demonstrations):", ""]
+        lines += [f"- {n} demonstrations: {escape(entry['sentence'])}"
                   for n, entry in summary["deep_minus_linear"].items()]
     if summary["quick"]:
         lines += ["", "A --quick smoke run: too few seeds and iterations for conclusions."]
     lines += ["", f"Wall time {summary['seconds']:.0f} s.", ""]
     lines += [f"![{Path(p).stem}]({p})" for p in summary["plots"]]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
-def _print_table(summary: dict[str, Any]) -> None:
+def _console(summary: dict[str, Any]) -> list[str]:
     methods = summary["methods"]
-    print(f"\n{summary['experiment']}: expected value difference, mean [95% interval] over "
-          f"{len(summary['seeds'])} seeds (random policy "
-          f"{summary['random_policy_value_difference']:.2f})")
-    print(f"  {'demos':>6}" + "".join(f"{m:>24}" for m in methods)
-          + ("  deep - linear" if summary["deep_minus_linear"] else ""))
+    lines = [f"\n{summary['experiment']}: expected value difference, mean [95% interval] "
+             f"over {len(summary['seeds'])} seeds (random policy "
+             f"{summary['random_policy_value_difference']:.2f})",
+             f"  {'demos':>6}" + "".join(f"{m:>24}" for m in methods)
+             + ("  deep - linear" if summary["deep_minus_linear"] else "")]
     for n in summary["demo_counts"]:
         row = f"  {n:>6}" + "".join(f"{_cell(summary['value_difference'][m][str(n)]):>24}"
                                     for m in methods)
         if summary["deep_minus_linear"]:
             entry = summary["deep_minus_linear"][str(n)]
             row += f"  {entry['mean']:+.2f}{' *' if entry['significant'] else ''}"
-        print(row)
-    print(f"  wall time {summary['seconds']:.0f} s")
+        lines.append(row)
+    if summary["deep_minus_linear"]:
+        lines.append("  (* significant: paired t-test over the seeds, Holm-adjusted)")
+    lines.append(f"  wall time {summary['seconds']:.0f} s")
+    return lines

@@ -58,8 +58,6 @@ network of Guided Cost Learning.
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -69,6 +67,7 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from mimetic.core.configs import check_choices
+from mimetic.core.executor import limit_threads
 from mimetic.core.seeding import SeedLike, derive, stream, torch_seed
 from mimetic.core.types import TrajectorySet
 from mimetic.irl.maxent import (
@@ -117,7 +116,7 @@ class DeepMaxEntConfig:
     seed: int = 0
     """Seed of the initial weights (a child of the caller's stream inside an outer loop)."""
     threads: int = 1
-    """torch CPU threads while learning (restored afterwards); tiny nets need one."""
+    """torch and BLAS threads while learning (restored afterwards); tiny nets need one."""
 
     def __post_init__(self) -> None:
         check_choices(self)
@@ -211,17 +210,6 @@ def backpropagate_maxent(mdp: TabularMDP, module: nn.Module, inputs: torch.Tenso
     return step
 
 
-@contextmanager
-def torch_threads(count: int) -> Iterator[None]:
-    """Run the block with ``count`` torch CPU threads, restoring the caller's number after."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(count)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(previous)
-
-
 # ------------------------------------------------------------------------------ the learner
 @dataclass(frozen=True)
 class DeepMaxEntResult:
@@ -311,7 +299,7 @@ def deep_maxent_irl(mdp: TabularMDP, demonstrations: TrajectorySet,
     converged = False
     step: MaxEntRewardStep | None = None
     best: tuple[float, dict[str, torch.Tensor], MaxEntRewardStep] | None = None
-    with torch_threads(config.threads):
+    with limit_threads(config.threads):
         if reward_module is None:
             generator = torch.Generator().manual_seed(
                 torch_seed(stream(derive(seed, config.seed), INIT)))
@@ -378,5 +366,4 @@ __all__ = [
     "network_reward",
     "reward_network",
     "standardisation",
-    "torch_threads",
 ]
