@@ -7,8 +7,14 @@
    Ziebart et al. 2008 and the causal one of Ziebart, Bagnell & Dey 2010) and apprenticeship
    learning -- on ``num_demos`` demonstrations; report per method the expected value
    difference, the feature-expectation distance and the reward correlation.
-3. Repeat for each count in ``demo_counts`` (nested subsets of one demonstration pool) to plot
-   value difference vs number of demonstrations.
+3. Repeat for each count in ``demo_counts`` (nested subsets of one demonstration pool) and
+   ``repetitions`` pools to plot value difference vs number of demonstrations, with a 95%
+   Student-t interval over the pools (:func:`mimetic.core.statistics.seed_interval`).
+
+Seeds: the main comparison and the first pool of the sweep use the demonstrations of the run
+seed itself; pool ``r >= 1`` those of ``stream(seed, POOLS, r)`` (it was ``seed + 1000 r``).
+The main comparison and each (pool, count) of the sweep are cells of the study (saved as they
+finish, skipped on ``--resume RUN_DIR``, on ``--workers`` processes).
 
 Also the two ``mimetic train`` jobs (``maxent-irl``, ``apprenticeship``), which run one method.
 """
@@ -22,9 +28,10 @@ from typing import Annotated, Any
 
 import numpy as np
 import tyro
-from tqdm.auto import tqdm
 
 from mimetic.core.configs import check_choices
+from mimetic.core.seeding import env_seed, stream
+from mimetic.core.statistics import seed_interval
 from mimetic.core.types import TrajectorySet
 from mimetic.irl.apprenticeship import ApprenticeshipConfig, apprenticeship_learning
 from mimetic.irl.maxent import MaxEntConfig, Variant, maxent_irl
@@ -35,8 +42,10 @@ from mimetic.irl.metrics import (
     optimal_value,
     reward_correlation,
 )
-from mimetic.reporting.plots import line_plot, reward_heatmaps
+from mimetic.reporting.plots import interval_plot, line_plot, reward_heatmaps
 from mimetic.reporting.runs import RunDirectory, to_jsonable
+from mimetic.reporting.study import RunField, RunOptions, Study
+from mimetic.reporting.tables import escape, interval, markdown_table, number
 from mimetic.tabular.gridworld import GridWorldConfig, gridworld
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import (
@@ -49,6 +58,8 @@ from mimetic.tabular.planning import (
 from mimetic.tabular.sampling import DemonstratorConfig, demonstrations
 
 Flat = tyro.conf.OmitArgPrefixes  # --size, not --world.size
+POOLS = 0
+"""Child of the run seed: ``stream(seed, POOLS, r)`` draws the sweep's pool ``r >= 1``."""
 
 
 REGULARISATION = 0.1
@@ -71,7 +82,7 @@ class IrlGridworldConfig:
     demo_counts: tuple[int, ...] = (1, 2, 5, 10, 25, 50, 100)
     """Demonstration counts of the value-difference sweep (empty to skip it)."""
     repetitions: int = 3
-    """Independent demonstration pools per sweep point (error bars)."""
+    """Independent demonstration pools per sweep point (the interval is over them)."""
     maxent: MaxEntConfig = field(default_factory=lambda: MaxEntConfig(
         max_iterations=1000, l2=REGULARISATION))
     """MaxEnt IRL settings, shared by every variant in maxent_variants (which sets variant);
@@ -81,12 +92,10 @@ class IrlGridworldConfig:
     apprenticeship: ApprenticeshipConfig = field(
         default_factory=lambda: ApprenticeshipConfig(epsilon=0.01, max_iterations=200))
     """Apprenticeship learning settings."""
-    seed: int = 0
-    """Seed of the demonstrations (the reward has its own, reward_seed)."""
-    out_root: str | None = None
-    """Folder that receives the run directory (default ./runs or $MIMETIC_RUNS)."""
-    progress: bool = True
-    """Show progress bars."""
+    run: RunField = field(default_factory=RunOptions)
+    """Seed (of the demonstrations; the reward has its own, reward_seed), workers (the main
+    comparison and the sweep's (pool, count) cells in parallel), --quick (one pool, counts
+    up to num_demos, at most 100 MaxEnt and 20 apprenticeship iterations), output, resume."""
 
     def __post_init__(self) -> None:
         check_choices(self)
@@ -100,6 +109,17 @@ class IrlGridworldConfig:
             raise ValueError("horizon: MaxEnt IRL needs a finite horizon; got None")
         if not self.maxent_variants:
             raise ValueError("maxent_variants: expected at least one variant")
+
+    def effective(self) -> IrlGridworldConfig:
+        """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
+        if not self.run.quick:
+            return self
+        counts = tuple(n for n in self.demo_counts if n <= self.num_demos)
+        return replace(
+            self, repetitions=1, demo_counts=counts or self.demo_counts[:1],
+            maxent=replace(self.maxent, max_iterations=min(self.maxent.max_iterations, 100)),
+            apprenticeship=replace(self.apprenticeship, max_iterations=min(
+                self.apprenticeship.max_iterations, 20)))
 
 
 def quickstart_config() -> IrlGridworldConfig:
@@ -208,111 +228,144 @@ def _evaluate_all(mdp: TabularMDP, demos: TrajectorySet, config: IrlGridworldCon
     return results
 
 
+def demonstration_pool(mdp: TabularMDP, config: IrlGridworldConfig,
+                       repetition: int) -> TrajectorySet:
+    """Pool ``repetition`` of the study: pool 0 (the main comparison's demonstrations and the
+    sweep's first pool) from the run seed, pool ``r >= 1`` from ``stream(seed, POOLS, r)``."""
+    if repetition == 0:
+        size = max((config.num_demos, *config.demo_counts))
+        return demonstrations(mdp, size, config.run.seed, config.demonstrator)
+    return demonstrations(mdp, max(config.demo_counts),
+                          env_seed(stream(config.run.seed, POOLS, repetition)),
+                          config.demonstrator)
+
+
+def _methods_cell(job: tuple[IrlGridworldConfig, int, int | None]
+                  ) -> dict[str, tuple[dict[str, Any], Any]]:
+    """One cell: every method on the first ``count`` demonstrations of pool ``repetition``
+    (``count`` None: the main comparison on ``num_demos``, with the methods' results; a sweep
+    cell keeps the metrics only)."""
+    config, repetition, count = job
+    mdp = gridworld(config.world)
+    pool = demonstration_pool(mdp, config, repetition)
+    found = _evaluate_all(mdp, pool[: config.num_demos if count is None else count], config,
+                          progress=False)
+    return found if count is None else {m: (metrics, None) for m, (metrics, _) in found.items()}
+
+
 def run(config: IrlGridworldConfig, name: str = "irl-gridworld") -> Path:
     """Run the experiment; returns the run directory."""
-    run_dir = RunDirectory.create(name, config.out_root)
-    run_dir.write_config(config)
+    config = config.effective()
+    study = Study.start(name, config)
     mdp = gridworld(config.world)
     assert mdp.reward is not None
-    pool_size = max((config.num_demos, *config.demo_counts))
-    demos = demonstrations(mdp, pool_size, config.seed, config.demonstrator)
-    demos.save(run_dir.file("artifacts/demonstrations.npz"),
-               metadata=demonstration_record(config.world, config.demonstrator, config.seed))
+    demos = demonstration_pool(mdp, config, 0)
+    demos.save(study.run_dir.file("artifacts/demonstrations.npz"),
+               metadata=demonstration_record(config.world, config.demonstrator,
+                                             config.run.seed))
 
     expert_value = optimal_value(mdp, mdp.reward)
     uniform = np.full((mdp.num_states, mdp.num_actions), 1.0 / mdp.num_actions)
     random_gap = expert_value - policy_value(mdp, mdp.reward, uniform)
-    main = _evaluate_all(mdp, demos[: config.num_demos], config, config.progress)
+    counts = sorted(set(config.demo_counts))
+    sweep_jobs = [(r, n) for r in range(config.repetitions if counts else 0) for n in counts]
+    outcomes = study.cells(
+        _methods_cell, [(config, 0, None), *((config, r, n) for r, n in sweep_jobs)],
+        ["main", *(f"sweep/pool-{r}/demos-{n}" for r, n in sweep_jobs)],
+        "methods on demonstration pools")
+    main = outcomes[0]
     for method, (_, result) in main.items():
         if method.startswith("maxent"):
-            run_dir.log_series(method, log_likelihood=result.log_likelihood,
-                               objective=result.objective, gradient_norm=result.gradient_norm)
+            study.run_dir.log_series(method, log_likelihood=result.log_likelihood,
+                                     objective=result.objective,
+                                     gradient_norm=result.gradient_norm)
         else:
-            run_dir.log_series(method, margin=list(result.margins))
-
+            study.run_dir.log_series(method, margin=list(result.margins))
     sweep: dict[str, dict[str, list[float]]] = {method: {} for method in main}
-    counts = sorted(set(config.demo_counts))
-    bar = tqdm(total=len(counts) * config.repetitions, desc="value difference vs demos",
-               disable=not config.progress)
-    for repetition in range(config.repetitions if counts else 0):
-        pool = demos if repetition == 0 else demonstrations(
-            mdp, max(counts), config.seed + 1000 * repetition, config.demonstrator)
-        for count in counts:
-            for method, (values, _) in _evaluate_all(mdp, pool[:count], config, False).items():
-                sweep[method].setdefault(str(count), []).append(values["value_difference"])
-                run_dir.log(f"sweep/{method}", count, repetition=repetition,
-                            value_difference=values["value_difference"])
-            bar.set_postfix(demos=count, refresh=False)
-            bar.update()
-    bar.close()
-    run_dir.flush_metrics()
+    for (repetition, count), found in zip(sweep_jobs, outcomes[1:], strict=True):
+        for method, (values, _) in found.items():
+            sweep[method].setdefault(str(count), []).append(values["value_difference"])
+            study.run_dir.log(f"sweep/{method}", count, repetition=repetition,
+                              value_difference=values["value_difference"])
+    study.run_dir.flush_metrics()
 
-    plots = _plots(run_dir, mdp, {m: r for m, (_, r) in main.items()}, sweep, config)
-    summary = {
+    summary: dict[str, Any] = {
         "experiment": name,
         "world": {"states": mdp.num_states, "actions": mdp.num_actions,
                   "features": mdp.num_features, "nonzero_transitions": mdp.nnz,
                   "horizon": mdp.horizon, "discount": mdp.discount, "slip": config.world.slip},
         "demonstrator": config.demonstrator.kind,
         "num_demos": config.num_demos,
+        "quick": config.run.quick,
         "expert_value": expert_value,
         "demonstration_return": float(np.mean([
             0.0 if t.rewards is None else np.sum(t.rewards) for t in demos[: config.num_demos]])),
         "random_policy_value_difference": random_gap,
         "methods": {method: metrics for method, (metrics, _) in main.items()},
-        "sweep": {method: {count: {"mean": float(np.mean(v)), "std": float(np.std(v)),
-                                   "values": v} for count, v in per.items()}
+        "sweep": {method: {count: _sweep_entry(v) for count, v in per.items()}
                   for method, per in sweep.items()},
-        "plots": plots,
+        "repetitions": config.repetitions,
     }
-    run_dir.write_summary(summary)
-    run_dir.write_markdown(_markdown(summary))
+    summary["plots"] = _plots(study, mdp, {m: r for m, (_, r) in main.items()}, summary,
+                              config)
     app = main["apprenticeship"][1]
     rewards = {f"{m.replace('-', '_')}_theta": r.theta for m, (_, r) in main.items()
                if m.startswith("maxent")}
-    np.savez(run_dir.file("artifacts/rewards.npz"), true=mdp.reward,
+    np.savez(study.run_dir.file("artifacts/rewards.npz"), true=mdp.reward,
              apprenticeship_weights=app.weights, apprenticeship_mixture=app.mixture_weights,
              apprenticeship_mixture_reward=mdp.features @ app.mixture_reward_weights,
              **rewards)
-    _print_table(summary)
-    return run_dir.path
+    return study.finish(summary, _markdown(summary), _console(summary))
 
 
-def _plots(run_dir: RunDirectory, mdp: TabularMDP, results: dict[str, Any],
-           sweep: dict[str, dict[str, list[float]]], config: IrlGridworldConfig) -> list[str]:
+def _sweep_entry(values: list[float]) -> dict[str, Any]:
+    """Mean, 95% Student-t interval over the pools, spread and the values of one count."""
+    found = seed_interval(np.asarray(values))
+    return {"mean": found.mean, "low": found.low, "high": found.high, "seeds": found.seeds,
+            "std": float(np.std(values)), "values": values}
+
+
+def _pools(count: int) -> str:
+    return f"{count} demonstration pool{'s' if count != 1 else ''}"
+
+
+def _plots(study: Study, mdp: TabularMDP, results: dict[str, Any], summary: dict[str, Any],
+           config: IrlGridworldConfig) -> list[str]:
     assert mdp.layout is not None and mdp.reward is not None
     maxent = {m: r for m, r in results.items() if m.startswith("maxent")}
     app = results["apprenticeship"]
     learned = {f"MaxEnt IRL ({m.removeprefix('maxent-')})": r.reward for m, r in maxent.items()}
-    paths = [reward_heatmaps(run_dir.plot_path("rewards"), mdp.layout, {
+    paths = [reward_heatmaps(study.plot_path("rewards"), mdp.layout, {
         "true reward": mdp.reward, **learned,
         "apprenticeship (mixture w)": mdp.features @ app.mixture_reward_weights},
         title=f"{mdp.name}: true vs learned reward")]
     for quantity in ("log_likelihood", "objective"):
-        paths.append(line_plot(run_dir.plot_path(f"maxent_{quantity}"), {
+        paths.append(line_plot(study.plot_path(f"maxent_{quantity}"), {
             m.removeprefix("maxent-"): (range(len(getattr(r, quantity))), getattr(r, quantity))
             for m, r in maxent.items()},
             xlabel="iteration", ylabel=f"{quantity.replace('_', '-')} per demonstration",
             title="MaxEnt IRL"))
-    paths.append(line_plot(run_dir.plot_path("apprenticeship_margin"), {
+    paths.append(line_plot(study.plot_path("apprenticeship_margin"), {
         config.apprenticeship.method: (range(1, len(app.margins) + 1), app.margins)},
         xlabel="iteration", ylabel="margin t_i", title="Apprenticeship learning", logy=True))
+    sweep = summary["sweep"]
     if any(sweep.values()):
         series = {}
-        errors = {}
         for method, per in sweep.items():
             counts = sorted(per, key=int)
-            series[method] = ([int(c) for c in counts], [float(np.mean(per[c])) for c in counts])
-            errors[method] = [float(np.std(per[c])) for c in counts]
-        paths.append(line_plot(run_dir.plot_path("value_difference_vs_demos"), series,
-                               errors=errors, xlabel="number of demonstrations",
-                               ylabel="expected value difference", logx=True,
-                               title=f"{mdp.name}"))
-    return [str(p.relative_to(run_dir.path)) for p in paths]
+            series[method] = ([int(c) for c in counts], [per[c]["mean"] for c in counts],
+                              [per[c]["low"] for c in counts], [per[c]["high"] for c in counts])
+        paths.append(interval_plot(
+            study.plot_path("value_difference_vs_demos"), series,
+            xlabel="number of demonstrations", ylabel="expected value difference", logx=True,
+            title=f"{mdp.name}", note=f"mean and 95% interval over "
+                                      f"{_pools(summary['repetitions'])}"))
+    return [study.relative(p) for p in paths]
 
 
-def _markdown(summary: dict[str, Any]) -> str:
+def _markdown(summary: dict[str, Any]) -> list[str]:
     world = summary["world"]
+    methods = summary["methods"]
     lines = [
         f"# {summary['experiment']}", "",
         f"Gridworld with {world['states']} states, {world['actions']} actions, "
@@ -320,35 +373,42 @@ def _markdown(summary: dict[str, Any]) -> str:
         f"{summary['num_demos']} demonstrations. Expert value {summary['expert_value']:.4f}; "
         f"the uniform random policy's value difference is "
         f"{summary['random_policy_value_difference']:.4f}.", "",
-        "| method | value difference | feature-expectation distance | reward correlation "
-        "| iterations | seconds |",
-        "|---|---|---|---|---|---|",
+        *markdown_table(
+            ["method", "value difference", "feature-expectation distance",
+             "reward correlation", "iterations", "seconds"],
+            [[method, number(m["value_difference"], 4),
+              number(m["feature_expectation_distance"], 4), number(m["reward_correlation"], 3),
+              m["iterations"], number(m["seconds"])] for method, m in methods.items()]),
+        "", *(f"- {escape(method)}: {escape(m['convergence'])}." for method, m in methods.items()),
     ]
-    for method, m in summary["methods"].items():
-        lines.append(f"| {method} | {m['value_difference']:.4f} | "
-                     f"{m['feature_expectation_distance']:.4f} | "
-                     f"{m['reward_correlation']:.3f} | {m['iterations']} | "
-                     f"{m['seconds']:.2f} |")
-    lines.append("")
-    lines += [f"- {method}: {m['convergence']}." for method, m in summary["methods"].items()]
+    sweep = summary["sweep"]
+    counts = sorted({c for per in sweep.values() for c in per}, key=int)
+    if counts:
+        lines += ["", f"Expected value difference against the number of demonstrations: mean "
+                  f"and 95% Student-t interval over {_pools(summary['repetitions'])} "
+                  "(nested prefixes of each pool).", "",
+                  *markdown_table(["demonstrations", *sweep], [
+                      [c, *(interval(per[c], 4) for per in sweep.values())] for c in counts])]
+    if summary["quick"]:
+        lines += ["", "A --quick smoke run: one pool and few iterations; no conclusions."]
     lines.append("")
     lines += [f"![{Path(p).stem}]({p})" for p in summary["plots"]]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
-def _print_table(summary: dict[str, Any]) -> None:
-    print(f"\n{summary['experiment']}: {summary['world']['states']} states, "
-          f"{summary['num_demos']} demonstrations (random policy value difference "
-          f"{summary['random_policy_value_difference']:.4f})")
-    print(f"  {'method':<20}{'value diff':>12}{'feat. dist':>12}{'reward corr':>13}"
-          f"{'seconds':>9}")
+def _console(summary: dict[str, Any]) -> list[str]:
+    lines = [f"\n{summary['experiment']}: {summary['world']['states']} states, "
+             f"{summary['num_demos']} demonstrations (random policy value difference "
+             f"{summary['random_policy_value_difference']:.4f})",
+             f"  {'method':<20}{'value diff':>12}{'feat. dist':>12}{'reward corr':>13}"
+             f"{'seconds':>9}"]
     for method, m in summary["methods"].items():
-        print(f"  {method:<20}{m['value_difference']:>12.4f}"
-              f"{m['feature_expectation_distance']:>12.4f}{m['reward_correlation']:>13.3f}"
-              f"{m['seconds']:>9.2f}")
-    for method, m in summary["methods"].items():
-        if not m["converged"]:
-            print(f"  {method}: {m['convergence']}")
+        lines.append(f"  {method:<20}{m['value_difference']:>12.4f}"
+                     f"{m['feature_expectation_distance']:>12.4f}"
+                     f"{m['reward_correlation']:>13.3f}{m['seconds']:>9.2f}")
+    lines += [f"  {method}: {m['convergence']}" for method, m in summary["methods"].items()
+              if not m["converged"]]
+    return lines
 
 
 # ------------------------------------------------------------ demonstration files
