@@ -7,23 +7,30 @@ from pathlib import Path
 
 import pytest
 
-from mimetic.experiments.routes import MODELS, RoutesConfig, run
+from mimetic.experiments.routes import MODELS, RoutesConfig, RouteTableConfig, run
+from mimetic.reporting.study import RunOptions
 from mimetic.routes.action import ActionRouteConfig
 from mimetic.routes.max_margin import MaxMarginConfig
 from mimetic.routes.maxent import MaxEntRouteConfig
 
 
-def _small_city(tmp_path: Path, iterations: int = 10, batch: int = 30,
-                **changes: object) -> RoutesConfig:
+def _city(iterations: int = 10, batch: int = 30, **changes: object) -> dict[str, object]:
     """The 8 x 8 synthetic city with short fits (Action runs half the iterations)."""
     settings: dict[str, object] = dict(
         network="synthetic", synthetic_size=8, trips=120, min_segments=5,
         maxent=MaxEntRouteConfig(iterations=iterations, batch_trips=batch),
         action=ActionRouteConfig(iterations=iterations // 2, batch_trips=batch),
-        max_margin=MaxMarginConfig(iterations=iterations, batch_trips=batch),
-        maps=0, out_root=str(tmp_path), progress=False)
+        max_margin=MaxMarginConfig(iterations=iterations, batch_trips=batch), maps=0)
     settings.update(changes)
-    return RoutesConfig(**settings)  # type: ignore[arg-type]
+    return settings
+
+
+def _small_city(tmp_path: Path, iterations: int = 10, batch: int = 30, workers: int = 1,
+                **changes: object) -> RoutesConfig:
+    """The small city's route table, run in ``tmp_path``."""
+    return RoutesConfig(**_city(iterations, batch, **changes),  # type: ignore[arg-type]
+                        run=RunOptions(out_root=str(tmp_path), progress=False,
+                                       workers=workers))
 
 
 def test_the_table_has_every_model_weights_and_maps(tmp_path: Path) -> None:
@@ -62,6 +69,7 @@ def test_the_table_has_every_model_weights_and_maps(tmp_path: Path) -> None:
     for relative in summary["plots"]:
         assert (path / relative).stat().st_size > 0
     assert "| MaxEnt |" in (path / "summary.md").read_text()
+    assert summary["cells"] == {"loaded": 0, "computed": 1}
     with pytest.raises(ValueError, match="network"):
         RoutesConfig(network="pittsburgh")  # type: ignore[arg-type]
 
@@ -76,7 +84,7 @@ def test_worker_processes_give_the_same_tables(tmp_path: Path) -> None:
         tables.append([summary[name] for name in ("table", "pooled_table", "ceilings")])
     assert tables[0] == tables[1]
     with pytest.raises(ValueError, match="workers: expected >= 0"):
-        RoutesConfig(workers=-1)
+        RoutesConfig(run=RunOptions(workers=-1))
 
 
 def test_one_style_gives_one_table_and_the_oracle_ceiling(tmp_path: Path) -> None:
@@ -89,7 +97,7 @@ def test_one_style_gives_one_table_and_the_oracle_ceiling(tmp_path: Path) -> Non
         assert set(row["matching_by_style"]) == {"0"}
 
 
-def test_paired_differences_over_generator_seeds_claim_an_order_only_outside_zero(
+def test_paired_differences_over_generator_seeds_claim_an_order_only_when_significant(
         tmp_path: Path) -> None:
     config = _small_city(tmp_path, iterations=8, batch=24, seeds=(1, 2), ceiling_mixtures=0)
     path = run(config)
@@ -99,16 +107,46 @@ def test_paired_differences_over_generator_seeds_claim_an_order_only_outside_zer
     assert set(paired) == {"per_style", "pooled"}
     for table in paired.values():
         assert set(table) == set(MODELS) - {"MaxEnt"}
-        for row in table.values():
+        for model, row in table.items():
             low, high = row["ci95"]
             assert set(row["per_seed"]) == {"0", "1", "2"}
             assert low <= row["mean"] <= high
             assert row["mean"] == pytest.approx(sum(row["per_seed"].values()) / 3)
-            expected = ("MaxEnt better" if low > 0 else "no order (interval holds 0)"
-                        if high >= 0 else None)
-            assert row["verdict"] == expected or (high < 0 and row["verdict"].endswith(
-                "better"))
+            # Holm over the table's four pairs: an order only where the adjusted p < 0.05
+            assert row["family"] == 4 and row["seeds"] == 3
+            assert row["p_holm"] >= row["p_value"]
+            assert row["significant"] == (row["p_holm"] < 0.05)
+            expected = (("MaxEnt better" if row["mean"] > 0 else f"{model} better")
+                        if row["significant"] else "no order (not significant)")
+            assert row["verdict"] == expected
     assert "paired on the same test trips" in (path / "summary.md").read_text()
+
+
+def test_two_generator_seeds_give_intervals_but_claim_no_order(tmp_path: Path) -> None:
+    config = _small_city(tmp_path, iterations=4, batch=24, seeds=(1,), ceiling_mixtures=0,
+                         per_style=False)
+    path = run(config)
+    summary = json.loads((path / "summary.json").read_text())
+    assert summary["cells"] == {"loaded": 0, "computed": 2}
+    for row in summary["paired_maxent_minus"]["pooled"].values():
+        assert row["verdict"] == "no order claimed (fewer than 3 seeds)"
+        assert not row["significant"]
+    # a resumed run recomputes only the generator seed whose cell is missing
+    (path / "summary.json").unlink()
+    (path / "cells" / "generator-seed-1.pkl").unlink()
+    resumed = json.loads((run(RoutesConfig(**_city(  # type: ignore[arg-type]
+        4, 24, seeds=(1,), ceiling_mixtures=0, per_style=False), run=RunOptions(
+        resume=str(path), progress=False))) / "summary.json").read_text())
+    assert resumed["cells"] == {"loaded": 1, "computed": 1}
+    assert resumed["paired_maxent_minus"] == summary["paired_maxent_minus"]
+    assert resumed["table"] == summary["table"]
+
+
+def test_quick_shrinks_the_table() -> None:
+    quick = RoutesConfig(run=RunOptions(quick=True)).effective()
+    assert quick.trips == 1500 and quick.test_trips == 300 and quick.maps == 1
+    assert quick.maxent.iterations == quick.action.iterations == 10
+    assert quick.run.quick and quick.effective() == quick
 
 
 def test_a_maxent_fit_to_maxent_drawn_routes_of_one_style_matches_the_oracle(
@@ -118,7 +156,8 @@ def test_a_maxent_fit_to_maxent_drawn_routes_of_one_style_matches_the_oracle(
     ordering of the models appears."""
     config = RoutesConfig(network="synthetic", synthetic_size=16, trips=1500, min_segments=5,
                           style_shares=(1.0, 0.0), generator="maxent", ceiling_mixtures=0,
-                          per_style=False, maps=0, out_root=str(tmp_path), progress=False,
+                          per_style=False, maps=0,
+                          run=RunOptions(out_root=str(tmp_path), progress=False),
                           action=ActionRouteConfig(iterations=5, batch_trips=30),
                           max_margin=MaxMarginConfig(iterations=5, batch_trips=30))
     summary = json.loads((run(config) / "summary.json").read_text())
@@ -131,12 +170,17 @@ def test_a_maxent_fit_to_maxent_drawn_routes_of_one_style_matches_the_oracle(
 def test_the_generator_panel_has_four_cells_with_their_oracles(tmp_path: Path) -> None:
     from mimetic.experiments.routes import RoutesPanelConfig, run_panel
 
-    routes = _small_city(tmp_path, iterations=6, batch=24, per_style=False)
-    summary = json.loads((run_panel(RoutesPanelConfig(routes=routes)) / "summary.json")
-                         .read_text())
-    assert list(summary["cells"]) == ["perturbed, one style", "perturbed, mixture",
+    routes = RouteTableConfig(**_city(6, 24, per_style=False))  # type: ignore[arg-type]
+    path = run_panel(RoutesPanelConfig(routes=routes, run=RunOptions(
+        out_root=str(tmp_path), progress=False, workers=1)))
+    summary = json.loads((path / "summary.json").read_text())
+    assert summary["cells"] == {"loaded": 0, "computed": 4}
+    assert list(summary["panel"]) == ["perturbed, one style", "perturbed, mixture",
                                       "maxent, one style", "maxent, mixture"]
-    for cell in summary["cells"].values():
+    assert "| oracle |" in (path / "summary.md").read_text()
+    with pytest.raises(TypeError, match="routes: expected the table's settings"):
+        RoutesPanelConfig(routes=_small_city(tmp_path))
+    for cell in summary["panel"].values():
         assert set(MODELS) | {"oracle", "best single vector"} == set(cell)
         assert all(0 <= value <= 100 for value in cell.values())
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mimetic.routes.metrics import matched_share, mean_interval, score_routes, wilson_interval
+from mimetic.routes.metrics import matched_share, score_routes, wilson_interval
 
 LENGTH = np.array([100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0])
 
@@ -39,7 +39,10 @@ def test_the_table_row_and_its_intervals() -> None:
         score_routes(LENGTH, demos, predicted[:2])
 
 
-def test_wilson_interval_matches_its_formula_and_mean_interval_degenerates() -> None:
+def test_wilson_interval_matches_its_formula_and_one_trip_has_no_spread() -> None:
     low, high = wilson_interval(8, 10)
     assert (low, high) == pytest.approx((0.4902, 0.9433), abs=1e-4)
-    assert mean_interval(np.array([3.0])) == (3.0, 0.0)
+    one = score_routes(LENGTH, [np.array([0, 1, 2, 3, 6])], [np.array([0, 1, 4, 5, 6])],
+                       log_probs=np.array([-3.0]))
+    assert (one.matching, one.matching_ci95) == (pytest.approx(100 * 200 / 900), 0.0)
+    assert (one.log_prob, one.log_prob_ci95) == (-3.0, 0.0)

@@ -14,6 +14,14 @@ Each model predicts one route per test trip (its cheapest or most probable route
 % matching and % of trips above 90% matched; the probabilistic models also give the test
 routes' mean log-probability. Writes the table (``summary.json``), the recovered cost weights
 beside the true ones, and maps of example trips with every model's prediction.
+
+Each generator seed (trips, splits, fits and tables) is one cell of the study (saved as it
+finishes, skipped on ``--resume RUN_DIR``); ``--workers`` processes score each cell's test
+trips. With three or more generator seeds, MaxEnt against each model is decided by paired
+t-tests over the seeds, Holm-adjusted over the table's models
+(:func:`mimetic.core.statistics.compare`). Seeds: the run seed draws the network (synthetic)
+and the trips; the sampled test trips are ``stream(generator seed, TEST_PICK)`` and the
+mapped trips ``stream(seed, MAPS)`` (they were ``seed + 1`` and ``seed + 2``).
 """
 
 from __future__ import annotations
@@ -26,18 +34,25 @@ from typing import Any, Literal
 import numpy as np
 
 from mimetic.core.configs import check_choices
-from mimetic.reporting.runs import RunDirectory
+from mimetic.core.executor import Executor, worker_count
+from mimetic.core.seeding import numpy_generator, stream
+from mimetic.core.statistics import MIN_SEEDS, compare
+from mimetic.reporting.study import RunField, RunOptions, Study
+from mimetic.reporting.tables import escape, markdown_table
 from mimetic.routes.action import ActionRouteConfig
 from mimetic.routes.max_margin import MaxMarginConfig
 from mimetic.routes.maxent import MaxEntRouteConfig
 from mimetic.routes.source import load_network
 
 MODELS = ("Time-based", "Max Margin", "Action", "Action (Cost)", "MaxEnt")
+TEST_PICK, MAPS = 0, 1
+"""Children of a generator seed (the sampled test trips, with --test-trips) and of the run
+seed (the trips drawn on maps)."""
 
 
 @dataclass(frozen=True)
-class RoutesConfig:
-    """The route table: network, trips and the five models."""
+class RouteTableConfig:
+    """The route table's settings: network, trips and the five models."""
 
     network: Literal["coquimbo", "synthetic"] = "coquimbo"
     """The real Coquimbo network (fetched and cached on first use) or a synthetic grid."""
@@ -69,8 +84,9 @@ class RoutesConfig:
     style's model (the headline table; the pooled one is then the robustness row)."""
     seeds: tuple[int, ...] = ()
     """Further generator seeds (trips, splits and fits redone for each) for the paired
-    statistics of MaxEnt against each model; with 2 or more seeds in all (seed included) the
-    run reports paired differences with 95% intervals over the seeds."""
+    statistics of MaxEnt against each model: with 2 or more seeds in all (seed included) the
+    run reports paired differences with 95% intervals over the seeds, and with 3 or more it
+    claims orders (paired t-tests, Holm-adjusted over the table's models)."""
     ceiling_mixtures: int = 5
     """Mixtures a c_1 + (1 - a) c_2 of the true costs tried for the best-single-vector
     ceiling (0: no such row)."""
@@ -80,26 +96,47 @@ class RoutesConfig:
     """Action model training."""
     max_margin: MaxMarginConfig = field(default_factory=MaxMarginConfig)
     """Max Margin training."""
-    seed: int = 0
-    """Seed of the trips and the split."""
-    out_root: str | None = None
-    """Folder that receives the run directory."""
-    progress: bool = True
-    """Show progress bars."""
-    workers: int = 0
-    """Worker processes that score the test trips (0: one per CPU core of this process)."""
 
     def __post_init__(self) -> None:
         check_choices(self)
-        if self.workers < 0:
-            raise ValueError(f"workers: expected >= 0 (0: one per core), got {self.workers}")
         if self.synthetic_size < 3 or self.test_trips < 0 or self.maps < 0:
             raise ValueError(f"synthetic_size, test_trips, maps: expected >= 3, >= 0, >= 0; got "
                              f"{self.synthetic_size}, {self.test_trips}, {self.maps}")
 
+    def shrunk(self) -> RouteTableConfig:
+        """The --quick settings: at most 1,500 trips, 300 scored test trips, 10 iterations
+        per fit, one map and 3 mixtures (applying it twice changes nothing)."""
+        return replace(
+            self, trips=min(self.trips, 1500),
+            test_trips=min(self.test_trips, 300) if self.test_trips else 300,
+            maps=min(self.maps, 1), ceiling_mixtures=min(self.ceiling_mixtures, 3),
+            maxent=replace(self.maxent, iterations=min(self.maxent.iterations, 10)),
+            action=replace(self.action, iterations=min(self.action.iterations, 10)),
+            max_margin=replace(self.max_margin, iterations=min(self.max_margin.iterations, 10)))
 
-def _chunks(count: int, workers: int) -> list[np.ndarray]:
-    """Contiguous index pieces: one when ``workers <= 1``, else four per worker."""
+
+@dataclass(frozen=True)
+class RoutesConfig(RouteTableConfig):
+    """The route table: network, trips and the five models."""
+
+    run: RunField = field(default_factory=lambda: RunOptions(workers=0))
+    """Seed (of the synthetic network, the trips and the split), workers (processes that
+    score the test trips; 0: one per CPU core), --quick (at most 1,500 trips, 300 scored
+    test trips, 10 iterations per fit, one map), output, resume."""
+
+    def effective(self) -> RoutesConfig:
+        """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
+        if not self.run.quick:
+            return self
+        shrunk = self.shrunk()  # a replace() of self: still a RoutesConfig
+        assert isinstance(shrunk, RoutesConfig)
+        return shrunk
+
+
+def _chunks(count: int, executor: Executor) -> list[np.ndarray]:
+    """Contiguous index pieces: one when the executor has one worker, else four per worker
+    (the figures do not depend on the split)."""
+    workers = worker_count(executor.workers)
     pieces = 1 if workers <= 1 else min(count, 4 * workers)
     return [piece for piece in np.array_split(np.arange(count), max(pieces, 1)) if piece.size]
 
@@ -113,19 +150,18 @@ def _cheapest_job(job: tuple[Any, np.ndarray, np.ndarray, np.ndarray]
 
 
 def _cheapest(network: Any, segment_cost: np.ndarray, turn_cost: np.ndarray,
-              routes: list[np.ndarray], workers: int = 1) -> list[np.ndarray]:
+              routes: list[np.ndarray], executor: Executor) -> list[np.ndarray]:
     """Each trip's cheapest route under the costs; the demonstrated route's cost bounds each
-    search (the same cheapest cost, a few times faster), on ``workers`` processes."""
-    from mimetic.core.executor import map_jobs
+    search (the same cheapest cost, a few times faster), in pieces on ``executor``."""
     from mimetic.routes.trips import route_costs, segment_graph
 
     graph = segment_graph(network, segment_cost, turn_cost)
     origins = np.array([r[0] for r in routes], dtype=np.int64)
     destinations = np.array([r[-1] for r in routes], dtype=np.int64)
     bounds = route_costs(graph, routes)
-    pieces = _chunks(len(routes), workers)
-    found = map_jobs(_cheapest_job, [(graph, origins[p], destinations[p], bounds[p])
-                                     for p in pieces], workers, "routes", progress=False)
+    pieces = _chunks(len(routes), executor)
+    found = executor.map(_cheapest_job, [(graph, origins[p], destinations[p], bounds[p])
+                                         for p in pieces], "routes", progress=False)
     return _every([route for part in found for route in part])
 
 
@@ -138,20 +174,20 @@ def _action_job(job: tuple[Any, np.ndarray, list[np.ndarray], bool]
                                np.array([r[-1] for r in routes]), routes, predict=predict)
 
 
-def _score_action(network: Any, w: np.ndarray, routes: list[np.ndarray], workers: int,
+def _score_action(network: Any, w: np.ndarray, routes: list[np.ndarray], executor: Executor,
                   predict: bool = True) -> tuple[list[np.ndarray], np.ndarray]:
     """The Action row: most probable routes (when ``predict``) and the demonstrated routes'
-    log-probabilities, trips grouped by destination (one cost-to-go each) over ``workers``
-    processes."""
-    from mimetic.core.executor import map_jobs
+    log-probabilities, trips grouped by destination (one cost-to-go each) on
+    ``executor``."""
     from mimetic.routes.features import route_turns
 
     route_turns(network, routes)  # a bad route is named by its index here, not in a worker's piece
     destinations = np.array([r[-1] for r in routes], dtype=np.int64)
     unique, inverse = np.unique(destinations, return_inverse=True)
-    groups = [np.flatnonzero(np.isin(inverse, piece)) for piece in _chunks(len(unique), workers)]
-    results = map_jobs(_action_job, [(network, w, [routes[k] for k in members], predict)
-                                     for members in groups], workers, "Action", progress=False)
+    groups = [np.flatnonzero(np.isin(inverse, piece))
+              for piece in _chunks(len(unique), executor)]
+    results = executor.map(_action_job, [(network, w, [routes[k] for k in members], predict)
+                                         for members in groups], "Action", progress=False)
     found: list[np.ndarray | None] = [None] * len(routes)
     log_probs = np.zeros(len(routes))
     for members, (part, logs) in zip(groups, results, strict=True):
@@ -196,41 +232,41 @@ class _Fitted:
                 "MaxEnt": -self.maxent.theta}
 
 
-def _fit(network: Any, train: list[np.ndarray], config: RoutesConfig,
+def _fit(network: Any, train: list[np.ndarray], config: RouteTableConfig, progress: bool,
          timings: dict[str, float], prefix: str = "") -> _Fitted:
     from mimetic.routes.action import fit_action_model
     from mimetic.routes.max_margin import fit_max_margin
     from mimetic.routes.maxent import fit_maxent
 
     clock = time.perf_counter()
-    margin = fit_max_margin(network, train, config.max_margin, progress=config.progress)
+    margin = fit_max_margin(network, train, config.max_margin, progress=progress)
     timings[f"{prefix}max_margin_fit_s"] = time.perf_counter() - clock
     clock = time.perf_counter()
-    action = fit_action_model(network, train, config.action, progress=config.progress)
+    action = fit_action_model(network, train, config.action, progress=progress)
     timings[f"{prefix}action_fit_s"] = time.perf_counter() - clock
     clock = time.perf_counter()
-    maxent = fit_maxent(network, train, config.maxent, progress=config.progress)
+    maxent = fit_maxent(network, train, config.maxent, progress=progress)
     timings[f"{prefix}maxent_fit_s"] = time.perf_counter() - clock
     return _Fitted(margin, action, maxent)
 
 
-def _predict(network: Any, fitted: _Fitted, test: list[np.ndarray], workers: int = 1
+def _predict(network: Any, fitted: _Fitted, test: list[np.ndarray], executor: Executor
              ) -> tuple[dict[str, list[np.ndarray]], dict[str, np.ndarray]]:
     """Each model's route for every test trip, and the probabilistic models' log-probs."""
     from mimetic.routes.maxent import RouteModel, route_log_probabilities
 
     travel_minutes = network.travel_time_s() / 60.0
-    action_routes, action_log_probs = _score_action(network, fitted.action.w, test, workers)
+    action_routes, action_log_probs = _score_action(network, fitted.action.w, test, executor)
     predictions = {
         "Time-based": _cheapest(network, travel_minutes, np.full(network.num_turns, 1e-6),
-                                test, workers),
+                                test, executor),
         "Max Margin": _cheapest(network, *_split_costs(network, fitted.margin.w), test,
-                                workers),
+                                executor),
         "Action": action_routes,
         "Action (Cost)": _cheapest(network, *_split_costs(network, fitted.action.w), test,
-                                   workers),
+                                   executor),
         "MaxEnt": _cheapest(network, *_split_costs(network, -fitted.maxent.theta), test,
-                            workers),
+                            executor),
     }
     log_probs = {
         "Action": action_log_probs,
@@ -240,12 +276,12 @@ def _predict(network: Any, fitted: _Fitted, test: list[np.ndarray], workers: int
 
 
 def _train_log_probs(network: Any, fitted: _Fitted, train: list[np.ndarray],
-                     workers: int = 1) -> dict[str, np.ndarray]:
+                     executor: Executor) -> dict[str, np.ndarray]:
     """Per-trip log-probabilities of the training routes under the probabilistic models (the
     paper reports them on its training trips)."""
     from mimetic.routes.maxent import RouteModel, route_log_probabilities
 
-    return {"Action": _score_action(network, fitted.action.w, train, workers,
+    return {"Action": _score_action(network, fitted.action.w, train, executor,
                                     predict=False)[1],
             "MaxEnt": route_log_probabilities(RouteModel.build(network, fitted.maxent.theta),
                                               train)}
@@ -278,7 +314,7 @@ def _rows(network: Any, test: list[np.ndarray], predictions: dict[str, list[np.n
 
 
 def _ceilings(network: Any, test: list[np.ndarray], styles: np.ndarray,
-              trip_styles: tuple[Any, ...], mixtures: int, workers: int = 1
+              trip_styles: tuple[Any, ...], mixtures: int, executor: Executor
               ) -> tuple[dict[str, list[np.ndarray]], dict[str, Any]]:
     """What any model of the table could reach: the oracle (each trip's true style, without
     the noise the trips were drawn with) and the best single cost vector among mixtures
@@ -290,7 +326,7 @@ def _ceilings(network: Any, test: list[np.ndarray], styles: np.ndarray,
         members = np.flatnonzero(styles == k)
         if members.size:
             found = _cheapest_true(network, np.asarray(style.costs),
-                                   [test[i] for i in members], workers)
+                                   [test[i] for i in members], executor)
             for i, route in zip(members, found, strict=True):
                 oracle[i] = route
     predictions = {"oracle: each trip's true style, no noise": oracle}
@@ -300,7 +336,7 @@ def _ceilings(network: Any, test: list[np.ndarray], styles: np.ndarray,
         best: tuple[float, float, list[np.ndarray]] | None = None
         tried = {}
         for a in np.linspace(0.0, 1.0, mixtures):
-            routes = _cheapest_true(network, a * first + (1 - a) * second, test, workers)
+            routes = _cheapest_true(network, a * first + (1 - a) * second, test, executor)
             matching = float(np.mean([matched_share(network.length_m, d, p)
                                       for d, p in zip(test, routes, strict=True)]))
             tried[f"{a:.3g}"] = 100.0 * matching
@@ -313,9 +349,9 @@ def _ceilings(network: Any, test: list[np.ndarray], styles: np.ndarray,
 
 
 def _cheapest_true(network: Any, costs: np.ndarray, test: list[np.ndarray],
-                   workers: int = 1) -> list[np.ndarray]:
+                   executor: Executor) -> list[np.ndarray]:
     segment, turn = _split_costs(network, costs)
-    return _cheapest(network, segment, turn + 1e-6, test, workers)
+    return _cheapest(network, segment, turn + 1e-6, test, executor)
 
 
 @dataclass
@@ -334,23 +370,47 @@ class _SeedRun:
     ceiling_detail: dict[str, Any]
     per_style_costs: dict[str, dict[str, np.ndarray]]
     shares: dict[str, dict[str, np.ndarray]]
-    trips_seconds: float
+    timings: dict[str, float]
+    """Seconds of the trips, of each fit and of each table's scoring."""
 
 
-def _seed_tables(network: Any, trip_config: Any, config: RoutesConfig,
-                 timings: dict[str, float]) -> _SeedRun:
+@dataclass(frozen=True)
+class _TableJob:
+    """What one generator seed's cell needs (plain inputs)."""
+
+    network: Any
+    trip_config: Any
+    config: RouteTableConfig
+    progress: bool
+    executor: Executor
+    """Where the test trips are scored."""
+
+
+def trip_config_of(config: RouteTableConfig, seed: int) -> Any:
+    """The trip generator's settings of ``config`` for generator seed ``seed``."""
+    from mimetic.routes.trips import TripConfig
+
+    return TripConfig(trips=config.trips, min_segments=config.min_segments,
+                      train_share=config.train_share, style_shares=config.style_shares,
+                      noise=config.noise, trips_per_draw=config.trips_per_draw, seed=seed,
+                      generator=config.generator, maxent_scale=config.maxent_scale)
+
+
+def _seed_tables(job: _TableJob) -> _SeedRun:
     """Trips of ``trip_config.seed``, every fit and the three tables; the per-trip matched
     shares of each table's models in ``shares[table][model]``."""
-    from mimetic.core.executor import worker_count
     from mimetic.routes.trips import generate_trips
 
+    network, trip_config, config, executor = (job.network, job.trip_config, job.config,
+                                              job.executor)
+    timings: dict[str, float] = {}
     clock = time.perf_counter()
     trips = generate_trips(network, trip_config)
-    trips_seconds = time.perf_counter() - clock
+    timings["trips_s"] = time.perf_counter() - clock
     train_index = np.flatnonzero(trips.train)
     test_index = np.flatnonzero(~trips.train)
     if config.test_trips:
-        pick = np.random.default_rng(trip_config.seed + 1).choice(
+        pick = numpy_generator(stream(trip_config.seed, TEST_PICK)).choice(
             len(test_index), size=min(config.test_trips, len(test_index)), replace=False)
         test_index = test_index[np.sort(pick)]
     train = [trips.routes[k] for k in train_index]
@@ -364,13 +424,12 @@ def _seed_tables(network: Any, trip_config: Any, config: RoutesConfig,
                                                 "ceilings": {}}
 
     # the pooled population: one model for every trip, whatever its style
-    pooled = _fit(network, train, config, timings)
+    pooled = _fit(network, train, config, job.progress, timings)
     clock = time.perf_counter()
-    workers = worker_count(config.workers)
-    predictions, log_probs = _predict(network, pooled, test, workers)
+    predictions, log_probs = _predict(network, pooled, test, executor)
     pooled_rows = _rows(network, test, predictions, log_probs, test_styles, shares["pooled"])
     _attach_train(pooled_rows, {k: [v] for k, v in
-                                _train_log_probs(network, pooled, train, workers).items()})
+                                _train_log_probs(network, pooled, train, executor).items()})
     timings["predict_s"] = time.perf_counter() - clock
 
     # per style: each model fitted to one style's trips, each test trip predicted by the
@@ -391,16 +450,16 @@ def _seed_tables(network: Any, trip_config: Any, config: RoutesConfig,
                                  "--no-per-style")
             if not members.size:
                 continue
-            fitted = _fit(network, own, config, timings, prefix=f"{name}_")
+            fitted = _fit(network, own, config, job.progress, timings, prefix=f"{name}_")
             per_style_costs[name] = fitted.costs
             clock = time.perf_counter()
-            routes, logs = _predict(network, fitted, [test[i] for i in members], workers)
+            routes, logs = _predict(network, fitted, [test[i] for i in members], executor)
             for model, found in routes.items():
                 for i, route in zip(members, found, strict=True):
                     merged[model][i] = route
             for model, values in logs.items():
                 merged_log[model][members] = values
-            for model, values in _train_log_probs(network, fitted, own, workers).items():
+            for model, values in _train_log_probs(network, fitted, own, executor).items():
                 train_logs[model].append(values)
             timings[f"{name}_predict_s"] = time.perf_counter() - clock
         per_style_rows = _rows(network, test, merged, merged_log, test_styles,
@@ -409,40 +468,45 @@ def _seed_tables(network: Any, trip_config: Any, config: RoutesConfig,
 
     clock = time.perf_counter()
     ceilings, ceiling_detail = _ceilings(network, test, test_styles, trip_config.styles,
-                                         config.ceiling_mixtures, workers)
+                                         config.ceiling_mixtures, executor)
     timings["ceilings_s"] = time.perf_counter() - clock
     ceiling_rows = _rows(network, test, ceilings, {}, test_styles, shares["ceilings"])
     return _SeedRun(trips, train, test, test_styles, pooled, predictions, pooled_rows,
                     per_style_rows, ceiling_rows, ceiling_detail, per_style_costs, shares,
-                    trips_seconds)
+                    timings)
+
+
+def _seed_shares(job: _TableJob) -> dict[str, dict[str, np.ndarray]]:
+    """A further generator seed's cell: only the per-trip matched shares of its tables."""
+    return _seed_tables(job).shares
 
 
 def _paired(seed_shares: dict[int, dict[str, dict[str, np.ndarray]]]) -> dict[str, Any]:
     """MaxEnt minus each other model, per table: the per-seed mean paired difference of %
-    matching (the same test trips), and their mean over seeds with a 95% Student-t interval
-    over the seeds; an order is claimed only where the interval excludes zero."""
-    from scipy import stats
-
+    matching (the same test trips), their mean over seeds with a 95% Student-t interval over
+    the seeds, and a paired t-test Holm-adjusted over the table's models; an order is
+    claimed only where that is significant, from at least 3 seeds."""
     out: dict[str, Any] = {}
     first = next(iter(seed_shares.values()))
     for table in ("per_style", "pooled"):
         if not first.get(table):
             continue
+        per_seed = {other: {seed: float(100.0 * np.mean(shares[table]["MaxEnt"]
+                                                        - shares[table][other]))
+                            for seed, shares in seed_shares.items()}
+                    for other in first[table] if other != "MaxEnt"}
+        found = compare({("MaxEnt", other): np.array(list(values.values()))
+                         for other, values in per_seed.items()},
+                        what=f"% matching, {table.replace('_', ' ')} table")
         rows = {}
-        for other in first[table]:
-            if other == "MaxEnt":
-                continue
-            per_seed = {seed: float(100.0 * np.mean(shares[table]["MaxEnt"]
-                                                    - shares[table][other]))
-                        for seed, shares in seed_shares.items()}
-            values = np.array(list(per_seed.values()))
-            mean = float(values.mean())
-            half = float(stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1)
-                         / np.sqrt(len(values)))
-            verdict = ("MaxEnt better" if mean - half > 0 else
-                       f"{other} better" if mean + half < 0 else "no order (interval holds 0)")
-            rows[other] = {"per_seed": {str(k): v for k, v in per_seed.items()},
-                           "mean": mean, "ci95": [mean - half, mean + half],
+        for comparison in found:
+            other, entry = comparison.b, comparison.interval
+            verdict = (f"no order claimed (fewer than {MIN_SEEDS} seeds)"
+                       if not entry.claimable else
+                       ("MaxEnt better" if entry.mean > 0 else f"{other} better")
+                       if comparison.significant else "no order (not significant)")
+            rows[other] = {"per_seed": {str(k): v for k, v in per_seed[other].items()},
+                           **comparison.to_json(), "ci95": [entry.low, entry.high],
                            "verdict": verdict}
         out[table] = rows
     return out
@@ -451,22 +515,20 @@ def _paired(seed_shares: dict[int, dict[str, dict[str, np.ndarray]]]) -> dict[st
 def run(config: RoutesConfig) -> Path:
     """Build the tables; returns the run directory."""
     from mimetic.routes.network import FEATURE_NAMES
-    from mimetic.routes.trips import TripConfig
 
-    run_dir = RunDirectory.create("routes", config.out_root)
-    run_dir.write_config(config)
+    config = config.effective()
+    study = Study.start("routes", config)
+    executor = study.executor()
+    seed = config.run.seed
     timings: dict[str, float] = {}
     clock = time.perf_counter()
-    network = load_network(config.network, config.synthetic_size, config.seed)
+    network = load_network(config.network, config.synthetic_size, seed)
     timings["network_s"] = time.perf_counter() - clock
-    trip_config = TripConfig(trips=config.trips, min_segments=config.min_segments,
-                             train_share=config.train_share, style_shares=config.style_shares,
-                             noise=config.noise, trips_per_draw=config.trips_per_draw,
-                             seed=config.seed, generator=config.generator,
-                             maxent_scale=config.maxent_scale)
-    clock = time.perf_counter()
-    seed_run = _seed_tables(network, trip_config, config, timings)
-    timings["trips_s"] = seed_run.trips_seconds
+    trip_config = trip_config_of(config, seed)
+    seed_run: _SeedRun = study.cell(
+        f"generator-seed-{seed}", _seed_tables,
+        _TableJob(network, trip_config, config, config.run.progress, executor))
+    timings.update(seed_run.timings)
     trips, train, test = seed_run.trips, seed_run.train, seed_run.test
     pooled = seed_run.pooled
     predictions = seed_run.predictions
@@ -478,13 +540,14 @@ def run(config: RoutesConfig) -> Path:
                           ("action", pooled.action.log_likelihood),
                           ("maxent", pooled.maxent.log_likelihood)):
         for step, value in enumerate(history):
-            run_dir.log(f"fit_{name}", step, value=value)
-    seed_shares = {config.seed: seed_run.shares}
+            study.run_dir.log(f"fit_{name}", step, value=value)
+    seed_shares = {seed: seed_run.shares}
     for extra in config.seeds:
-        if extra == config.seed:
-            continue
-        other = _seed_tables(network, replace(trip_config, seed=extra), config, {})
-        seed_shares[extra] = other.shares
+        if extra not in seed_shares:
+            seed_shares[extra] = study.cell(
+                f"generator-seed-{extra}", _seed_shares,
+                _TableJob(network, trip_config_of(config, extra), config,
+                          config.run.progress, executor))
     paired = _paired(seed_shares) if len(seed_shares) > 1 else None
     rows = per_style_rows if per_style_rows is not None else pooled_rows
 
@@ -500,16 +563,16 @@ def run(config: RoutesConfig) -> Path:
         "learned": unit_learned,
         "cosine": {k: {s: float(_unit(v) @ _unit(t)) for s, t in true.items()}
                    for k, v in learned.items()}}
-    plots = [_weights_plot(run_dir, {**weights, "learned": {
+    plots = [_weights_plot(study, {**weights, "learned": {
         k: v for k, v in unit_learned.items() if k.endswith("(pooled)")}})]
-    rng = np.random.default_rng(config.seed + 2)
+    rng = numpy_generator(study.stream(MAPS))
     for k, index in enumerate(rng.choice(len(test), size=min(config.maps, len(test)),
                                          replace=False)):
-        plots.append(_map(run_dir, network, test[index],
+        plots.append(_map(study, network, test[index],
                           {name: predictions[name][index] for name in MODELS}, k,
                           credit=config.network == "coquimbo"))
     summary: dict[str, Any] = {
-        "experiment": "routes", "network": config.network,
+        "experiment": "routes", "network": config.network, "quick": config.run.quick,
         "segments": network.num_segments, "turns": network.num_turns,
         "trips": len(trips.routes), "train_trips": len(train), "test_trips": len(test),
         "styles": style_names,
@@ -518,13 +581,10 @@ def run(config: RoutesConfig) -> Path:
         "pooled_table": pooled_rows, "ceilings": ceiling_rows, **ceiling_detail,
         "generator_seeds": sorted(seed_shares), "paired_maxent_minus": paired,
         "weights": weights, "timings": timings,
-        "plots": [str(p.relative_to(run_dir.path)) for p in plots]}
-    run_dir.write_summary(summary)
-    run_dir.close()
-    lines = ["# routes", "",
-             f"{network.num_segments} segments, {len(train)} training and {len(test)} test "
-             f"trips, styles {' / '.join(style_names)} in shares "
-             f"{' / '.join(f'{s:g}' for s in config.style_shares)}.", ""]
+        "plots": [study.relative(p) for p in plots]}
+    lines = [escape(f"{network.num_segments} segments, {len(train)} training and {len(test)} "
+                    f"test trips, styles {' / '.join(style_names)} in shares "
+                    f"{' / '.join(f'{s:g}' for s in config.style_shares)}."), ""]
     if per_style_rows is not None:
         lines += ["Per style (the headline: each model fitted to one style's training trips, "
                   "each test trip predicted by its style's model):", ""]
@@ -535,37 +595,39 @@ def run(config: RoutesConfig) -> Path:
     if paired is not None:
         lines += ["", f"MaxEnt minus each model, % matching, paired on the same test trips, "
                   f"over generator seeds {', '.join(str(k) for k in sorted(seed_shares))} "
-                  "(95% Student-t interval over the seeds):", "",
-                  "| table | model | mean | 95% interval | order |", "|---|---|---|---|---|"]
-        for table, found in paired.items():
-            for model, row in found.items():
-                low, high = row["ci95"]
-                lines.append(f"| {table.replace('_', ' ')} | {model} | {row['mean']:+.2f} | "
-                             f"[{low:+.2f}, {high:+.2f}] | {row['verdict']} |")
-    lines += [""] + [f"![{Path(p).stem}]({p})" for p in summary["plots"]]
-    run_dir.write_markdown("\n".join(lines) + "\n")
-    print("\n".join(lines[4:]).split("\n![")[0])
-    return run_dir.path
+                  "(95% Student-t interval over the seeds; paired t-tests Holm-adjusted over "
+                  f"each table's models, no order claimed from fewer than {MIN_SEEDS} "
+                  "seeds):", "",
+                  *markdown_table(["table", "model", "mean", "95% interval", "p (Holm)",
+                                   "order"], [
+                      [table.replace("_", " "), model, f"{row['mean']:+.2f}",
+                       f"[{row['low']:+.2f}, {row['high']:+.2f}]", f"{row['p_holm']:.3g}",
+                       row["verdict"]]
+                      for table, found in paired.items() for model, row in found.items()])]
+    if config.run.quick:
+        lines += ["", "A --quick smoke run: few trips and iterations; no conclusions."]
+    markdown = ["# routes", "", *lines, "", *(f"![{Path(p).stem}]({p})"
+                                              for p in summary["plots"])]
+    return study.finish(summary, markdown, lines)
 
 
 def _markdown_table(rows: list[dict[str, Any]], styles: list[str]) -> list[str]:
     present = sorted(rows[0]["matching_by_style"]) if rows else []
-    head = " | ".join(f"% {styles[k]}" for k in present)
-    lines = [f"| model | % matching | % > 90% match | log prob (test) | log prob (train) | "
-             f"{head} |", "|---|---|---|---|---|" + "---|" * len(present)]
+    table = []
     for row in rows:
         low, high = row["above_90_interval"]
         log_prob = ("N/A" if row["log_prob"] is None
                     else f"{row['log_prob']:.2f} +/- {row['log_prob_ci95']:.2f}")
-        by_style = " | ".join(f"{row['matching_by_style'][k]:.1f}" for k in present)
         train = row.get("log_prob_train")
-        lines.append(f"| {row['model']} | {row['matching']:.2f} +/- {row['matching_ci95']:.2f}"
-                     f" | {row['above_90']:.2f} ({low:.1f}-{high:.1f}) | {log_prob} | "
-                     f"{'N/A' if train is None else f'{train:.2f}'} | {by_style} |")
-    return lines
+        table.append([row["model"], f"{row['matching']:.2f} +/- {row['matching_ci95']:.2f}",
+                      f"{row['above_90']:.2f} ({low:.1f}-{high:.1f})", log_prob,
+                      "N/A" if train is None else f"{train:.2f}",
+                      *(f"{row['matching_by_style'][k]:.1f}" for k in present)])
+    return markdown_table(["model", "% matching", "% > 90% match", "log prob (test)",
+                           "log prob (train)", *(f"% {styles[k]}" for k in present)], table)
 
 
-def _weights_plot(run_dir: RunDirectory, weights: dict[str, Any]) -> Path:
+def _weights_plot(study: Study, weights: dict[str, Any]) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -583,13 +645,13 @@ def _weights_plot(run_dir: RunDirectory, weights: dict[str, Any]) -> Path:
     axis.set_title("Recovered vs true cost weights")
     axis.legend(fontsize=8)
     figure.tight_layout()
-    path = run_dir.plot_path("weights")
+    path = study.plot_path("weights")
     figure.savefig(path, dpi=120)
     plt.close(figure)
     return path
 
 
-def _map(run_dir: RunDirectory, network: Any, demonstrated: np.ndarray,
+def _map(study: Study, network: Any, demonstrated: np.ndarray,
          predicted: dict[str, np.ndarray], index: int, credit: bool) -> Path:
     """One panel per model: the network, the demonstrated route and the model's route."""
     import matplotlib
@@ -635,65 +697,80 @@ def _map(run_dir: RunDirectory, network: Any, demonstrated: np.ndarray,
     if credit:
         figure.text(0.01, 0.005, "Map data (c) OpenStreetMap contributors, ODbL", fontsize=8)
     figure.tight_layout(rect=(0.0, 0.02, 1.0, 0.96))  # room for the title and credit
-    path = run_dir.plot_path(f"map_{index + 1}")
+    path = study.plot_path(f"map_{index + 1}")
     figure.savefig(path, dpi=110)
     plt.close(figure)
     return path
 
 
 # ------------------------------------------------------------------------ generator panel
+GENERATORS: tuple[Literal["perturbed", "maxent"], ...] = ("perturbed", "maxent")
+
+
 @dataclass(frozen=True)
 class RoutesPanelConfig:
     """The generator panel: how each model fares when the trips come from perturbed
     shortest paths or from the MaxEnt model, with one driver style or the mixture."""
 
-    routes: RoutesConfig = field(default_factory=lambda: RoutesConfig(
+    routes: RouteTableConfig = field(default_factory=lambda: RouteTableConfig(
         network="synthetic", synthetic_size=16, trips=1500, per_style=False, maps=0))
     """The route table's settings for every cell (generator and style_shares are set per
     cell; per_style is not used: each cell is one pooled table with its ceilings)."""
     single_style: tuple[float, ...] = (1.0, 0.0)
     """style_shares of the one-style cells."""
+    run: RunField = field(default_factory=lambda: RunOptions(workers=0))
+    """Seed (of the synthetic network and every cell's trips), workers (processes that score
+    each cell's test trips; 0: one per CPU core), --quick (the route table's: at most 1,500
+    trips, 300 scored test trips, 10 iterations per fit), output, resume."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.routes, RoutesConfig):
+            raise TypeError("routes: expected the table's settings (RouteTableConfig), got a "
+                            "RoutesConfig; the panel's run options are its own `run`")
+
+    def effective(self) -> RoutesPanelConfig:
+        """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
+        return replace(self, routes=self.routes.shrunk()) if self.run.quick else self
+
+
+def _panel_cell(job: _TableJob) -> dict[str, float]:
+    """One cell of the panel: % matching per model and ceiling of one pooled table."""
+    result = _seed_tables(job)
+    return {_short(row["model"]): row["matching"]
+            for row in result.pooled_rows + result.ceiling_rows}
 
 
 def run_panel(config: RoutesPanelConfig) -> Path:
     """``mimetic run routes-panel``: four cells, one table of % matching with the oracle and
     the best single vector per cell."""
+    config = config.effective()
     base = config.routes
     if base.generator != "perturbed" or base.maps or base.seeds:
         raise ValueError("routes-panel runs both generators in its cells and one fit per cell "
                          "without maps: leave --routes.generator, --routes.maps and "
                          "--routes.seeds at their defaults (use `mimetic run routes` for them)")
-    run_dir = RunDirectory.create("routes-panel", base.out_root)
-    run_dir.write_config(config)
-    network = load_network(base.network, base.synthetic_size, base.seed)
-    from mimetic.routes.trips import TripConfig
-
-    cells: dict[str, dict[str, float]] = {}
-    for generator in ("perturbed", "maxent"):
+    study = Study.start("routes-panel", config)
+    executor = study.executor()
+    network = load_network(base.network, base.synthetic_size, config.run.seed)
+    panel: dict[str, dict[str, float]] = {}
+    for generator in GENERATORS:
         for label, shares in (("one style", config.single_style),
                               ("mixture", base.style_shares)):
             cell = replace(base, generator=generator, style_shares=shares, per_style=False)
-            trip_config = TripConfig(trips=cell.trips, min_segments=cell.min_segments,
-                                     train_share=cell.train_share, style_shares=shares,
-                                     noise=cell.noise, trips_per_draw=cell.trips_per_draw,
-                                     seed=cell.seed, generator=generator,
-                                     maxent_scale=cell.maxent_scale)
-            result = _seed_tables(network, trip_config, cell, {})
-            cells[f"{generator}, {label}"] = {
-                _short(row["model"]): row["matching"]
-                for row in result.pooled_rows + result.ceiling_rows}
-    names = list(next(iter(cells.values())))
-    lines = ["# routes-panel", "",
-             f"% matching on {base.network} ({base.trips} trips per cell, seed {base.seed}); "
-             "each cell one pooled fit per model.", "",
-             "| model | " + " | ".join(cells) + " |", "|---|" + "---|" * len(cells)]
-    for name in names:
-        lines.append(f"| {name} | " + " | ".join(
-            f"{found[name]:.2f}" if name in found else "-" for found in cells.values()) + " |")
-    run_dir.write_summary({"experiment": "routes-panel", "cells": cells})
-    run_dir.write_markdown("\n".join(lines) + "\n")
-    print("\n".join(lines[2:]))
-    return run_dir.path
+            panel[f"{generator}, {label}"] = study.cell(
+                f"{generator}-{label.replace(' ', '-')}", _panel_cell,
+                _TableJob(network, trip_config_of(cell, config.run.seed), cell,
+                          config.run.progress, executor))
+    names = list(next(iter(panel.values())))
+    lines = [f"% matching on {base.network} ({base.trips} trips per cell, seed "
+             f"{config.run.seed}); each cell one pooled fit per model.", "",
+             *markdown_table(["model", *panel], [
+                 [name, *(f"{found[name]:.2f}" if name in found else "-"
+                          for found in panel.values())] for name in names])]
+    if config.run.quick:
+        lines += ["", "A --quick smoke run: few trips and iterations; no conclusions."]
+    return study.finish({"experiment": "routes-panel", "quick": config.run.quick,
+                         "panel": panel}, ["# routes-panel", "", *lines], lines)
 
 
 def _short(model: str) -> str:

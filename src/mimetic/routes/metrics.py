@@ -8,7 +8,8 @@
 * **log prob**: the mean log-probability of the demonstrated routes under a probabilistic
   model (Action, MaxEnt).
 
-Each is reported with a 95% interval: Student-t for means, Wilson for the share of trips.
+Each is reported with a 95% interval: Student-t for means
+(:func:`mimetic.core.statistics.confidence_interval`), Wilson for the share of trips.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
+
+from mimetic.core.statistics import confidence_interval
 
 
 def matched_share(length_m: np.ndarray, demonstrated: Sequence[int] | np.ndarray,
@@ -34,16 +37,6 @@ def matched_share(length_m: np.ndarray, demonstrated: Sequence[int] | np.ndarray
     total = float(length_m[inner].sum())
     shared = float(length_m[inner[np.isin(inner, pred[1:-1])]].sum())
     return shared / total if total > 0 else 1.0
-
-
-def mean_interval(values: np.ndarray, level: float = 0.95) -> tuple[float, float]:
-    """``(mean, half-width)`` of a Student-t interval."""
-    values = np.asarray(values, dtype=np.float64)
-    if values.size < 2:
-        return float(values.mean()), 0.0
-    half = stats.t.ppf(0.5 + level / 2, values.size - 1) * values.std(ddof=1) / np.sqrt(
-        values.size)
-    return float(values.mean()), float(half)
 
 
 def wilson_interval(successes: int, trials: int, level: float = 0.95) -> tuple[float, float]:
@@ -79,7 +72,7 @@ def score_routes(length_m: np.ndarray, demonstrated: Sequence[np.ndarray],
                          f"({len(demonstrated)}), got {len(predicted)}")
     shares = np.array([matched_share(length_m, d, p)
                        for d, p in zip(demonstrated, predicted, strict=True)])
-    mean, half = mean_interval(100.0 * shares)
+    mean, half = confidence_interval(100.0 * shares)
     above = int(np.sum(shares > 0.9))
     low, high = wilson_interval(above, len(shares))
     log_mean = log_half = None
@@ -88,7 +81,7 @@ def score_routes(length_m: np.ndarray, demonstrated: Sequence[np.ndarray],
         if log_probs.shape != (len(demonstrated),):
             raise ValueError(f"log_probs: expected ({len(demonstrated)},), got "
                              f"{log_probs.shape}")
-        log_mean, log_half = mean_interval(log_probs)
+        log_mean, log_half = confidence_interval(log_probs)
     return RouteScores(matching=mean, matching_ci95=half, above_90=100.0 * above / len(shares),
                        above_90_interval=(100.0 * low, 100.0 * high), log_prob=log_mean,
                        log_prob_ci95=log_half, trips=len(shares))
