@@ -7,6 +7,7 @@ import os
 from functools import partial
 
 import pytest
+import torch  # loaded before the jobs run, as a torch job's own module loads it
 
 from mimetic.core.executor import LocalExecutor, check_picklable, limit_threads, worker_count
 
@@ -28,7 +29,6 @@ def _square(value: int) -> int:
 
 
 def _threads(_: int) -> tuple[int, int]:
-    import torch
     from threadpoolctl import threadpool_info
 
     return torch.get_num_threads(), max(p["num_threads"] for p in threadpool_info())
@@ -60,11 +60,20 @@ def test_a_closure_is_refused_before_any_worker_starts() -> None:
 
 
 def test_limit_threads_restores_the_callers_threads() -> None:
-    import torch
-
     before = torch.get_num_threads()
     with limit_threads(1):
         assert torch.get_num_threads() == 1
     assert torch.get_num_threads() == before
     with pytest.raises(ValueError, match="threads"):
         LocalExecutor(1, threads=0)
+
+
+def test_a_study_without_torch_does_not_load_it() -> None:
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom mimetic.core.executor import LocalExecutor\n"
+            "LocalExecutor(1).map(abs, [-1, 2], progress=False)\nprint('torch' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.strip() == "False"

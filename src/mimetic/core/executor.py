@@ -22,6 +22,7 @@ import contextlib
 import multiprocessing
 import os
 import pickle
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, TypeVar
@@ -44,19 +45,19 @@ def worker_count(requested: int) -> int:
 
 @contextlib.contextmanager
 def limit_threads(threads: int = 1) -> Iterator[None]:
-    """Run the block with ``threads`` torch intra-op threads (where torch is installed) and
+    """Run the block with ``threads`` torch intra-op threads (where torch is loaded) and
     ``threads`` BLAS/OpenMP threads (threadpoolctl), restoring the caller's after.
 
     One thread per process is what reinforcement-learning loops and small networks want on a
     CPU (SAC is 8x slower with two torch threads than with one), and what a benchmark needs
-    for CPU times that compare."""
+    for CPU times that compare. Torch is limited only when it is already imported: a job's
+    module imports it when the job is unpickled in a worker, and a study that never uses it
+    (the tabular ones) does not pay for loading it."""
     from threadpoolctl import threadpool_limits
 
     if threads < 1:
         raise ValueError(f"threads: expected >= 1, got {threads}")
-    torch: Any = None
-    with contextlib.suppress(ImportError):
-        import torch
+    torch: Any = sys.modules.get("torch")
     previous = torch.get_num_threads() if torch is not None else None
     if torch is not None:
         torch.set_num_threads(threads)
