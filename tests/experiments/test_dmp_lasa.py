@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from mimetic.experiments.dmp_lasa import DmpLasaConfig, run
+from mimetic.experiments.dmp_lasa import QUICK_SHAPES, DmpLasaConfig, run
+from mimetic.reporting.study import RunOptions
 
 
 def test_run_reports_per_shape_errors_and_draws_the_gallery(tmp_path: Path) -> None:
-    path = run(DmpLasaConfig(shapes=("Angle", "Line"), out_root=str(tmp_path), progress=False))
+    path = run(DmpLasaConfig(shapes=("Angle", "Line"),
+                             run=RunOptions(out_root=str(tmp_path), progress=False)))
     summary = json.loads((path / "summary.json").read_text())
     assert set(summary["shapes"]) == {"Angle", "Line"}
     assert summary["demonstrations"] == 14
@@ -30,7 +33,8 @@ def test_run_reports_per_shape_errors_and_draws_the_gallery(tmp_path: Path) -> N
 
 def test_unknown_shapes_are_rejected_with_the_list(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="unknown LASA shape 'Circle'"):
-        run(DmpLasaConfig(shapes=("Circle",), out_root=str(tmp_path), progress=False))
+        run(DmpLasaConfig(shapes=("Circle",),
+                          run=RunOptions(out_root=str(tmp_path), progress=False)))
 
 
 def test_the_arm_needs_mujoco_and_says_so_before_anything_is_written(
@@ -41,7 +45,8 @@ def test_the_arm_needs_mujoco_and_says_so_before_anything_is_written(
     monkeypatch.setattr(importlib.util, "find_spec",
                         lambda name, *a: None if name == "mujoco" else real(name, *a))
     with pytest.raises(ModuleNotFoundError, match=r"extra 'mujoco'.*--no-arm"):
-        run(DmpLasaConfig(shapes=("Angle",), out_root=str(tmp_path), progress=False))
+        run(DmpLasaConfig(shapes=("Angle",),
+                          run=RunOptions(out_root=str(tmp_path), progress=False)))
     assert list(tmp_path.iterdir()) == []
 
 
@@ -60,3 +65,26 @@ def test_the_cli_names_the_missing_extra_in_two_lines(
     error = capsys.readouterr().err
     assert "pip install 'mimetic[mujoco]', or pass --no-arm" in error
     assert "Traceback" not in error and len(error.strip().splitlines()) == 2
+
+
+def test_a_resumed_run_fits_only_the_missing_shape(tmp_path: Path) -> None:
+    config = DmpLasaConfig(shapes=("Angle", "Multi_Models_1"), dtw_points=20, arm=False,
+                           run=RunOptions(workers=2, out_root=str(tmp_path), progress=False))
+    path = run(config)
+    first = json.loads((path / "summary.json").read_text())
+    assert first["cells"] == {"loaded": 0, "computed": 2}
+    (path / "summary.json").unlink()
+    (path / "cells" / "shape-Multi-Models-1.pkl").unlink()
+    assert run(replace(config, run=RunOptions(resume=str(path), progress=False))) == path
+    second = json.loads((path / "summary.json").read_text())
+    assert second["cells"] == {"loaded": 1, "computed": 1}
+    assert second["shapes"] == first["shapes"]
+    assert second["mean_rmse"] == first["mean_rmse"]
+
+
+def test_quick_fits_three_shapes_once() -> None:
+    quick = DmpLasaConfig(run=RunOptions(quick=True)).effective()
+    assert quick.shapes == QUICK_SHAPES and quick.effective() == quick
+    named = DmpLasaConfig(shapes=("Line", "Angle", "Sine", "Worm"),
+                          run=RunOptions(quick=True)).effective()
+    assert named.shapes == ("Line", "Angle", "Sine")

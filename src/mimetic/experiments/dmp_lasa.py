@@ -6,6 +6,10 @@
    temporal scaling, a perturbation with and without phase stopping, and obstacle avoidance
    in 2-D and 3-D.
 
+Each shape (its DMPs and its ProMP, with their metrics) is one cell of the study, run on the
+executor (``--workers``) and saved as it finishes; ``--resume RUN_DIR`` skips the saved ones.
+The figures are drawn under ``plots/`` and linked from ``summary.md``.
+
 Needs the optional extra ``lasa`` (``pip install 'mimetic[lasa]'``).
 """
 
@@ -13,19 +17,23 @@ from __future__ import annotations
 
 import importlib.util
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
-from tqdm.auto import tqdm
 
+from mimetic.core.seeding import numpy_generator
 from mimetic.data.lasa import LasaShape, load_lasa
 from mimetic.dmp.discrete import DMP, DMPConfig, RegressionCache, fit, integrate, obstacle_avoidance
-from mimetic.dmp.promp import ProMP, ProMPConfig, fit_promp
 from mimetic.dmp.metrics import dtw_distance, rmse
-from mimetic.reporting.runs import RunDirectory
+from mimetic.dmp.promp import ProMP, ProMPConfig, fit_promp
+from mimetic.reporting.study import RunField, RunOptions, Study
+from mimetic.reporting.tables import escape, markdown_table
+
+QUICK_SHAPES = ("Angle", "Line", "Sshape")
+"""The shapes a ``--quick`` run fits when none are named."""
 
 
 @dataclass(frozen=True)
@@ -49,14 +57,19 @@ class DmpLasaConfig:
     """Draw the gallery shape with the simulated MuJoCo arm (needs the 'mujoco' extra)."""
     arm_size: float = 0.3
     """Size of the drawn shape in the arm's workspace (metres)."""
-    out_root: str | None = None
-    """Folder that receives the run directory."""
-    progress: bool = True
-    """Show progress bars."""
+    run: RunField = field(default_factory=RunOptions)
+    """Seed (of the ProMP figure's samples), workers (shapes fitted in parallel), --quick
+    (at most 3 shapes: Angle, Line and Sshape unless --shapes names them), output, resume."""
 
     def __post_init__(self) -> None:
         if self.dtw_points < 2:
             raise ValueError(f"dtw_points: expected >= 2, got {self.dtw_points}")
+
+    def effective(self) -> DmpLasaConfig:
+        """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
+        if not self.run.quick:
+            return self
+        return replace(self, shapes=self.shapes[:3] or QUICK_SHAPES)
 
 
 def _resample(path: np.ndarray, points: int) -> np.ndarray:
@@ -133,8 +146,32 @@ def _promp_start_and_goal(shape: LasaShape, mean: np.ndarray, extent: float
             mean[-1] + 0.2 * extent * np.array([1.0, -1.0]))
 
 
+@dataclass(frozen=True)
+class ShapeOutcome:
+    """One shape's cell: its reproductions (for the grid) and metrics."""
+
+    reproductions: list[np.ndarray]
+    metrics: dict[str, float]
+    seconds: float
+    """Fitting and reproducing with the metrics, the ProMP's included."""
+
+
+def _shape_outcome(job: tuple[DmpLasaConfig, LasaShape]) -> ShapeOutcome:
+    config, shape = job
+    start = time.perf_counter()
+    _, reproductions, metrics = fit_shape(shape, config)
+    _, promp_metrics = promp_shape(shape, config)
+    return ShapeOutcome(reproductions, {**metrics, **promp_metrics},
+                        time.perf_counter() - start)
+
+
+def _cell_key(name: str) -> str:
+    return "shape-" + name.replace("_", "-")
+
+
 def run(config: DmpLasaConfig) -> Path:
     """Run the experiment; returns the run directory."""
+    config = config.effective()
     if config.arm and importlib.util.find_spec("mujoco") is None:
         raise ModuleNotFoundError(
             "dmp-lasa draws the gallery shape with the simulated MuJoCo arm (--arm, the "
@@ -146,33 +183,29 @@ def run(config: DmpLasaConfig) -> Path:
     if unknown:
         raise ValueError(f"shapes: unknown LASA shape {unknown[0]!r}; expected one of "
                          f"{', '.join(data)}")
-    run_dir = RunDirectory.create("dmp-lasa", config.out_root)
-    run_dir.write_config(config)
-    per_shape: dict[str, dict[str, float]] = {}
-    fitted: dict[str, tuple[list[DMP], list[np.ndarray]]] = {}
-    start = time.perf_counter()
-    for step, name in enumerate(tqdm(names, desc="DMPs on LASA", disable=not config.progress)):
-        dmps, reproductions, metrics = fit_shape(data[name], config)
-        _, promp_metrics = promp_shape(data[name], config)
-        metrics = {**metrics, **promp_metrics}
-        per_shape[name] = metrics
-        fitted[name] = (dmps, reproductions)
-        run_dir.log("shapes", step, rmse=metrics["rmse"], dtw=metrics["dtw"])
-    seconds = time.perf_counter() - start
-    run_dir.flush_metrics()
+    study = Study.start("dmp-lasa", config)
+    outcomes: list[ShapeOutcome] = study.cells(
+        _shape_outcome, [(config, data[name]) for name in names],
+        [_cell_key(name) for name in names], "DMPs on LASA")
+    per_shape = {name: outcome.metrics for name, outcome in zip(names, outcomes, strict=True)}
+    reproductions = {name: outcome.reproductions
+                     for name, outcome in zip(names, outcomes, strict=True)}
+    for step, metrics in enumerate(per_shape.values()):
+        study.run_dir.log("shapes", step, rmse=metrics["rmse"], dtw=metrics["dtw"])
+    seconds = float(sum(outcome.seconds for outcome in outcomes))
 
     gallery = data[config.gallery_shape]
     plots = [
-        _reproduction_grid(run_dir.plot_path("reproductions"), data, fitted, per_shape),
-        _goal_fan(run_dir.plot_path("generalisation_goals"), gallery, config),
-        _temporal_scaling(run_dir.plot_path("temporal_scaling"), gallery, config),
-        _perturbation(run_dir.plot_path("perturbation_phase_stopping"), gallery, config),
-        _obstacles(run_dir.plot_path("obstacle_avoidance"), gallery, config),
-        _promp_figure(run_dir.plot_path("promp"), gallery, config),
+        _reproduction_grid(study.plot_path("reproductions"), data, reproductions, per_shape),
+        _goal_fan(study.plot_path("generalisation_goals"), gallery, config),
+        _temporal_scaling(study.plot_path("temporal_scaling"), gallery, config),
+        _perturbation(study.plot_path("perturbation_phase_stopping"), gallery, config),
+        _obstacles(study.plot_path("obstacle_avoidance"), gallery, config),
+        _promp_figure(study.plot_path("promp"), gallery, config, study.stream()),
     ]
     arm_summary: dict[str, Any] | None = None
     if config.arm:
-        arm_plot, arm_summary = _arm(run_dir.plot_path("arm_tracking"), gallery, config)
+        arm_plot, arm_summary = _arm(study.plot_path("arm_tracking"), gallery, config)
         plots.append(arm_plot)
     rmse_values = [m["rmse"] for m in per_shape.values()]
     summary: dict[str, Any] = {
@@ -191,57 +224,63 @@ def run(config: DmpLasaConfig) -> Path:
         "seconds_fit_and_reproduce_with_metrics": seconds,
         "shapes": per_shape,
         "arm_tracking": arm_summary,
-        "plots": [str(p.relative_to(run_dir.path)) for p in plots],
+        "plots": [study.relative(p) for p in plots],
     }
-    run_dir.write_summary(summary)
-    lines = ["# dmp-lasa", "",
-             f"{summary['demonstrations']} demonstrations, {config.dmp.formulation}, "
-             f"{config.dmp.num_basis} basis functions: mean RMSE {summary['mean_rmse']:.4f}, "
-             f"mean DTW {summary['mean_dtw']:.4f}.", "",
-             f"ProMPs ({config.promp.num_basis} basis functions, one per shape from its 7 "
-             f"demonstrations): mean path {summary['promp']['promp_mean_error']:.4f} from the "
-             f"demonstrations' mean; {summary['promp']['promp_coverage_95']:.1%} of a held-out "
-             "demonstration's samples inside the 95% region of the ProMP of the other 6 "
-             "(leave-one-out); conditioned on a new start it starts "
-             f"{summary['promp']['promp_start_error']:.4f} from it; conditioned on a goal 20% "
-             "of the extent away it ends "
-             f"{summary['promp']['promp_goal_error']:.4f} from it, but, as every "
-             "demonstration ends at the origin, this is an extrapolation that moves the first "
-             f"60% of the path by {summary['promp']['promp_goal_path_change_median']:.0%} of "
-             "the extent (median over shapes; a DMP is the tool for new goals).", "",
-             "| shape | RMSE | DTW | ProMP mean error | ProMP 95% coverage (held out) |",
-             "|---|---|---|---|---|"]
-    lines += [f"| {n} | {m['rmse']:.4f} | {m['dtw']:.4f} | {m['promp_mean_error']:.4f} | "
-              f"{m['promp_coverage_95']:.1%} |" for n, m in per_shape.items()]
-    lines += [""] + [f"![{Path(p).stem}]({p})" for p in summary["plots"]]
-    run_dir.write_markdown("\n".join(lines) + "\n")
-    print(f"dmp-lasa: {summary['demonstrations']} demonstrations, mean RMSE "
-          f"{summary['mean_rmse']:.4f}, mean DTW {summary['mean_dtw']:.4f} "
-          f"({seconds:.2f} s with metrics)")
-    print(f"  ProMPs: mean path {summary['promp']['promp_mean_error']:.4f} from the "
-          f"demonstrations' mean, {summary['promp']['promp_coverage_95']:.1%} of held-out "
-          f"samples in the 95% region (leave-one-out); new start missed by "
-          f"{summary['promp']['promp_start_error']:.4f}, new goal by "
-          f"{summary['promp']['promp_goal_error']:.4f} (an extrapolation: the path moves "
-          f"{summary['promp']['promp_goal_path_change_median']:.0%} of the extent)")
-    if arm_summary is not None:
-        print(f"  arm drawing {gallery.name} ({config.arm_size:g} m): max tracking error "
-              f"{1000 * arm_summary['max_error_m']:.2f} mm, RMS "
-              f"{1000 * arm_summary['rms_error_m']:.2f} mm")
-    return run_dir.path
+    return study.finish(summary, _markdown(config, summary),
+                        _console(config, gallery, summary))
+
+
+def _markdown(config: DmpLasaConfig, summary: dict[str, Any]) -> list[str]:
+    promp = summary["promp"]
+    rows = [[name, f"{m['rmse']:.4f}", f"{m['dtw']:.4f}", f"{m['promp_mean_error']:.4f}",
+             f"{m['promp_coverage_95']:.1%}"] for name, m in summary["shapes"].items()]
+    return ["# dmp-lasa", "", escape(
+        f"{summary['demonstrations']} demonstrations, {config.dmp.formulation}, "
+        f"{config.dmp.num_basis} basis functions: mean RMSE {summary['mean_rmse']:.4f}, "
+        f"mean DTW {summary['mean_dtw']:.4f}."), "", escape(
+        f"ProMPs ({config.promp.num_basis} basis functions, one per shape from its 7 "
+        f"demonstrations): mean path {promp['promp_mean_error']:.4f} from the "
+        f"demonstrations' mean; {promp['promp_coverage_95']:.1%} of a held-out "
+        "demonstration's samples inside the 95% region of the ProMP of the other 6 "
+        "(leave-one-out); conditioned on a new start it starts "
+        f"{promp['promp_start_error']:.4f} from it; conditioned on a goal 20% of the extent "
+        f"away it ends {promp['promp_goal_error']:.4f} from it, but, as every demonstration "
+        "ends at the origin, this is an extrapolation that moves the first 60% of the path "
+        f"by {promp['promp_goal_path_change_median']:.0%} of the extent (median over "
+        "shapes; a DMP is the tool for new goals)."), "",
+        *markdown_table(["shape", "RMSE", "DTW", "ProMP mean error",
+                         "ProMP 95% coverage (held out)"], rows),
+        "", *[f"![{Path(p).stem}]({p})" for p in summary["plots"]]]
+
+
+def _console(config: DmpLasaConfig, gallery: LasaShape, summary: dict[str, Any]) -> list[str]:
+    promp, arm = summary["promp"], summary["arm_tracking"]
+    lines = [f"dmp-lasa: {summary['demonstrations']} demonstrations, mean RMSE "
+             f"{summary['mean_rmse']:.4f}, mean DTW {summary['mean_dtw']:.4f} "
+             f"({summary['seconds_fit_and_reproduce_with_metrics']:.2f} s with metrics)",
+             f"  ProMPs: mean path {promp['promp_mean_error']:.4f} from the demonstrations' "
+             f"mean, {promp['promp_coverage_95']:.1%} of held-out samples in the 95% region "
+             f"(leave-one-out); new start missed by {promp['promp_start_error']:.4f}, new "
+             f"goal by {promp['promp_goal_error']:.4f} (an extrapolation: the path moves "
+             f"{promp['promp_goal_path_change_median']:.0%} of the extent)"]
+    if arm is not None:
+        lines.append(f"  arm drawing {gallery.name} ({config.arm_size:g} m): max tracking "
+                     f"error {1000 * arm['max_error_m']:.2f} mm, RMS "
+                     f"{1000 * arm['rms_error_m']:.2f} mm")
+    return lines
 
 
 # ----------------------------------------------------------------------------- figures
 def _reproduction_grid(path: Path, data: dict[str, LasaShape],
-                       fitted: dict[str, tuple[list[DMP], list[np.ndarray]]],
+                       reproductions: dict[str, list[np.ndarray]],
                        per_shape: dict[str, dict[str, float]]) -> Path:
-    names = list(fitted)
+    names = list(reproductions)
     cols = min(6, len(names))
     rows = int(np.ceil(len(names) / cols))
     figure = Figure(figsize=(2.2 * cols, 2.2 * rows), layout="constrained")
     axes = np.atleast_1d(figure.subplots(rows, cols, squeeze=False)).ravel()
     for axis, name in zip(axes, names, strict=False):
-        for demo, reproduced in zip(data[name].positions, fitted[name][1], strict=True):
+        for demo, reproduced in zip(data[name].positions, reproductions[name], strict=True):
             axis.plot(demo[:, 0], demo[:, 1], color="0.7", linewidth=2.0)
             axis.plot(reproduced[:, 0], reproduced[:, 1], color="tab:blue", linewidth=0.8)
         axis.set_title(f"{name}\nRMSE {per_shape[name]['rmse']:.3f}", fontsize=7)
@@ -417,9 +456,11 @@ def _arm(path: Path, shape: LasaShape, config: DmpLasaConfig) -> tuple[Path, dic
                   "steps": int(result.times.size)}
 
 
-def _promp_figure(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
-    """The gallery shape's ProMP: the distribution with samples, conditioned on a via-point,
-    and conditioned on a new goal."""
+def _promp_figure(path: Path, shape: LasaShape, config: DmpLasaConfig,
+                  seed: np.random.SeedSequence) -> Path:
+    """The gallery shape's ProMP: the distribution with samples (15 per panel, each panel's
+    drawn from the same stream ``seed``, so the panels differ by their conditioning only),
+    conditioned on a via-point, and conditioned on a new goal."""
     promp, _ = promp_shape(shape, config)
     mean, covariance = promp.distribution(200)
     extent = float(np.ptp(mean, axis=0).max())
@@ -436,7 +477,7 @@ def _promp_figure(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
     for axis, (title, model, point) in zip(axes, panels, strict=True):
         for demo in shape.positions:
             axis.plot(demo[:, 0], demo[:, 1], color="0.75", linewidth=2.0)
-        for sample in model.sample(15, seed=0, num_steps=200):
+        for sample in model.sample(15, seed=numpy_generator(seed), num_steps=200):
             axis.plot(sample[:, 0], sample[:, 1], color="tab:blue", linewidth=0.6, alpha=0.6)
         centre, covariance = model.distribution(200)
         for index in range(0, 200, 10):  # 95% ellipses along the path
