@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,7 @@ from mimetic.algorithms.bc import LearnerConfig
 from mimetic.algorithms.dagger import DAggerConfig
 from mimetic.experiments.dagger_carracing import DaggerCarRacingConfig, run
 from mimetic.policies.bc import BCConfig
+from mimetic.reporting.study import RunOptions
 from mimetic.training.config import TrainerConfig
 
 pytest.importorskip("Box2D")
@@ -30,8 +32,7 @@ def test_run_compares_bc_and_dagger_at_equal_labels(tmp_path: Path) -> None:
                             validation_episodes=1, schedule="exponential", beta=0.5,
                             learner=tiny(4)),
         compare_rounds=(1, 2), training_seeds=2, evaluation_episodes=3, check_episodes=0,
-        workers=2,
-        out_root=str(tmp_path), progress=False)
+        run=RunOptions(workers=2, out_root=str(tmp_path), progress=False))
     path = run(config)
     summary = json.loads((path / "summary.json").read_text())
     rows = summary["rows"]
@@ -39,7 +40,13 @@ def test_run_compares_bc_and_dagger_at_equal_labels(tmp_path: Path) -> None:
     # round 1 of DAgger follows the expert on the same seeds: the same learner as BC's first
     assert rows[0]["bc_per_seed"] == pytest.approx(rows[0]["dagger_per_seed"])
     assert rows[0]["difference"] == pytest.approx(0.0)
-    assert "not significant" in rows[0]["sentence"]
+    # two training seeds: intervals, but no significance claimed (Holm over the two rounds)
+    assert all("no significance claimed from fewer than 3 seeds" in r["sentence"]
+               for r in rows)
+    assert not any(r["significant"] for r in rows)
+    assert [c["family"] for c in summary["comparisons"]] == [2, 2]
+    for row in rows:
+        assert row["bc_low"] <= row["bc_return"] <= row["bc_high"]
     assert len(rows[0]["bc_per_seed"]) == 2 and len(summary["test_seeds"]) == 3
     assert summary["expert_return"] > summary["random_return"]
     assert 0.0 <= rows[1]["dagger_success"] <= 1.0
@@ -74,9 +81,8 @@ def test_a_person_at_the_keyboard_can_be_the_expert(tmp_path: Path,
     config = DaggerCarRacingConfig(
         dagger=DAggerConfig(iterations=2, episodes_per_iteration=1, horizon=10,
                             validation_episodes=1, learner=tiny(2, 4, keypoints=2)),
-        compare_rounds=(1, 2), evaluation_episodes=1, expert="keyboard", workers=1,
-        out_root=str(tmp_path),
-        progress=False)
+        compare_rounds=(1, 2), evaluation_episodes=1, expert="keyboard",
+        run=RunOptions(workers=1, out_root=str(tmp_path), progress=False))
     summary = json.loads((run(config) / "summary.json").read_text())
     assert [Path(v).stem for v in summary["videos"]] == ["bc", "dagger"]
     assert [r["labels_dagger"] for r in summary["rows"]] == [10, 20]
@@ -93,13 +99,34 @@ def test_the_old_expert_and_pixels_only_are_selectable_and_quick_shrinks(tmp_pat
         dagger=DAggerConfig(iterations=1, episodes_per_iteration=1, horizon=12,
                             validation_episodes=1, learner=tiny(2, 4, keypoints=2)),
         compare_rounds=(1, 5), training_seeds=1, evaluation_episodes=1, check_episodes=0,
-        expert="pursuit-v0.2", observation="pixels", workers=1, videos=False,
-        out_root=str(tmp_path), progress=False)
+        expert="pursuit-v0.2", observation="pixels", videos=False,
+        run=RunOptions(workers=1, out_root=str(tmp_path), progress=False))
     summary = json.loads((run(config) / "summary.json").read_text())
     assert [r["iteration"] for r in summary["rows"]] == [1]  # round 5 is past the run
     assert summary["observation"] == "pixels" and summary["videos"] == []
-    quick = DaggerCarRacingConfig(quick=True).effective()
+    quick = DaggerCarRacingConfig(run=RunOptions(quick=True)).effective()
     assert quick.training_seeds == 1 and quick.dagger.iterations == 2
+    assert quick.effective() == quick  # idempotent
     with pytest.raises(ValueError, match="compare_rounds"):
         run(DaggerCarRacingConfig(compare_rounds=(9,), check_episodes=0,
-                                  dagger=DAggerConfig(iterations=2), out_root=str(tmp_path)))
+                                  dagger=DAggerConfig(iterations=2),
+                                  run=RunOptions(out_root=str(tmp_path))))
+
+
+def test_a_resumed_run_computes_only_the_missing_training_seed(tmp_path: Path) -> None:
+    config = DaggerCarRacingConfig(
+        dagger=DAggerConfig(iterations=1, episodes_per_iteration=1, horizon=10,
+                            validation_episodes=1, learner=tiny(2, 4, keypoints=2)),
+        compare_rounds=(1,), training_seeds=2, evaluation_episodes=2, check_episodes=0,
+        videos=False, run=RunOptions(workers=1, out_root=str(tmp_path), progress=False))
+    path = run(config)
+    first = json.loads((path / "summary.json").read_text())
+    assert first["cells"] == {"loaded": 0, "computed": 2}
+    (path / "summary.json").unlink()
+    (path / "cells" / "seed-1.pkl").unlink()
+    again = run(replace(config, run=replace(config.run, resume=str(path))))
+    assert again == path
+    second = json.loads((path / "summary.json").read_text())
+    assert second["cells"] == {"loaded": 1, "computed": 1}
+    assert second["rows"] == first["rows"]
+    assert second["random_return"] == first["random_return"]

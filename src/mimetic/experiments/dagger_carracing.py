@@ -16,14 +16,20 @@ At equal numbers of expert labels (``k * episodes_per_iteration * horizon`` for
   (by default ``beta = 0`` after the first round: the one-then-zero schedule), has the
   expert label every visited frame, aggregates and retrains.
 
-Statistics: ``training_seeds`` independent runs of both methods, each learner scored on the
-same ``evaluation_episodes`` held-out test tracks as the expert (seeds disjoint from every
-demonstration, DAgger round and validation track; validation only picks DAgger's best
-learner). Per compared round: mean return and success rate (the car on course at the end, or
-the lap finished) with two-way bootstrap 95% intervals over seeds and tracks, the paired
-difference DAgger - BC with its interval, and a sentence on its significance. Writes
-``summary.json``, ``plots/return_vs_labels.png`` and mp4 videos of the expert, the last BC
-learner and DAgger's best learner (training seed 0). Needs the ``box2d`` extra.
+Statistics (:mod:`mimetic.core.statistics`): ``training_seeds`` independent runs of both
+methods, each learner scored on the same ``evaluation_episodes`` held-out test tracks as the
+expert (seeds disjoint from every demonstration, DAgger round and validation track;
+validation only picks DAgger's best learner). Per compared round: mean return and success
+rate (the car on course at the end, or the lap finished) with 95% Student-t intervals over
+the per-seed means, and the paired difference DAgger - BC with a paired t-test over the
+seeds, Holm-adjusted over the compared rounds (no significance from fewer than 3 seeds).
+Writes ``summary.json``, ``plots/return_vs_labels.png`` and mp4 videos of the expert, the
+last BC learner and DAgger's best learner (training seed 0). Needs the ``box2d`` extra.
+
+Each training seed (its DAgger run, its BC learners and their test tracks) is one cell of
+the study, run on the executor (``--workers``) and saved as it finishes; ``--resume RUN_DIR``
+skips the saved ones. Test tracks run in lockstep batches
+(:func:`mimetic.evaluation.tasks.score_task`).
 
 With ``--expert keyboard`` a person is the expert (:mod:`mimetic.envs.keyboard`): a window
 shows every rollout, the person drives the demonstrations and, in DAgger's later rounds,
@@ -33,39 +39,44 @@ holds the keys they would press while the learner drives.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.dagger import DAggerConfig, DAggerSeeds, dagger, training_steps
-from mimetic.collection.expert_check import (
+from mimetic.collection.rollouts import rollout
+from mimetic.core.configs import check_choices
+from mimetic.core.extras import require
+from mimetic.core.seeding import derive, env_seeds, numpy_generator, seed_sequence, stream
+from mimetic.core.statistics import compare, seed_interval
+from mimetic.core.types import Trajectory
+from mimetic.envs.carracing import CarRacingExpert, make_carracing
+from mimetic.envs.keyboard import carracing_keyboard_expert
+from mimetic.envs.tasks import ImitationTask, carracing_task
+from mimetic.evaluation.episodes import evaluate_policy
+from mimetic.evaluation.expert_check import (
     ExpertCheckConfig,
     check_expert,
     label_disagreement,
     report_lines,
 )
-from mimetic.collection.rollouts import PolicyActions, rollout, score_task
-from mimetic.core.configs import check_choices
-from mimetic.core.extras import require
-from mimetic.core.seeding import derive, env_seeds, numpy_generator, seed_sequence, stream
-from mimetic.core.statistics import crossed_bootstrap_interval, difference_sentence
-from mimetic.core.types import Trajectory
-from mimetic.envs.carracing import CarRacingExpert, make_carracing
-from mimetic.envs.keyboard import carracing_keyboard_expert
-from mimetic.envs.tasks import ImitationTask, carracing_task
-from mimetic.evaluation.video import record_episode
-from mimetic.policies.bc import BCConfig, BCPolicy
+from mimetic.evaluation.tasks import expert_policy, score_task
+from mimetic.evaluation.video import write_video
+from mimetic.policies.bc import BCConfig
 from mimetic.reporting.plots import line_plot
 from mimetic.reporting.runs import RunDirectory
+from mimetic.reporting.study import RunField, RunOptions, Study
+from mimetic.reporting.tables import escape, interval, markdown_table, number
 from mimetic.training.config import TrainerConfig
 
-TEST, RANDOM_POLICY, CHECK, BOOTSTRAP, NEIGHBOURS = 8, 9, 10, 11, 13
+TEST, RANDOM_POLICY, CHECK, NEIGHBOURS = 8, 9, 10, 13
 """Children of the experiment's seed stream used here (0-7 are DAgger's own, for training
-seed 0; training seed ``r`` runs DAgger on the stream ``(12, r)``)."""
+seed 0; training seed ``r`` runs DAgger on the stream ``(12, r)``; 11 was the bootstrap's)."""
 TRAINING_SEEDS = 12
+METHODS = ("bc", "dagger")
 
 
 def _default_dagger() -> DAggerConfig:
@@ -85,8 +96,9 @@ class DaggerCarRacingConfig:
     dagger: DAggerConfig = field(default_factory=_default_dagger)
     """DAgger's rounds (T = 400 steps; a full lap takes about 900), schedule (one-then-zero:
     the expert drives round 1 only; exponential: beta_i = beta^(i-1)), validation episodes,
-    learner (a small keypoint CNN on the frame, fused with the dashboard) and seed. BC is
-    trained at the same label counts with the same learner settings and steps per label."""
+    learner (a small keypoint CNN on the frame, fused with the dashboard) and seed (of each
+    training seed's DAgger streams). BC is trained at the same label counts with the same
+    learner settings and steps per label."""
     compare_rounds: tuple[int, ...] = (1, 3, 6)
     """Rounds at which BC and DAgger are both scored on the test tracks (labels = round *
     episodes_per_iteration * horizon); rounds past dagger.iterations are ignored."""
@@ -104,20 +116,16 @@ class DaggerCarRacingConfig:
     seed, no expert check or expert video)."""
     check_episodes: int = 5
     """Tracks of the expert check run first (0 skips it)."""
-    workers: int = 2
-    """Processes scoring the test tracks (one torch thread each)."""
-    quick: bool = False
-    """A smoke run: 1 training seed, 4 test tracks, 2 rounds of 100 steps, no check."""
     videos: bool = True
     """Write mp4 videos of the expert and the learners."""
-    out_root: str | None = None
-    """Folder that receives the run directory."""
-    progress: bool = True
-    """Show progress bars."""
+    run: RunField = field(default_factory=lambda: RunOptions(workers=2))
+    """Seed (the root of every stream), workers (training seeds in parallel, one torch
+    thread each; the expert's test tracks too), --quick (1 training seed, 4 test tracks, 2
+    rounds of up to 100 steps, no expert check), output, resume."""
 
     def __post_init__(self) -> None:
         check_choices(self)
-        for name in ("evaluation_episodes", "training_seeds", "workers"):
+        for name in ("evaluation_episodes", "training_seeds"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
         if self.check_episodes < 0 or self.check_episodes == 1:
@@ -131,10 +139,11 @@ class DaggerCarRacingConfig:
                              f"beta_1 must be 1; 'constant' with beta={self.dagger.beta} is not")
 
     def effective(self) -> DaggerCarRacingConfig:
-        """The settings actually run (``quick`` and a person at the keys applied)."""
+        """The settings actually run (``quick`` and a person at the keys applied; applying
+        it twice changes nothing)."""
         config = self
-        if config.quick:
-            config = replace(config, quick=False, training_seeds=1,
+        if config.run.quick:
+            config = replace(config, training_seeds=1,
                              evaluation_episodes=min(config.evaluation_episodes, 4),
                              check_episodes=0, compare_rounds=(1, 2),
                              dagger=replace(config.dagger, iterations=2,
@@ -151,11 +160,132 @@ def _task(config: DaggerCarRacingConfig) -> ImitationTask:
         task = replace(task, expert=CarRacingExpert.v0_2())
     if config.observation == "pixels":
         task = replace(task, make_env=_pixel_env)
+    if config.expert == "keyboard":
+        task = replace(task, expert=carracing_keyboard_expert())
     return task
 
 
 def _pixel_env(horizon: int, **kwargs: Any) -> Any:
     return make_carracing(max_episode_steps=horizon, **kwargs)
+
+
+def _runs(config: DaggerCarRacingConfig) -> list[DAggerSeeds]:
+    """Every training seed's DAgger seeds (what the test tracks must avoid)."""
+    root = seed_sequence(config.run.seed)
+    return [DAggerSeeds(derive(stream(root, TRAINING_SEEDS, r), config.dagger.seed))
+            for r in range(config.training_seeds)]
+
+
+@dataclass(frozen=True)
+class _SeedJob:
+    """One training seed: DAgger, BC at the compared rounds, both scored on the test tracks."""
+
+    config: DaggerCarRacingConfig
+    task: ImitationTask
+    index: int
+    test_seeds: list[int]
+    rounds: list[int]
+    run_path: str
+    """The run directory: training seed 0's learners log their series and checkpoints."""
+
+
+@dataclass(frozen=True)
+class SeedOutcome:
+    """What one training seed contributes (a saved cell)."""
+
+    returns: dict[tuple[str, int], np.ndarray]
+    """(method, round) -> (test tracks,) returns."""
+    successes: dict[tuple[str, int], np.ndarray]
+    labels: dict[tuple[str, int], int]
+    validation_returns: list[float]
+    """DAgger's validation return per round."""
+    predictability: list[list[float]] = field(default_factory=list)
+    """Training seed 0: :func:`round_predictability` of DAgger's aggregate."""
+    videos: list[str] = field(default_factory=list)
+    """Training seed 0: its videos of the last BC learner and DAgger's best (paths relative
+    to the run directory; the cell holds no policies)."""
+    logged: list[tuple[str, int, dict[str, float]]] = field(default_factory=list)
+    """Training seed 0: the rows its learners and DAgger logged, for the study's metrics."""
+
+
+class _Recorded(RunDirectory):
+    """The run directory as a cell sees it: files (checkpoints) are written where they
+    belong, metric rows are kept and handed back to the study, which logs them once (one
+    process writes ``metrics.csv`` and the TensorBoard events, on any number of workers)."""
+
+    def __init__(self, path: str | Path) -> None:
+        super().__init__(path, tensorboard=False)
+        self.rows: list[tuple[str, int, dict[str, float]]] = []
+
+    def log(self, series: str, step: int, **metrics: float) -> None:
+        self.rows.append((series, int(step), {k: float(v) for k, v in metrics.items()}))
+
+    def flush_metrics(self) -> Path:
+        return self.path / "metrics.csv"  # the study writes it
+
+
+def _seed_outcome(job: _SeedJob) -> SeedOutcome:
+    """Run DAgger for training seed ``job.index``, train BC at each compared round on as many
+    expert labels, and score both on the test tracks."""
+    config, task, index = job.config, job.task, job.index
+    settings = config.dagger
+    horizon = settings.horizon
+    person = config.expert == "keyboard"
+    seeds = _runs(config)[index]
+    progress = config.run.progress and config.run.workers == 1
+    recorder = _Recorded(job.run_path) if index == 0 else None
+    returns: dict[tuple[str, int], np.ndarray] = {}
+    successes: dict[tuple[str, int], np.ndarray] = {}
+    labels: dict[tuple[str, int], int] = {}
+    predictability: list[list[float]] = []
+    learners: dict[str, Any] = {}
+    videos: list[str] = []
+    env = task.make_env(horizon, **({"render_mode": "human"} if person else {}))
+    try:
+        result = dagger(env, task.expert, settings, run_dir=recorder, progress=progress,
+                        seed=stream(config.run.seed, TRAINING_SEEDS, index))
+        if index == 0:
+            predictability = round_predictability(
+                task, result.dataset, settings.episodes_per_iteration,
+                numpy_generator(stream(config.run.seed, NEIGHBOURS)))
+        demos: list[Trajectory] = []
+        for iteration in range(1, settings.iterations + 1):
+            for episode in range(settings.episodes_per_iteration):  # BC's demonstrations
+                demos.append(rollout(env, lambda o: task.expert.label(o, env),
+                                     horizon, seeds.episode(iteration, episode)).trajectory)
+            if iteration not in job.rounds:
+                continue
+            size = sum(len(d) for d in demos)
+            bc_policy = train_bc(demos, training_steps(settings.learner, size,
+                                                       settings.steps_per_label),
+                                 seed=seeds.learner(iteration), progress=False)
+            for name, policy in (("bc", bc_policy), ("dagger", result.policies[iteration - 1])):
+                scores = score_task(task, policy, job.test_seeds, horizon)
+                returns[(name, iteration)] = scores.returns
+                successes[(name, iteration)] = scores.success
+            labels[("bc", iteration)] = size
+            labels[("dagger", iteration)] = int(sum(result.labels_per_iteration[:iteration]))
+            learners = {"bc": bc_policy, "dagger": result.best_policy}
+    finally:
+        env.close()
+    if index == 0 and config.videos:
+        for name, policy in learners.items():
+            path = Path(job.run_path) / "videos" / f"{name}.mp4"
+            _video(task, horizon, policy, job.test_seeds[0], path)
+            videos.append(path.relative_to(job.run_path).as_posix())
+    return SeedOutcome(returns=returns, successes=successes, labels=labels,
+                       validation_returns=[v["return_mean"] for v in result.validation],
+                       predictability=predictability, videos=videos,
+                       logged=recorder.rows if recorder is not None else [])
+
+
+def _expert_check(job: tuple[DaggerCarRacingConfig, ImitationTask, Any]) -> Any:
+    config, task, seed = job
+    return check_expert(task, ExpertCheckConfig(
+        env="carracing", episodes=config.check_episodes, horizon=config.dagger.horizon,
+        perturbation_steps=(1, 3, 5, 10), run=RunOptions(progress=config.run.progress,
+                                                         workers=config.run.workers)),
+        seed=seed)
 
 
 def run(config: DaggerCarRacingConfig) -> Path:
@@ -170,107 +300,83 @@ def run(config: DaggerCarRacingConfig) -> Path:
                          f"{settings.iterations} DAgger rounds")
     require("box2d", *(["video"] if config.videos else []), what="dagger-carracing")
     task = _task(config)
-    if person:
-        task = replace(task, expert=carracing_keyboard_expert())
-    run_dir = RunDirectory.create("dagger-carracing", config.out_root)
-    run_dir.write_config(config)
-    root = seed_sequence(settings.seed)
-    report = None
-    if config.check_episodes:
-        report = check_expert(task, ExpertCheckConfig(
-            env="carracing", episodes=config.check_episodes, horizon=horizon,
-            perturbation_steps=(1, 3, 5, 10), progress=config.progress),
-            seed=stream(root, CHECK))
+    study = Study.start("dagger-carracing", config)
+    report = (study.cell("expert-check", _expert_check, (config, task, study.stream(CHECK)))
+              if config.check_episodes else None)
 
-    runs = [DAggerSeeds(derive(stream(root, TRAINING_SEEDS, r), settings.seed))
-            for r in range(config.training_seeds)]
-    seen = [seed for seeds in runs for seed in (
+    seen = [seed for seeds in _runs(config) for seed in (
         *seeds.validation(settings.validation_episodes),
         *(seeds.episode(i, k) for i in range(1, settings.iterations + 1)
           for k in range(settings.episodes_per_iteration)))]
-    test_seeds = env_seeds(stream(root, TEST), config.evaluation_episodes, exclude=seen)
-    random_generator = numpy_generator(stream(root, RANDOM_POLICY))
+    test_seeds = env_seeds(study.stream(TEST), config.evaluation_episodes, exclude=seen)
     expert_scores = None
     if not person:
-        expert_scores = score_task(task, ExpertPolicy(task), test_seeds, horizon,
-                                   config.workers)
-    random_scores = score_task(task, RandomPolicy(random_generator), test_seeds, horizon, 1)
+        expert_scores = score_task(task, expert_policy(task), test_seeds, horizon,
+                                   workers=config.run.workers)
+    # one generator drawn episode after episode, as before the batched evaluation (a batch
+    # of one keeps its order, so the baseline is unchanged)
+    random_scores = score_task(task, RandomPolicy(numpy_generator(study.stream(RANDOM_POLICY))),
+                               test_seeds, horizon, batch_size=1)
 
-    # per (method, round): (training seeds, test tracks) returns and successes
-    returns: dict[tuple[str, int], list[np.ndarray]] = {}
-    successes: dict[tuple[str, int], list[np.ndarray]] = {}
-    labels: dict[tuple[str, int], int] = {}
-    validation_rows: list[list[float]] = []
-    predictability: list[list[float]] = []
-    last: dict[str, Any] = {}
-    for index, seeds in enumerate(tqdm(runs, desc="training seeds",
-                                       disable=not config.progress)):
-        env = task.make_env(horizon, **({"render_mode": "human"} if person else {}))
-        try:
-            result = dagger(env, task.expert, settings, run_dir=run_dir if index == 0 else None,
-                            progress=config.progress, seed=stream(root, TRAINING_SEEDS, index))
-            validation_rows.append([v["return_mean"] for v in result.validation])
-            if index == 0:
-                predictability = round_predictability(task, result.dataset,
-                                                      settings.episodes_per_iteration,
-                                                      numpy_generator(stream(root, NEIGHBOURS)))
-            demos: list[Trajectory] = []
-            for iteration in range(1, settings.iterations + 1):
-                for episode in range(settings.episodes_per_iteration):
-                    demos.append(rollout(env, lambda o: task.expert.label(o, env),  # noqa: B023
-                                         horizon, seeds.episode(iteration, episode)).trajectory)
-                if iteration not in rounds:
-                    continue
-                size = sum(len(d) for d in demos)
-                bc_policy = train_bc(demos, training_steps(settings.learner, size,
-                                                           settings.steps_per_label),
-                                     seed=seeds.learner(iteration), progress=False)
-                for name, policy in (("bc", bc_policy),
-                                     ("dagger", result.policies[iteration - 1])):
-                    scores = score_task(task, PolicyActions(policy), test_seeds, horizon,
-                                        config.workers)
-                    returns.setdefault((name, iteration), []).append(scores.returns)
-                    successes.setdefault((name, iteration), []).append(scores.success)
-                labels[("bc", iteration)] = size
-                labels[("dagger", iteration)] = int(sum(result.labels_per_iteration[:iteration]))
-                if index == 0:
-                    last = {"bc": bc_policy, "dagger": result.best_policy}
-        finally:
-            env.close()
-    run_dir.close()
+    jobs = [_SeedJob(config, task, index, test_seeds, rounds, str(study.path))
+            for index in range(config.training_seeds)]
+    outcomes: list[SeedOutcome] = study.cells(
+        _seed_outcome, jobs, [f"seed-{index}" for index in range(config.training_seeds)],
+        "training seeds")
+    for series, step, metrics in outcomes[0].logged:
+        study.run_dir.log(series, step, **metrics)
 
-    generator = numpy_generator(stream(root, BOOTSTRAP))
+    summary = summarise(config, rounds, outcomes, test_seeds, expert_scores, random_scores,
+                        report)
+    for row in summary["rows"]:
+        study.run_dir.log("comparison", row["iteration"], **{
+            k: v for k, v in row.items() if isinstance(v, float)})
+    summary["plots"] = [study.relative(_plot(study, summary))]
+    summary["videos"] = outcomes[0].videos
+    if config.videos and not person:  # a person would have to drive again, unseen
+        path = study.run_dir.file("videos/expert.mp4")
+        _video(task, horizon, expert_policy(task), test_seeds[0], path)
+        summary["videos"] = [study.relative(path), *summary["videos"]]
+    return study.finish(summary, _markdown(summary, report),
+                        [*_console(summary, report), f"  run directory: {study.path}"])
+
+
+def summarise(config: DaggerCarRacingConfig, rounds: list[int], outcomes: list[SeedOutcome],
+              test_seeds: list[int], expert_scores: Any, random_scores: Any,
+              report: Any) -> dict[str, Any]:
+    """Rows per compared round (seed intervals) and the paired comparisons DAgger - BC (Holm
+    over the rounds)."""
     expert_return = (float(expert_scores.returns.mean()) if expert_scores is not None
                      else float("nan"))
     rows: list[dict[str, Any]] = []
+    differences = {}
     for iteration in rounds:
-        row: dict[str, Any] = {"iteration": iteration,
-                               "labels_bc": labels[("bc", iteration)],
-                               "labels_dagger": labels[("dagger", iteration)]}
-        for name in ("bc", "dagger"):
-            values = np.stack(returns[(name, iteration)])
-            mean, low, high = crossed_bootstrap_interval(values, generator)
-            rate, rate_low, rate_high = crossed_bootstrap_interval(
-                np.stack(successes[(name, iteration)]).astype(np.float64), generator)
-            row.update({f"{name}_return": mean, f"{name}_low": low, f"{name}_high": high,
-                        f"{name}_success": rate, f"{name}_success_low": rate_low,
-                        f"{name}_success_high": rate_high,
-                        f"{name}_expert_fraction": mean / expert_return,
+        first = outcomes[0].labels
+        row: dict[str, Any] = {"iteration": iteration, "labels_bc": first[("bc", iteration)],
+                               "labels_dagger": first[("dagger", iteration)]}
+        for name in METHODS:
+            values = np.stack([o.returns[(name, iteration)] for o in outcomes])
+            found = seed_interval(values)
+            rate = seed_interval(np.stack([o.successes[(name, iteration)]
+                                           for o in outcomes]).astype(np.float64))
+            row.update({f"{name}_return": found.mean, f"{name}_low": found.low,
+                        f"{name}_high": found.high, f"{name}_success": rate.mean,
+                        f"{name}_success_low": rate.low, f"{name}_success_high": rate.high,
+                        f"{name}_expert_fraction": found.mean / expert_return,
                         f"{name}_per_seed": values.mean(axis=1).tolist()})
-        difference = np.stack(returns[("dagger", iteration)]) - np.stack(returns[("bc",
-                                                                                  iteration)])
-        mean, low, high = crossed_bootstrap_interval(difference, generator)
-        row.update({"difference": mean, "difference_low": low, "difference_high": high,
-                    "significant": bool(low > 0 or high < 0),
-                    "sentence": difference_sentence("DAgger", "BC", mean, low, high,
-                                                    what=f"return at {row['labels_dagger']} "
-                                                         f"labels")})
+        differences[("DAgger", f"BC at {row['labels_dagger']} labels")] = (
+            np.stack([o.returns[("dagger", iteration)] for o in outcomes])
+            - np.stack([o.returns[("bc", iteration)] for o in outcomes]))
         rows.append(row)
-        run_dir.log("comparison", iteration, **{k: v for k, v in row.items()
-                                                if isinstance(v, float)})
-    run_dir.flush_metrics()
-    summary: dict[str, Any] = {
-        "experiment": "dagger-carracing", "env": "CarRacing-v3", "horizon": horizon,
+    comparisons = compare(differences, what="return")
+    for row, comparison in zip(rows, comparisons, strict=True):
+        row.update({"difference": comparison.interval.mean,
+                    "difference_low": comparison.interval.low,
+                    "difference_high": comparison.interval.high,
+                    "p_holm": comparison.p_adjusted, "significant": comparison.significant,
+                    "sentence": comparison.sentence()})
+    return {
+        "experiment": "dagger-carracing", "env": "CarRacing-v3", "horizon": config.dagger.horizon,
         "observation": config.observation, "expert": config.expert,
         "training_seeds": config.training_seeds,
         "evaluation_episodes": config.evaluation_episodes,
@@ -278,18 +384,12 @@ def run(config: DaggerCarRacingConfig) -> Path:
         "expert_success": (float(expert_scores.success.mean()) if expert_scores is not None
                            else float("nan")),
         "random_return": float(random_scores.returns.mean()), "rows": rows,
-        "dagger_validation_returns": validation_rows,
-        "label_disagreement_per_round": predictability,
+        "comparisons": [c.to_json() for c in comparisons],
+        "dagger_validation_returns": [o.validation_returns for o in outcomes],
+        "label_disagreement_per_round": outcomes[0].predictability,
         "test_seeds": test_seeds,
         "expert_check": report.to_json() if report is not None else None,
     }
-    summary["plots"] = [str(_plot(run_dir, summary).relative_to(run_dir.path))]
-    summary["videos"] = _videos(run_dir, config, task, last, test_seeds[0], person)
-    run_dir.write_summary(summary)
-    run_dir.write_markdown("\n".join(_markdown(summary, report)) + "\n")
-    print("\n".join(_console(summary, report)))
-    print(f"  run directory: {run_dir.path}")
-    return run_dir.path
 
 
 def round_predictability(task: ImitationTask, dataset: list[Trajectory], per_round: int,
@@ -297,7 +397,7 @@ def round_predictability(task: ImitationTask, dataset: list[Trajectory], per_rou
                          ) -> list[list[float]]:
     """Per DAgger round, per action dimension: the nearest-neighbour label disagreement of
     that round's labelled observations against those of every other episode (over random
-    pairs; see :func:`mimetic.collection.expert_check.label_disagreement`). A rising ratio
+    pairs; see :func:`mimetic.evaluation.expert_check.label_disagreement`). A rising ratio
     means the expert's labels on the learner's states are less a function of what the
     learner sees."""
     features, labels, groups, rounds = [], [], [], []
@@ -320,21 +420,6 @@ def round_predictability(task: ImitationTask, dataset: list[Trajectory], per_rou
     return out
 
 
-class ExpertPolicy:
-    """The task's expert as a picklable policy (for worker processes); :func:`score_task`
-    binds it to the environment it labels in."""
-
-    def __init__(self, task: ImitationTask) -> None:
-        self.expert = task.expert
-        self.env: Any = None
-
-    def bind(self, env: Any) -> None:
-        self.env = env
-
-    def __call__(self, observation: Any) -> Any:
-        return self.expert.label(observation, self.env)
-
-
 class RandomPolicy:
     """Uniform CarRacing actions from a generator."""
 
@@ -347,10 +432,10 @@ class RandomPolicy:
                         dtype=np.float32)
 
 
-def _plot(run_dir: RunDirectory, summary: dict[str, Any]) -> Path:
+def _plot(study: Study, summary: dict[str, Any]) -> Path:
     rows = summary["rows"]
     grid = [float(r["labels_dagger"]) for r in rows]
-    return line_plot(run_dir.plot_path("return_vs_labels"), {
+    return line_plot(study.plot_path("return_vs_labels"), {
         "BC": ([float(r["labels_bc"]) for r in rows], [r["bc_return"] for r in rows]),
         "DAgger": (grid, [r["dagger_return"] for r in rows]),
         "expert": (grid, [summary["expert_return"]] * len(rows)),
@@ -363,25 +448,12 @@ def _plot(run_dir: RunDirectory, summary: dict[str, Any]) -> Path:
               f"{summary['training_seeds']} seeds x {summary['evaluation_episodes']} tracks")
 
 
-def _videos(run_dir: RunDirectory, config: DaggerCarRacingConfig, task: ImitationTask,
-            learners: dict[str, Any], seed: int, person: bool) -> list[str]:
-    if not config.videos:
-        return []
-    video_env = task.make_env(config.dagger.horizon, render_mode="rgb_array")
-    actors: dict[str, Any] = dict(learners)
-    if not person:  # a person would have to drive again, unseen, for this video
-        actors = {"expert": lambda o: task.expert.label(o, video_env), **actors}
-    paths = []
-    for name, actor in tqdm(actors.items(), desc="videos", disable=not config.progress,
-                            leave=False):
-        if isinstance(actor, BCPolicy):
-            actor.reset()
-            actor = actor.act
-        path, _ = record_episode(video_env, actor, config.dagger.horizon, seed,
-                                 run_dir.file(f"videos/{name}.mp4"), fps=50)
-        paths.append(str(path.relative_to(run_dir.path)))
-    video_env.close()
-    return paths
+def _video(task: ImitationTask, horizon: int, policy: Any, seed: int, path: Path) -> Path:
+    """Test track ``seed`` driven by ``policy``, rendered by the evaluation itself."""
+    make_env = partial(task.make_env, horizon, render_mode="rgb_array")
+    episode = evaluate_policy(make_env, policy, [seed], horizon=horizon, render=1).episodes[0]
+    assert episode.frames is not None
+    return write_video(episode.frames, path, fps=50)
 
 
 def _console(summary: dict[str, Any], report: Any) -> list[str]:
@@ -401,33 +473,37 @@ def _console(summary: dict[str, Any], report: Any) -> list[str]:
 
 
 def _markdown(summary: dict[str, Any], report: Any) -> list[str]:
-    lines = ["# dagger-carracing", "",
-             f"Learners see: {summary['observation']}. Expert: {summary['expert']}; return "
-             f"{summary['expert_return']:.1f} (success {summary['expert_success']:.2f}), "
-             f"random {summary['random_return']:.1f}, over {summary['horizon']} steps on "
-             f"{summary['evaluation_episodes']} held-out tracks; "
-             f"{summary['training_seeds']} training seeds per method. Intervals: 95%, two-way "
-             f"bootstrap over seeds and tracks.", ""]
+    def span(row: dict[str, Any], key: str, low: str, high: str, digits: int = 1,
+             signed: bool = False) -> str:
+        return interval({"mean": row[key], "low": row[low], "high": row[high]}, digits,
+                        signed)
+
+    lines = ["# dagger-carracing", "", escape(
+        f"Learners see: {summary['observation']}. Expert: {summary['expert']}; return "
+        f"{summary['expert_return']:.1f} (success {summary['expert_success']:.2f}), random "
+        f"{summary['random_return']:.1f}, over {summary['horizon']} steps on "
+        f"{summary['evaluation_episodes']} held-out tracks; {summary['training_seeds']} "
+        "training seeds per method. Intervals: 95% Student t over the per-seed means; "
+        "DAgger - BC by a paired t-test over the seeds, Holm-adjusted over the rounds (no "
+        "significance from fewer than 3 seeds)."), ""]
     if report is not None:
         lines += ["## The expert", "", *report_lines(report, "CarRacing-v3"), ""]
+    rows = [[r["iteration"], r["labels_dagger"], span(r, "bc_return", "bc_low", "bc_high"),
+             span(r, "bc_success", "bc_success_low", "bc_success_high", 2),
+             span(r, "dagger_return", "dagger_low", "dagger_high"),
+             span(r, "dagger_success", "dagger_success_low", "dagger_success_high", 2),
+             span(r, "difference", "difference_low", "difference_high", signed=True)
+             + (" (significant)" if r["significant"] else "")] for r in summary["rows"]]
     lines += ["## BC vs DAgger", "",
-              "| round | labels | BC return | BC success | DAgger return | DAgger success | "
-              "DAgger - BC |", "|---|---|---|---|---|---|---|"]
-    for r in summary["rows"]:
-        lines.append(
-            f"| {r['iteration']} | {r['labels_dagger']} | {r['bc_return']:.1f} "
-            f"[{r['bc_low']:.1f}, {r['bc_high']:.1f}] | {r['bc_success']:.2f} | "
-            f"{r['dagger_return']:.1f} [{r['dagger_low']:.1f}, {r['dagger_high']:.1f}] | "
-            f"{r['dagger_success']:.2f} | {r['difference']:+.1f} [{r['difference_low']:+.1f}, "
-            f"{r['difference_high']:+.1f}]{' *' if r['significant'] else ''} |")
-    lines += ["", "(* the interval excludes 0.)", ""]
-    lines += [r["sentence"] for r in summary["rows"]]
+              *markdown_table(["round", "labels", "BC return", "BC success", "DAgger return",
+                               "DAgger success", "DAgger - BC"], rows), ""]
+    lines += [escape(r["sentence"]) for r in summary["rows"]]
     if summary["label_disagreement_per_round"]:
         lines += ["", "Label disagreement of each DAgger round's observations with their nearest "
                   "neighbour from another episode (training seed 0; over random pairs; steer, "
                   "gas, brake):", ""]
-        lines += [f"- round {i + 1}: " + ", ".join(f"{v:.2f}" for v in ratios)
+        lines += [f"- round {i + 1}: " + ", ".join(number(v) for v in ratios)
                   for i, ratios in enumerate(summary["label_disagreement_per_round"])]
     lines += ["", f"![return]({summary['plots'][0]})", ""]
-    lines += [f"- [{Path(v).stem}]({v})" for v in summary["videos"]]
+    lines += [f"- [{escape(Path(v).stem)}]({v})" for v in summary["videos"]]
     return lines
