@@ -14,11 +14,13 @@ import pytest
 from mimetic.algorithms.irl_continuous import PPOConfig
 from mimetic.experiments.irl_continuous import IrlContinuousConfig, _binned_curve, run
 from mimetic.irl.gcl import GCLConfig
+from mimetic.reporting.study import RunOptions
 
 
 def test_tiny_run_writes_everything(tmp_path: Path) -> None:
-    config = IrlContinuousConfig(tasks=("cost-map",), quick=True, out_root=str(tmp_path),
-                                 progress=False, gcl=GCLConfig(lcr=0.01, mono=0.01))
+    config = IrlContinuousConfig(tasks=("cost-map",), gcl=GCLConfig(lcr=0.01, mono=0.01),
+                                 run=RunOptions(quick=True, out_root=str(tmp_path),
+                                                progress=False))
     folder = run(config)
     summary = json.loads((folder / "summary.json").read_text())
     task = summary["tasks"]["cost-map"]
@@ -34,6 +36,12 @@ def test_tiny_run_writes_everything(tmp_path: Path) -> None:
             assert row["env_steps"] == 3840
     assert any("re-optimised minus the expert" in s for s in task["sentences"])
     assert any("minus PPO on the true reward" in s for s in task["sentences"])
+    # one training seed: the interval is the point, and no significance is claimed; the
+    # task's comparisons form one Holm family (3 x 2 re-optimised + 6 method pairs)
+    assert all("no significance claimed from fewer than 3 seeds" in s
+               for s in task["sentences"])
+    assert [c["family"] for c in task["comparisons"]] == [12] * 12
+    assert not any(c["significant"] for c in task["comparisons"])
     for name in ("return-vs-steps", "reoptimised-vs-steps", "learned-vs-true-reward"):
         assert (folder / "plots" / f"cost-map-{name}.png").stat().st_size > 1000
     assert {p.name for p in (folder / "videos").iterdir()} >= {"cost-map-gcl.mp4",
@@ -44,16 +52,27 @@ def test_tiny_run_writes_everything(tmp_path: Path) -> None:
 def test_workers_do_not_change_the_figures(tmp_path: Path) -> None:
     tiny = {"tasks": ("cost-map",), "methods": ("bc", "airl"), "training_seeds": 2,
             "demonstrations": 2, "episodes": 3, "steps": 480, "reoptimise_steps": 240,
-            "bc_steps": 5, "videos": False, "progress": False, "true_reward_reference": False,
+            "bc_steps": 5, "videos": False, "true_reward_reference": False,
             "ppo": PPOConfig(n_envs=2, n_steps=120)}
     figures = []
     for workers in (1, 2):
-        folder = run(IrlContinuousConfig(**tiny, workers=workers,  # type: ignore[arg-type]
-                                         out_root=str(tmp_path / str(workers))))
+        folder = run(IrlContinuousConfig(**tiny, run=RunOptions(  # type: ignore[arg-type]
+            workers=workers, out_root=str(tmp_path / str(workers)), progress=False)))
         summary = json.loads((folder / "summary.json").read_text())
         figures.append({m: r["return"] for m, r in summary["tasks"]["cost-map"]["methods"]
                         .items()})
     assert figures[0] == figures[1]
+    # a resumed run computes only the training seed whose cell is missing, to the same
+    # figures
+    (folder / "summary.json").unlink()
+    (folder / "cells" / "cost-map" / "seed-1.pkl").unlink()
+    config = IrlContinuousConfig(**tiny, run=RunOptions(  # type: ignore[arg-type]
+        workers=1, resume=str(folder), progress=False))
+    assert run(config) == folder
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["cells"] == {"loaded": 1, "computed": 1}
+    assert {m: r["return"] for m, r in summary["tasks"]["cost-map"]["methods"].items()
+            } == figures[1]
 
 
 def test_binned_curve_means_over_seeds() -> None:
@@ -93,9 +112,9 @@ def test_double_pendulum_run_and_what_the_peer_is_told(tmp_path: Path) -> None:
     config = IrlContinuousConfig(
         tasks=("double-pendulum",), methods=("bc", "gail"), training_seeds=1,
         demonstrations=2, episodes=2, steps=480, reoptimise_steps=240, bc_steps=5,
-        videos=False, progress=False, true_reward_reference=False,
+        videos=False, true_reward_reference=False,
         ppo=PPOConfig(n_envs=2, n_steps=120), reference_python=str(_fake_peer(tmp_path)),
-        absorbing=True, out_root=str(tmp_path / "runs"))
+        absorbing=True, run=RunOptions(out_root=str(tmp_path / "runs"), progress=False))
     folder = run(config)
     task = json.loads((folder / "summary.json").read_text())["tasks"]["double-pendulum"]
     assert task["expert"]["success"] == 1.0 and task["expert"]["return"][0] > 9300
@@ -122,3 +141,9 @@ def test_learners_train_in_an_absorbing_state_only_where_episodes_end_early() ->
     env.close()
     assert _training_make(off, pendulum) is pendulum.make
     assert _training_make(on, cost_map) is cost_map.make
+
+
+def test_quick_shrinks_the_run_once() -> None:
+    quick = IrlContinuousConfig(run=RunOptions(quick=True)).effective()
+    assert quick.training_seeds == 1 and quick.episodes == 5 and quick.steps == 3840
+    assert quick.run.quick and quick.effective() == quick

@@ -42,6 +42,7 @@ import torch
 from tqdm.auto import tqdm
 
 from mimetic.core.configs import check_choices
+from mimetic.core.executor import limit_threads
 from mimetic.core.seeding import SeedLike, numpy_generator, stream, torch_seed
 from mimetic.core.types import Trajectory
 from mimetic.irl.adversarial import (
@@ -208,17 +209,15 @@ def transitions_of(trajectories: Sequence[Trajectory]) -> Transitions:
 @contextlib.contextmanager
 def isolated_randomness(threads: int = 1) -> Iterator[None]:
     """Run stable-baselines3 (which seeds Python's, NumPy's and torch's global generators)
-    without leaving a trace on the caller's global random state, on ``threads`` threads."""
+    without leaving a trace on the caller's global random state, on ``threads`` torch and
+    BLAS threads (:func:`mimetic.core.executor.limit_threads`)."""
     python_state, numpy_state = random.getstate(), np.random.get_state()  # noqa: NPY002
-    previous_threads = torch.get_num_threads()
-    torch.set_num_threads(threads)
     try:
-        with torch.random.fork_rng(devices=[]):
+        with limit_threads(threads), torch.random.fork_rng(devices=[]):
             yield
     finally:
         random.setstate(python_state)
         np.random.set_state(numpy_state)  # noqa: NPY002
-        torch.set_num_threads(previous_threads)
 
 
 # ------------------------------------------------------------------------ the reward models
@@ -423,6 +422,19 @@ class IrlResult:
         """The policy's deterministic action."""
         action, _ = self.model.predict(np.asarray(observation, np.float32), deterministic=True)
         return np.asarray(action)
+
+    def reset(self, n: int = 1, generators: Sequence[Any] | None = None) -> None:
+        """Start ``n`` episodes: nothing to do, the deterministic policy keeps no state."""
+        del n, generators
+
+    def act_batch(self, observations: Any, episodes: Sequence[int] | None = None
+                  ) -> np.ndarray:
+        """``(B, action_dim)`` deterministic actions for ``(B, obs_dim)`` observations, in one
+        forward pass (what :func:`mimetic.evaluation.episodes.evaluate_policy` calls)."""
+        del episodes
+        actions, _ = self.model.predict(np.asarray(observations, np.float32),
+                                        deterministic=True)
+        return np.asarray(actions)
 
     @property
     def steps_per_second(self) -> float:

@@ -22,8 +22,15 @@ noisy-expert and random transitions (and, on the cost map, over a grid of the ma
 
 Scores: true return (and, on the cost map, success: ending within 0.1 of the goal) of the
 deterministic policy on ``--episodes`` paired test episodes per training seed, disjoint from
-the demonstration seeds; two-way bootstrap intervals over seeds and episodes; paired
-differences against the expert and between methods with significance sentences.
+the demonstration seeds, run in lockstep batches
+(:func:`mimetic.evaluation.episodes.evaluate_policy`); 95% Student-t intervals over the
+per-seed means (:mod:`mimetic.core.statistics`); paired differences against the expert and
+between methods by paired t-tests over the seeds, Holm-adjusted over the pairs of each
+task's table (no significance from fewer than 3 seeds).
+
+Each task x training seed (its demonstrations, every method, the re-optimisations) is one
+cell of the study, run on the executor (``--workers``, spawned processes) and saved as it
+finishes; ``--resume RUN_DIR`` skips the saved ones.
 
 With ``--reference-python`` (a venv with imitation 1.0.1, see
 ``benchmarks/irl_reference.py``), imitation's GAIL and AIRL run on the same demonstrations,
@@ -48,7 +55,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import torch
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.irl_continuous import (
@@ -64,14 +70,9 @@ from mimetic.algorithms.irl_continuous import (
 )
 from mimetic.collection.rollouts import Episode, rollout
 from mimetic.core.configs import check_choices
-from mimetic.core.executor import map_jobs
 from mimetic.core.extras import require
 from mimetic.core.seeding import env_seed, env_seeds, numpy_generator, stream
-from mimetic.core.statistics import (
-    confidence_interval,
-    crossed_bootstrap_summary,
-    difference_sentence,
-)
+from mimetic.core.statistics import compare, confidence_interval, seed_interval
 from mimetic.envs.irl_tasks import (
     TASK_NAMES,
     AbsorbAfterTermination,
@@ -79,11 +80,14 @@ from mimetic.envs.irl_tasks import (
     TaskName,
     continuous_irl_task,
 )
+from mimetic.evaluation.episodes import EachEpisode, evaluate_policy
+from mimetic.evaluation.video import write_video
 from mimetic.irl.adversarial import AdversarialConfig
 from mimetic.irl.gcl import GCLConfig
 from mimetic.policies.bc import BCConfig
 from mimetic.reporting.plots import interval_plot, reward_heatmaps
-from mimetic.reporting.runs import RunDirectory
+from mimetic.reporting.study import RunField, RunOptions, Study
+from mimetic.reporting.tables import escape, interval, markdown_table, number
 from mimetic.training.config import OptimizerConfig, TrainerConfig
 
 Task = TaskName
@@ -132,27 +136,22 @@ class IrlContinuousConfig:
     true_reward_reference: bool = True
     """Also train PPO on the true reward with the re-optimisation budget: what the RL step
     reaches when the reward is right (the ceiling of re-optimisation)."""
-    workers: int = 1
-    """Processes for the training seeds (results do not depend on it)."""
     reference_python: str | None = None
     """Python of a venv with imitation 1.0.1 (benchmarks/irl_reference.py): its GAIL and
     AIRL run beside ours; None: ours only."""
     videos: bool = True
     """Write one video per method and task (first training seed)."""
-    quick: bool = False
-    """A smoke run: 1 seed, 5 demonstrations, 5 episodes, a few thousand steps."""
-    seed: int = 0
-    """Root seed."""
-    out_root: str | None = None
-    """Folder that receives the run directory (default ./runs or $MIMETIC_RUNS)."""
-    progress: bool = True
-    """Show progress bars."""
+    run: RunField = field(default_factory=RunOptions)
+    """Seed (task ``i`` uses its stream ``i``), workers (training seeds in parallel, spawned,
+    one torch thread each; results do not depend on it), --quick (1 training seed, 5
+    demonstrations, 5 episodes, a few thousand environment steps, 200 BC steps, 4 PPO
+    environments), output, resume."""
 
     def __post_init__(self) -> None:
         check_choices(self)
         if not self.tasks or not self.methods:
             raise ValueError("tasks and methods: expected at least one of each")
-        for name in ("demonstrations", "training_seeds", "episodes", "bc_steps", "workers"):
+        for name in ("demonstrations", "training_seeds", "episodes", "bc_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
         for name in ("steps", "reoptimise_steps"):
@@ -161,6 +160,15 @@ class IrlContinuousConfig:
         if self.reference_python is not None and not Path(self.reference_python).exists():
             raise ValueError(f"reference_python: {self.reference_python} does not exist; "
                              "create the venv described in benchmarks/irl_reference.py")
+
+    def effective(self) -> IrlContinuousConfig:
+        """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
+        if not self.run.quick:
+            return self
+        return replace(self, training_seeds=1, demonstrations=min(self.demonstrations, 5),
+                       episodes=min(self.episodes, 5), steps=self.steps or 3840,
+                       reoptimise_steps=self.reoptimise_steps or 1920, bc_steps=200,
+                       ppo=replace(self.ppo, n_envs=4))
 
 
 @dataclass(frozen=True)
@@ -177,15 +185,6 @@ TASK_BUDGETS: dict[str, TaskBudget] = {
     "reacher": TaskBudget(horizon=50, steps=600_000, reoptimise_steps=600_000),
     "double-pendulum": TaskBudget(horizon=1000, steps=300_000, reoptimise_steps=300_000),
 }
-
-
-def _quick(config: IrlContinuousConfig) -> IrlContinuousConfig:
-    if not config.quick:
-        return config
-    return replace(config, training_seeds=1, demonstrations=min(config.demonstrations, 5),
-                   episodes=min(config.episodes, 5), steps=config.steps or 3840,
-                   reoptimise_steps=config.reoptimise_steps or 1920, bc_steps=200,
-                   ppo=replace(config.ppo, n_envs=4))
 
 
 def _learner(config: IrlContinuousConfig, method: str, steps: int, seed: int
@@ -214,6 +213,7 @@ def _absorbing_env(make: Callable[..., Any], horizon: int, **kwargs: Any) -> Any
 # ------------------------------------------------------------------------------ rollouts
 def _episodes(make: Callable[..., Any], act: Callable[[Any], Any], seeds: list[int],
               horizon: int, reset: Callable[[], None] | None = None) -> list[Episode]:
+    """Episodes collected as data (demonstrations, the reward pool), one after another."""
     env = make()
     out = []
     for seed in seeds:
@@ -224,13 +224,27 @@ def _episodes(make: Callable[..., Any], act: Callable[[Any], Any], seeds: list[i
     return out
 
 
-def _scores(episodes: list[Episode]) -> tuple[np.ndarray, np.ndarray]:
-    return (np.array([e.episode_return for e in episodes]),
-            np.array([e.success for e in episodes], float))
+def _scores(kit: ContinuousIrlTask, policy: Any, seeds: list[int]
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """True returns and successes of ``policy`` on the test episodes ``seeds`` (lockstep)."""
+    evaluation = evaluate_policy(kit.make, policy, seeds, horizon=kit.horizon)
+    return evaluation.returns, evaluation.success.astype(float)
 
 
 def _expert_actor(expert: Any) -> Callable[[Any], Any]:
     return lambda observation: expert.label(observation)
+
+
+def _fresh_expert(kit: ContinuousIrlTask, env: Any, seed: int) -> Callable[[Any], Any]:
+    """One episode's expert (for :class:`EachEpisode`): built and reset for it."""
+    del env, seed
+    expert = kit.expert()
+    expert.reset()
+    return _expert_actor(expert)
+
+
+def _expert_policy(kit: ContinuousIrlTask) -> EachEpisode:
+    return EachEpisode(functools.partial(_fresh_expert, kit))
 
 
 def _noisy(act: Callable[[Any], Any], generator: np.random.Generator, scale: float
@@ -279,10 +293,6 @@ def _bc_learner(steps: int) -> LearnerConfig:
                                        optim=OptimizerConfig(learning_rate=1e-3)))
 
 
-def _bc_actor(policy: Any) -> Callable[[Any], Any]:
-    return lambda observation: policy.act(observation, True)
-
-
 @dataclass(frozen=True)
 class _SeedJob:
     """One training seed of one task (picklable: workers rebuild the task)."""
@@ -297,11 +307,11 @@ class _SeedJob:
 
 
 def _seed_job(job: _SeedJob) -> dict[str, Any]:
-    torch.set_num_threads(1)
+    """One cell: every method of one training seed of one task."""
     config = job.config
-    if config.workers > 1:
-        config = replace(config, progress=False)
-    task_stream = stream(config.seed, TASKS.index(job.task))
+    if config.run.workers > 1:
+        config = replace(config, run=replace(config.run, progress=False))
+    task_stream = stream(config.run.seed, TASKS.index(job.task))
     return _seed_run(config, _kit(job.task), TASK_BUDGETS[job.task], task_stream, job.index,
                      job.test_seeds, job.pool, job.grid, job.folder)
 
@@ -317,7 +327,8 @@ def _seed_run(config: IrlContinuousConfig, kit: ContinuousIrlTask, budget: TaskB
                               expert.reset)
     demos = [e.trajectory for e in demo_episodes]
     demo_transitions = transitions_of(demos)
-    out: dict[str, Any] = {"demo_return": float(np.mean(_scores(demo_episodes)[0])),
+    out: dict[str, Any] = {"demo_return": float(np.mean([e.episode_return
+                                                         for e in demo_episodes])),
                            "methods": {}}
     train_make = _training_make(config, kit)
     steps = config.steps or budget.steps
@@ -327,50 +338,46 @@ def _seed_run(config: IrlContinuousConfig, kit: ContinuousIrlTask, budget: TaskB
         reference = learn_reward(
             train_make, demo_transitions,
             _learner(config, "gail", reopt_steps, env_seed(stream(task_stream, _TRUE, index))),
-            reward_model=TrueReward(), progress=config.progress,
+            reward_model=TrueReward(), progress=config.run.progress,
             description=f"{kit.name} PPO (true reward) seed {index}")
-        returns, successes = _scores(_episodes(kit.make, reference.act, test_seeds,
-                                               kit.horizon))
+        returns, successes = _scores(kit, reference, test_seeds)
         out["methods"]["ppo-true"] = {"returns": returns, "successes": successes,
                                       "seconds": time.perf_counter() - started,
                                       "env_steps": reference.env_steps,
                                       "curve": reference.curve}
-    for number, method in enumerate(config.methods):
+    for position, method in enumerate(config.methods):
         entry: dict[str, Any] = {}
         if method == "bc":
             started = time.perf_counter()
             policy = train_bc(demos, _bc_learner(config.bc_steps),
-                              seed=stream(task_stream, _LEARN, index, number), progress=False)
+                              seed=stream(task_stream, _LEARN, index, position), progress=False)
             entry["seconds"] = time.perf_counter() - started
-            act = _bc_actor(policy)
-            entry["returns"], entry["successes"] = _scores(
-                _episodes(kit.make, act, test_seeds, kit.horizon, policy.reset))
+            entry["returns"], entry["successes"] = _scores(kit, policy, test_seeds)
         else:
             learner = _learner(config, method, steps,
-                               env_seed(stream(task_stream, _LEARN, index, number)))
+                               env_seed(stream(task_stream, _LEARN, index, position)))
             learned = learn_reward(train_make, demo_transitions, learner,
-                                   progress=config.progress,
+                                   progress=config.run.progress,
                                    description=f"{kit.name} {method} seed {index}")
             entry.update(seconds=learned.seconds, cpu_seconds=learned.cpu_seconds,
                          env_steps=learned.env_steps, curve=learned.curve,
                          rounds=[vars(r) for r in learned.rounds])
-            entry["returns"], entry["successes"] = _scores(
-                _episodes(kit.make, learned.act, test_seeds, kit.horizon))
+            entry["returns"], entry["successes"] = _scores(kit, learned, test_seeds)
             entry["correlation"] = reward_correlation(learned.reward, *pool)
             again = reoptimise(train_make, learned.reward, demo_transitions,
                                replace(learner, steps=reopt_steps,
                                        seed=env_seed(stream(task_stream, _REOPT, index,
-                                                            number))),
-                               progress=config.progress)
+                                                            position))),
+                               progress=config.run.progress)
             entry["reoptimised_returns"], entry["reoptimised_successes"] = _scores(
-                _episodes(kit.make, again.act, test_seeds, kit.horizon))
+                kit, again, test_seeds)
             entry["reoptimised_curve"] = again.curve
             if grid is not None:
                 entry["map"] = _map_rewards(learned.reward, grid)
             if config.videos and index == 0:
-                _video(kit, learned.act, test_seeds[0], folder, f"{kit.name}-{method}")
+                _video(kit, learned, test_seeds[0], folder, f"{kit.name}-{method}")
         if config.videos and index == 0 and method == "bc":
-            _video(kit, act, test_seeds[0], folder, f"{kit.name}-bc", policy.reset)
+            _video(kit, policy, test_seeds[0], folder, f"{kit.name}-bc")
         out["methods"][method] = entry
     if config.reference_python is not None and kit.peer_env is not None:
         for algorithm in ("gail", "airl"):
@@ -389,70 +396,59 @@ def _seed_run(config: IrlContinuousConfig, kit: ContinuousIrlTask, budget: TaskB
     return out
 
 
-def _video(kit: ContinuousIrlTask, act: Callable[[Any], Any], seed: int, folder: Path,
-           name: str, reset: Callable[[], None] | None = None) -> None:
-    from mimetic.evaluation.video import record_episode
-
+def _video(kit: ContinuousIrlTask, policy: Any, seed: int, folder: Path, name: str) -> None:
+    """``videos/<name>.mp4``: test episode ``seed`` of ``policy``, rendered by the
+    evaluation (skipped where nothing can render here: videos are optional)."""
     try:
         env = kit.make(render_mode="rgb_array")
-    except Exception:  # no renderer here: videos are optional
+    except Exception:  # no renderer here
         return
-    if reset is not None:
-        reset()
     try:
-        record_episode(env, act, kit.horizon, seed, folder / "videos" / f"{name}.mp4")
+        episode = evaluate_policy(None, policy, [seed], horizon=kit.horizon, envs=[env],
+                                  render=1).episodes[0]
     finally:
         env.close()
+    assert episode.frames is not None
+    write_video(episode.frames, folder / "videos" / f"{name}.mp4")
 
 
 def run(config: IrlContinuousConfig) -> Path:
     """Run the study; returns the run directory (summary.json, summary.md, plots, videos)."""
-    config = _quick(config)
+    config = config.effective()
     require(*(["mujoco"] if set(config.tasks) & {"reacher", "double-pendulum"} else []),
             *(["video"] if config.videos else []), what=f"irl-continuous --tasks "
             f"{' '.join(config.tasks)}")
-    run_dir = RunDirectory.create("irl-continuous", config.out_root)
-    run_dir.write_config(config)
-    torch_threads = torch.get_num_threads()
-    torch.set_num_threads(1)
+    study = Study.start("irl-continuous", config)
+    executor = study.executor(start_method="spawn")
     summary: dict[str, Any] = {"tasks": {}, "machine_load": _load()}
+    plots: list[Path] = []
     started = time.perf_counter()
-    try:
-        for task in config.tasks:
-            task_stream = stream(config.seed, TASKS.index(task))
-            kit = _kit(task)
-            test_seeds = env_seeds(stream(task_stream, _TEST), config.episodes)
-            expert = kit.expert()
-            expert_returns, expert_successes = _scores(
-                _episodes(kit.make, _expert_actor(expert), test_seeds, kit.horizon,
-                          expert.reset))
-            pool = _reward_pool(kit, stream(task_stream, _POOL), 10)
-            grid = truth = None
-            if kit.cost_map is not None:
-                from mimetic.envs.cost_map import cost_grid
+    for task in config.tasks:
+        task_stream = study.stream(TASKS.index(task))
+        kit = _kit(task)
+        test_seeds = env_seeds(stream(task_stream, _TEST), config.episodes)
+        expert_returns, expert_successes = _scores(kit, _expert_policy(kit), test_seeds)
+        pool = _reward_pool(kit, stream(task_stream, _POOL), 10)
+        grid = truth = None
+        if kit.cost_map is not None:
+            from mimetic.envs.cost_map import cost_grid
 
-                grid, cost = cost_grid(kit.cost_map, 48)
-                truth = -cost
-            jobs = [_SeedJob(config, task, index, test_seeds, pool, grid, run_dir.path)
-                    for index in range(config.training_seeds)]
-            seeds = map_jobs(_seed_job, jobs, config.workers, f"{task}: training seeds",
-                             config.progress, start_method="spawn")
-            summary["tasks"][task] = _task_summary(config, task, seeds, expert_returns,
-                                                   expert_successes, truth)
-            summary["tasks"][task]["absorbing"] = config.absorbing and kit.terminates
-            _plots(run_dir, task, seeds, summary["tasks"][task], grid, truth)
-            if config.videos:
-                _video(kit, _expert_actor(expert), test_seeds[0], run_dir.path,
-                       f"{task}-expert", expert.reset)
-    finally:
-        torch.set_num_threads(torch_threads)
+            grid, cost = cost_grid(kit.cost_map, 48)
+            truth = -cost
+        jobs = [_SeedJob(config, task, index, test_seeds, pool, grid, study.path)
+                for index in range(config.training_seeds)]
+        seeds = study.cells(_seed_job, jobs,
+                            [f"{task}/seed-{index}" for index in range(config.training_seeds)],
+                            f"{task}: training seeds", executor=executor)
+        summary["tasks"][task] = _task_summary(seeds, expert_returns, expert_successes, truth)
+        summary["tasks"][task]["absorbing"] = config.absorbing and kit.terminates
+        plots += _plots(study, task, seeds, summary["tasks"][task], grid, truth)
+        if config.videos:
+            _video(kit, _expert_policy(kit), test_seeds[0], study.path, f"{task}-expert")
     summary["seconds"] = time.perf_counter() - started
     summary["machine_load_after"] = _load()
-    run_dir.write_summary(summary)
-    run_dir.write_markdown(_markdown(summary))
-    print(_markdown(summary))
-    run_dir.close()
-    return run_dir.path
+    summary["plots"] = [study.relative(path) for path in plots]
+    return study.finish(summary, _markdown(summary))
 
 
 def _load() -> list[float]:
@@ -462,26 +458,38 @@ def _load() -> list[float]:
         return []
 
 
-def _task_summary(config: IrlContinuousConfig, task: str, seeds: list[dict[str, Any]],
-                  expert_returns: np.ndarray, expert_successes: np.ndarray,
-                  truth: np.ndarray | None) -> dict[str, Any]:
-    generator = numpy_generator(stream(config.seed, 99))
+def _success_interval(successes: np.ndarray) -> dict[str, float]:
+    """The seed interval of the success rate; ``{"mean": nan}`` where none was reported
+    (imitation's runs do not report success)."""
+    if np.isnan(successes).all():
+        return {"mean": float("nan")}
+    return seed_interval(successes).to_json()
+
+
+def _task_summary(seeds: list[dict[str, Any]], expert_returns: np.ndarray,
+                  expert_successes: np.ndarray, truth: np.ndarray | None) -> dict[str, Any]:
+    """Per method: seed intervals of the scores; the paired comparisons of the task's table
+    (each re-optimised reward against the expert and PPO on the true reward, and the method
+    pairs), Holm-adjusted together."""
     methods = list(seeds[0]["methods"])
     out: dict[str, Any] = {
         "expert": {"return": confidence_interval(expert_returns),
                    "success": float(expert_successes.mean())},
         "demo_return": float(np.mean([s["demo_return"] for s in seeds])),
-        "methods": {}, "sentences": [],
+        "methods": {},
     }
+
+    def scores(method: str, key: str = "returns") -> np.ndarray:
+        return np.stack([s["methods"][method][key] for s in seeds])
+
+    differences: dict[tuple[str, str], np.ndarray] = {}
     for method in methods:
         entries = [s["methods"][method] for s in seeds]
-        returns = np.stack([e["returns"] for e in entries])
+        returns = scores(method)
         row: dict[str, Any] = {
-            "return": crossed_bootstrap_summary(returns, generator),
-            "success": crossed_bootstrap_summary(np.stack([e["successes"] for e in entries]),
-                                                 generator),
-            "minus_expert": crossed_bootstrap_summary(returns - expert_returns[None],
-                                                      generator),
+            "return": seed_interval(returns).to_json(),
+            "success": _success_interval(scores(method, "successes")),
+            "minus_expert": seed_interval(returns - expert_returns[None]).to_json(),
             "seconds": float(np.mean([e["seconds"] for e in entries])),
         }
         if "env_steps" in entries[0]:
@@ -489,42 +497,37 @@ def _task_summary(config: IrlContinuousConfig, task: str, seeds: list[dict[str, 
             row["steps_per_second"] = float(np.mean([e["env_steps"] / e["seconds"]
                                                      for e in entries]))
         if "reoptimised_returns" in entries[0]:
-            again = np.stack([e["reoptimised_returns"] for e in entries])
-            row["reoptimised_return"] = crossed_bootstrap_summary(again, generator)
-            row["reoptimised_success"] = crossed_bootstrap_summary(
-                np.stack([e["reoptimised_successes"] for e in entries]), generator)
-            row["reoptimised_minus_expert"] = crossed_bootstrap_summary(
-                again - expert_returns[None], generator)
-            correlations = [e["correlation"] for e in entries]
-            row["correlation"] = {"mean": float(np.mean(correlations)),
-                                  "half_width": confidence_interval(np.array(correlations))[1],
+            again = scores(method, "reoptimised_returns")
+            row["reoptimised_return"] = seed_interval(again).to_json()
+            row["reoptimised_success"] = seed_interval(
+                scores(method, "reoptimised_successes")).to_json()
+            row["reoptimised_minus_expert"] = seed_interval(again - expert_returns[None]
+                                                            ).to_json()
+            correlations = [float(e["correlation"]) for e in entries]
+            row["correlation"] = {**seed_interval(np.array(correlations)).to_json(),
                                   "per_seed": correlations}
             if truth is not None and "map" in entries[0]:
                 maps = [float(np.corrcoef(e["map"], truth)[0, 1]) for e in entries]
-                row["map_correlation"] = {"mean": float(np.mean(maps)),
-                                          "half_width": confidence_interval(np.array(maps))[1]}
-            diff = row["reoptimised_minus_expert"]
-            out["sentences"].append(difference_sentence(
-                f"{LABELS[method]} re-optimised", "the expert", diff["mean"], diff["low"],
-                diff["high"], what="true return"))
+                row["map_correlation"] = {**seed_interval(np.array(maps)).to_json(),
+                                          "per_seed": maps}
+            label = f"{LABELS[method]} re-optimised"
+            differences[(label, "the expert")] = again - expert_returns[None]
             if "ppo-true" in methods:
-                ceiling = np.stack([s["methods"]["ppo-true"]["returns"] for s in seeds])
-                diff = crossed_bootstrap_summary(again - ceiling, generator)
-                row["reoptimised_minus_true_reward_ppo"] = diff
-                out["sentences"].append(difference_sentence(
-                    f"{LABELS[method]} re-optimised", "PPO on the true reward", diff["mean"],
-                    diff["low"], diff["high"], what="true return"))
+                differences[(label, "PPO on the true reward")] = again - scores("ppo-true")
         out["methods"][method] = row
     for a, b in [("gcl", "gail"), ("gcl", "airl"), ("airl", "gail"), ("gail", "bc"),
                  ("airl", "bc"), ("gcl", "bc"), ("gail", "imitation-gail"),
                  ("airl", "imitation-airl")]:
         if a in methods and b in methods:
-            paired = (np.stack([s["methods"][a]["returns"] for s in seeds])
-                      - np.stack([s["methods"][b]["returns"] for s in seeds]))
-            diff = crossed_bootstrap_summary(paired, generator)
-            out["sentences"].append(difference_sentence(LABELS[a], LABELS[b], diff["mean"],
-                                                        diff["low"], diff["high"],
-                                                        what="true return"))
+            differences[(LABELS[a], LABELS[b])] = scores(a) - scores(b)
+    comparisons = compare(differences, what="true return")
+    for comparison in comparisons:
+        if comparison.b == "PPO on the true reward":
+            method = next(m for m in methods if f"{LABELS[m]} re-optimised" == comparison.a)
+            out["methods"][method]["reoptimised_minus_true_reward_ppo"] = (
+                comparison.interval.to_json())
+    out["comparisons"] = [c.to_json() for c in comparisons]
+    out["sentences"] = [c.sentence() for c in comparisons]
     return out
 
 
@@ -538,32 +541,36 @@ def _binned_curve(curves: list[list[tuple[int, float]]], bins: int = 15
                     if any(left < s <= right for s, _ in c)]
         if not per_seed:
             continue
-        mean, half = confidence_interval(np.array(per_seed))
+        found = seed_interval(np.array(per_seed))
         xs.append(float(right))
-        means.append(mean)
-        lows.append(mean - half)
-        highs.append(mean + half)
+        means.append(found.mean)
+        lows.append(found.low)
+        highs.append(found.high)
     return xs, means, lows, highs
 
 
-def _plots(run_dir: RunDirectory, task: str, seeds: list[dict[str, Any]],
-           summary: dict[str, Any], grid: np.ndarray | None, truth: np.ndarray | None) -> None:
+def _plots(study: Study, task: str, seeds: list[dict[str, Any]],
+           summary: dict[str, Any], grid: np.ndarray | None, truth: np.ndarray | None
+           ) -> list[Path]:
+    """The task's figures under ``plots/``: learning curves, re-optimisation curves and, on
+    the cost map, the learned rewards over the map."""
+    paths: list[Path] = []
     curves = {LABELS[m]: _binned_curve([s["methods"][m]["curve"] for s in seeds])
               for m in seeds[0]["methods"] if seeds[0]["methods"][m].get("curve")}
     expert = summary["expert"]["return"][0]
     if curves:
-        interval_plot(run_dir.plot_path(f"{task}-return-vs-steps"), curves,
-                      xlabel="environment steps", ylabel="true return (training episodes)",
-                      title=f"{task}: learning curves", note=f"expert {expert:.1f}; bands: "
-                      "95% intervals over training seeds")
+        paths.append(interval_plot(
+            study.plot_path(f"{task}-return-vs-steps"), curves, xlabel="environment steps",
+            ylabel="true return (training episodes)", title=f"{task}: learning curves",
+            note=f"expert {expert:.1f}; bands: 95% intervals over training seeds"))
     again = {f"{LABELS[m]} re-optimised": _binned_curve(
         [s["methods"][m]["reoptimised_curve"] for s in seeds])
         for m in seeds[0]["methods"] if seeds[0]["methods"][m].get("reoptimised_curve")}
     if again:
-        interval_plot(run_dir.plot_path(f"{task}-reoptimised-vs-steps"), again,
-                      xlabel="environment steps", ylabel="true return (training episodes)",
-                      title=f"{task}: fresh PPO on each learned reward",
-                      note=f"expert {expert:.1f}")
+        paths.append(interval_plot(
+            study.plot_path(f"{task}-reoptimised-vs-steps"), again, xlabel="environment steps",
+            ylabel="true return (training episodes)",
+            title=f"{task}: fresh PPO on each learned reward", note=f"expert {expert:.1f}"))
     if grid is not None and truth is not None:
         side = round(float(np.sqrt(len(grid))))
         maps = {"true reward -c(p)": truth}
@@ -571,44 +578,40 @@ def _plots(run_dir: RunDirectory, task: str, seeds: list[dict[str, Any]],
             if method in seeds[0]["methods"] and "map" in seeds[0]["methods"][method]:
                 maps[f"{LABELS[method]} (seed 0)"] = seeds[0]["methods"][method]["map"]
         flipped = {k: np.asarray(v).reshape(side, side)[::-1].ravel() for k, v in maps.items()}
-        reward_heatmaps(run_dir.plot_path(f"{task}-learned-vs-true-reward"), (side, side),
-                        flipped, title="learned vs true reward over the map (y up)")
+        paths.append(reward_heatmaps(
+            study.plot_path(f"{task}-learned-vs-true-reward"), (side, side), flipped,
+            title="learned vs true reward over the map (y up)"))
+    return paths
 
 
-def _cell(value: dict[str, float], digits: int = 1) -> str:
-    return f"{value['mean']:.{digits}f} [{value['low']:.{digits}f}, {value['high']:.{digits}f}]"
-
-
-def _markdown(summary: dict[str, Any]) -> str:
-    lines = [f"# irl-continuous (load {summary.get('machine_load')})", ""]
+def _markdown(summary: dict[str, Any]) -> list[str]:
+    lines = [f"# irl-continuous (load {summary.get('machine_load')})", "", escape(
+        "Intervals: 95% Student t over the per-seed means (training seeds); differences by "
+        "paired t-tests over the seeds, Holm-adjusted over each task's comparisons (no "
+        "significance from fewer than 3 seeds)."), ""]
     for task, result in summary["tasks"].items():
         mean, half = result["expert"]["return"]
-        lines += [f"## {task}", "",
-                  f"Expert on the test episodes: {mean:.1f} +- {half:.1f} (success "
-                  f"{result['expert']['success']:.2f}); demonstrations' mean return "
-                  f"{result['demo_return']:.1f}." + (
-                      " Learners trained on episodes that go on in an absorbing state after "
-                      "the fall." if result.get("absorbing") else ""), "",
-                  "| method | true return | success | minus expert | re-optimised return | "
-                  "re-optimised minus expert | reward corr. | map corr. | env steps | steps/s |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+        rows = []
         for method, row in result["methods"].items():
-            again = row.get("reoptimised_return")
-            corr = row.get("correlation")
-            maps = row.get("map_correlation")
-            lines.append(
-                f"| {LABELS[method]} | {_cell(row['return'])} | {row['success']['mean']:.2f} | "
-                f"{_cell(row['minus_expert'])} | {_cell(again) if again else '-'} | "
-                f"{_cell(row['reoptimised_minus_expert']) if again else '-'} | "
-                f"{corr['mean']:.2f} +- {corr['half_width']:.2f} |" if corr else
-                f"| {LABELS[method]} | {_cell(row['return'])} | {row['success']['mean']:.2f} | "
-                f"{_cell(row['minus_expert'])} | - | - | - |")
-            if corr:
-                lines[-1] += (f" {maps['mean']:.2f} +- {maps['half_width']:.2f} |" if maps
-                              else " - |")
-            else:
-                lines[-1] += " - |"
-            lines[-1] += (f" {row['env_steps']} | {row['steps_per_second']:.0f} |"
-                          if "env_steps" in row else " - | - |")
-        lines += ["", *[f"- {s}" for s in result["sentences"]], ""]
-    return "\n".join(lines)
+            again = "reoptimised_return" in row
+            rows.append([
+                LABELS[method], interval(row["return"], 1), number(row["success"]["mean"]),
+                interval(row["minus_expert"], 1),
+                interval(row["reoptimised_return"], 1) if again else "-",
+                interval(row["reoptimised_minus_expert"], 1) if again else "-",
+                interval(row["correlation"]) if "correlation" in row else "-",
+                interval(row["map_correlation"]) if "map_correlation" in row else "-",
+                row.get("env_steps", "-"),
+                f"{row['steps_per_second']:.0f}" if "steps_per_second" in row else "-"])
+        lines += [f"## {escape(task)}", "", escape(
+            f"Expert on the test episodes: {mean:.1f} +- {half:.1f} (success "
+            f"{result['expert']['success']:.2f}); demonstrations' mean return "
+            f"{result['demo_return']:.1f}." + (
+                " Learners trained on episodes that go on in an absorbing state after the "
+                "fall." if result.get("absorbing") else "")), "",
+            *markdown_table(["method", "true return", "success", "minus expert",
+                             "re-optimised return", "re-optimised minus expert",
+                             "reward corr.", "map corr.", "env steps", "steps/s"], rows),
+            "", *[f"- {escape(s)}" for s in result["sentences"]], ""]
+    lines += [f"![{Path(p).stem}]({p})" for p in summary.get("plots", [])]
+    return lines
