@@ -127,6 +127,19 @@ def holm(p_values: Sequence[float]) -> np.ndarray:
     return out
 
 
+def signed(value: float) -> str:
+    """A signed figure with as many decimals as its size asks (``+9281.6``, ``-0.75``,
+    ``+0.0123``), never in exponent notation above 1e-4."""
+    size = abs(value)
+    if size >= 100:
+        return f"{value:+.1f}"
+    if size >= 1:
+        return f"{value:+.2f}"
+    if size >= 1e-4 or size == 0:
+        return f"{value:+.3g}" if size else "+0"
+    return f"{value:+.2e}"
+
+
 @dataclass(frozen=True)
 class Comparison:
     """``a - b`` paired over seeds (and episodes), within a family of comparisons."""
@@ -157,8 +170,8 @@ class Comparison:
     def sentence(self) -> str:
         """One sentence: the difference, its interval, the test and the verdict."""
         i = self.interval
-        text = (f"{self.a} minus {self.b} ({self.what}): {i.mean:+.3g}, {i.level:.0%} "
-                f"interval [{i.low:+.3g}, {i.high:+.3g}] over {i.seeds} seed"
+        text = (f"{self.a} minus {self.b} ({self.what}): {signed(i.mean)}, {i.level:.0%} "
+                f"interval [{signed(i.low)}, {signed(i.high)}] over {i.seeds} seed"
                 f"{'s' if i.seeds != 1 else ''} (Student t)")
         if not i.claimable:
             return f"{text}: no significance claimed from fewer than {MIN_SEEDS} seeds."

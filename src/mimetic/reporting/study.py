@@ -79,7 +79,7 @@ class RunOptions:
 RunField = Annotated[RunOptions, tyro.conf.OmitArgPrefixes]
 """The annotation of a config's ``run`` field: its flags are shown without a prefix."""
 
-_KEY = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._=+-]*(/[A-Za-z0-9][A-Za-z0-9._=+-]*)*$")
+_KEY = re.compile(r"^[A-Za-z0-9][\w.=+-]*(/[A-Za-z0-9][\w.=+-]*)*$", re.ASCII)
 
 
 def _comparable(config: Any) -> dict[str, Any]:
@@ -216,7 +216,7 @@ class Study:
     # -------------------------------------------------------------------------- cells
     def cell_path(self, key: str) -> Path:
         if not _KEY.match(key):
-            raise ValueError(f"cell key {key!r}: expected letters, digits and ._=+- in "
+            raise ValueError(f"cell key {key!r}: expected letters, digits and ._=+-_ in "
                              "'/'-separated parts")
         return self.path / "cells" / f"{key}.pkl"
 
