@@ -1,5 +1,5 @@
 """The multimodal comparison: paired test episodes disjoint from the demonstrations, the
-modes of each task, and end-to-end runs on tiny budgets."""
+modes of each task, end-to-end runs on tiny budgets, and resuming a run."""
 
 from __future__ import annotations
 
@@ -26,6 +26,7 @@ from mimetic.experiments.diffusion_multimodal import (
 )
 from mimetic.policies.bc import BCConfig
 from mimetic.policies.diffusion import DiffusionConfig
+from mimetic.reporting.study import RunOptions
 from mimetic.training.config import TrainerConfig
 
 TINY = MethodsConfig(
@@ -39,13 +40,15 @@ TINY = MethodsConfig(
     ddim_steps=3, fast_steps=2)
 
 
-def _tiny(workers: int = 1, tasks: tuple[str, ...] = ("point-mass",)
-          ) -> DiffusionMultimodalConfig:
+def _tiny(workers: int = 1, tasks: tuple[str, ...] = ("point-mass",),
+          out_root: Path | None = None) -> DiffusionMultimodalConfig:
     return DiffusionMultimodalConfig(
         tasks=tasks,  # type: ignore[arg-type]
         point_mass=PointMassStudy(demonstrations=4, horizon=50, methods=TINY),
         push_t=PushTStudy(demonstrations=2, horizon=250, methods=TINY),
-        training_seeds=2, evaluation_episodes=3, videos=1, workers=workers, progress=False)
+        training_seeds=2, evaluation_episodes=3, videos=1,
+        run=RunOptions(workers=workers, progress=False,
+                       out_root=None if out_root is None else str(out_root)))
 
 
 def test_passing_side_is_the_sign_of_x_when_level_with_the_obstacle() -> None:
@@ -86,7 +89,7 @@ def test_demonstrations_hold_both_modes_and_differ_between_training_seeds() -> N
 
 
 def test_run_scores_every_method_on_the_same_episodes(tmp_path: Path) -> None:
-    path = run(replace(_tiny(), out_root=str(tmp_path)))
+    path = run(_tiny(out_root=tmp_path))
     summary = json.loads((path / "summary.json").read_text())
     result = summary["tasks"]["point-mass"]
     methods = [row["method"] for row in result["rows"]]
@@ -101,16 +104,24 @@ def test_run_scores_every_method_on_the_same_episodes(tmp_path: Path) -> None:
     seconds = {r["method"]: r["seconds_per_chunk"] for r in result["rows"][1:]}
     assert seconds["diffusion-ddpm"] > seconds["diffusion-ddim"]  # 100 steps vs 3
     assert len(result["differences"]) == 8
-    assert all("significant" in d["sentence"] for d in result["differences"])
+    for difference in result["differences"]:  # 2 seeds: an interval, but no claim
+        assert difference["low"] <= difference["mean"] <= difference["high"]
+        assert difference["seeds"] == 2 and difference["family"] == 8
+        assert not difference["significant"]
+        assert "no significance claimed from fewer than 3 seeds" in difference["sentence"]
     for name in result["plots"] + result["videos"]:
         assert (path / name).stat().st_size > 0
+    assert all(name.startswith("plots/") for name in result["plots"])
     assert len(result["videos"]) == 3
-    assert "| BC (MSE) |" in (path / "summary.md").read_text()
+    text = (path / "summary.md").read_text()
+    assert "| BC (MSE) |" in text
+    assert all(f"]({name})" in text for name in result["plots"] + result["videos"])
 
 
 def test_push_t_runs_from_keypoints_with_coverage_and_modes(tmp_path: Path) -> None:
-    config = replace(_tiny(tasks=("push-t",)), training_seeds=1, evaluation_episodes=2)
-    path = run(replace(config, out_root=str(tmp_path)))
+    config = replace(_tiny(tasks=("push-t",), out_root=tmp_path), training_seeds=1,
+                     evaluation_episodes=2)
+    path = run(config)
     result = json.loads((path / "summary.json").read_text())["tasks"]["push-t"]
     expert = result["rows"][0]
     assert expert["final_coverage"]["mean"] > 0.5
@@ -123,9 +134,9 @@ def test_push_t_runs_from_keypoints_with_coverage_and_modes(tmp_path: Path) -> N
 
 
 def test_parallel_training_seeds_give_the_same_figures(tmp_path: Path) -> None:
-    one = json.loads((run(replace(_tiny(1), videos=0, out_root=str(tmp_path / "a")))
+    one = json.loads((run(replace(_tiny(1, out_root=tmp_path / "a"), videos=0))
                       / "summary.json").read_text())["tasks"]["point-mass"]
-    two = json.loads((run(replace(_tiny(2), videos=0, out_root=str(tmp_path / "b")))
+    two = json.loads((run(replace(_tiny(2, out_root=tmp_path / "b"), videos=0))
                       / "summary.json").read_text())["tasks"]["point-mass"]
     for a, b in zip(one["rows"], two["rows"], strict=True):
         assert a["success"] == b["success"] and a.get("per_seed_success") == b.get(
@@ -139,7 +150,29 @@ def test_config_is_checked_and_quick_shrinks_the_run() -> None:
         MethodsConfig(ddim_steps=500)
     with pytest.raises(ValueError, match="tasks: expected distinct"):
         DiffusionMultimodalConfig(tasks=("push-t", "push-t"))
-    quick = DiffusionMultimodalConfig(quick=True).effective()
+    quick = DiffusionMultimodalConfig(run=RunOptions(quick=True)).effective()
     assert quick.training_seeds == 1 and quick.evaluation_episodes == 10
     assert quick.push_t.methods.diffusion.trainer.steps == 300
     assert quick.point_mass.methods.bc_mse.trainer.steps == 300
+    assert quick.run.quick and quick.effective() == quick
+
+
+def test_a_resumed_run_recomputes_only_the_missing_cell(tmp_path: Path) -> None:
+    short = replace(TINY, diffusion=replace(TINY.diffusion, policy=replace(
+        TINY.diffusion.policy, train_steps=10)))  # DDPM in 10 steps: a quicker cell
+    tiny = _tiny(out_root=tmp_path)
+    config = replace(tiny, videos=0, evaluation_episodes=2,
+                     point_mass=replace(tiny.point_mass, methods=short))
+    path = run(config)
+    first = json.loads((path / "summary.json").read_text())
+    assert first["cells"] == {"loaded": 0, "computed": 3}  # the expert and 2 training seeds
+    (path / "summary.json").unlink()
+    (path / "cells" / "point-mass" / "seed-1.pkl").unlink()
+    again = run(replace(config, run=replace(config.run, resume=str(path))))
+    assert again == path
+    second = json.loads((path / "summary.json").read_text())
+    assert second["cells"] == {"loaded": 2, "computed": 1}
+    for a, b in zip(first["tasks"]["point-mass"]["rows"],
+                    second["tasks"]["point-mass"]["rows"], strict=True):
+        assert a["success"] == b["success"] and a["mode_plus"] == b["mode_plus"]
+        assert a.get("per_seed_success") == b.get("per_seed_success")

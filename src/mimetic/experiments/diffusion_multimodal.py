@@ -18,16 +18,26 @@ likelihood (sampled at test time); and Diffusion Policy with the temporal U-Net,
 with three samplers on the same network: DDPM (all ``K`` steps), DDIM and DPM-Solver++.
 
 Per method: success rate (mean over ``training_seeds`` x ``evaluation_episodes`` paired
-test episodes, with a two-way bootstrap interval over seeds and episodes), final and maximum
-coverage (Push-T; Chi et al. report the maximum), collisions (point mass), mode coverage,
-CPU seconds per chunk, the paired difference of each Diffusion sampler against each BC
-variant with a sentence on its significance, the expert's own figures on the same episodes,
-pictures of rollouts and of chunks sampled at a start state, and videos.
+test episodes, with a Student-t interval over the per-seed means and the two-way bootstrap
+over seeds and episodes as a secondary column), final and maximum coverage (Push-T; Chi et
+al. report the maximum), collisions (point mass), mode coverage, CPU seconds per chunk, the
+paired difference of each Diffusion sampler against each BC variant (and of DPM-Solver++
+against the other samplers) by a paired t-test over the seeds, Holm-adjusted over those 8
+pairs (no significance from fewer than 3 seeds), the expert's own figures on the same
+episodes, pictures of rollouts and of chunks sampled at a start state, and videos.
+
+Every method's test episodes run in lockstep (:func:`mimetic.evaluation.episodes.
+evaluate_policy`): one batched policy call per step for all episodes, so Diffusion Policy
+denoises the chunks of every episode that needs one in a single call. Each episode samples
+from its own stream, seeded by its environment seed (BC (GMM) and DDPM draw the same noise as
+one episode at a time did). Each training seed (all its methods) is one cell of the study,
+and so is the expert's scoring: ``--resume RUN_DIR`` recomputes only the missing ones.
 
 Seeds: task ``i`` (its position in :data:`TASKS`) uses ``stream(seed, i)``; its test
 episodes ``stream(., 0)``; training seed ``r`` draws its demonstrations from
 ``stream(., 1, r, 0)`` (distinct from, and checked disjoint with, the test episodes) and its
-learners' initialisation and batches from ``stream(., 1, r, 1 + m)``.
+learners' initialisation and batches from ``stream(., 1, r, 1 + m)``; the bootstrap column
+``stream(., 2)``.
 """
 
 from __future__ import annotations
@@ -35,6 +45,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
@@ -43,19 +54,22 @@ import torch
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.diffusion import DiffusionLearnerConfig, train_diffusion
-from mimetic.collection.rollouts import Episode, rollout
+from mimetic.collection.rollouts import rollout
 from mimetic.core.configs import check_choices
-from mimetic.core.executor import map_jobs
 from mimetic.core.extras import require
-from mimetic.core.seeding import env_seeds, numpy_generator, seed_sequence, stream
-from mimetic.core.statistics import crossed_bootstrap_summary, difference_sentence
+from mimetic.core.seeding import env_seeds, numpy_generator, stream
+from mimetic.core.statistics import compare, interval_summary
 from mimetic.core.types import Trajectory
 from mimetic.envs.point_mass import PointMassConfig, PointMassEnv, TwoWayExpert
 from mimetic.envs.push_t import PushTConfig
+from mimetic.evaluation.episodes import EachEpisode, Evaluation, Sampled, evaluate_policy
 from mimetic.policies.bc import BCConfig
 from mimetic.policies.diffusion import DiffusionConfig
-from mimetic.reporting.runs import RunDirectory
+from mimetic.reporting.study import RunField, RunOptions, Study
+from mimetic.reporting.tables import escape, interval, markdown_table, number
 from mimetic.training.config import OptimizerConfig, TrainerConfig
+
+NAME = "diffusion-multimodal"
 
 TASKS = ("point-mass", "push-t")
 Task = Literal["point-mass", "push-t"]
@@ -178,23 +192,17 @@ class DiffusionMultimodalConfig:
     """Paired test episodes per learner."""
     videos: int = 2
     """Test episodes recorded per method (first training seed)."""
-    workers: int = 2
-    """Processes training and scoring seeds in parallel (one torch thread each)."""
-    seed: int = 0
-    """Root seed."""
-    quick: bool = False
-    """Smoke run: 1 training seed, 10 episodes, at most 300 training steps, 30 demos."""
-    out_root: str | None = None
-    """Folder that receives the run directory."""
-    progress: bool = True
-    """Show progress bars."""
+    run: RunField = field(default_factory=lambda: RunOptions(workers=2))
+    """Seed, workers (training seeds trained and scored in parallel, one torch thread each;
+    default 2), --quick (1 training seed, 10 episodes, 1 video, at most 300 training steps,
+    30 point-mass and 10 Push-T demonstrations, Push-T horizon 150), output, resume."""
 
     def __post_init__(self) -> None:
         check_choices(self)
         if not self.tasks or len(set(self.tasks)) != len(self.tasks):
             raise ValueError(f"tasks: expected distinct tasks from {list(TASKS)}, got "
                              f"{self.tasks}")
-        for name in ("training_seeds", "evaluation_episodes", "workers"):
+        for name in ("training_seeds", "evaluation_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
         for study in (self.point_mass, self.push_t):
@@ -205,8 +213,9 @@ class DiffusionMultimodalConfig:
             raise ValueError(f"videos: expected >= 0, got {self.videos}")
 
     def effective(self) -> DiffusionMultimodalConfig:
-        """The settings actually run (``quick`` shrinks them)."""
-        if not self.quick:
+        """The settings actually run (``quick`` shrinks them; applying it twice changes
+        nothing)."""
+        if not self.run.quick:
             return self
         point_mass = replace(self.point_mass, demonstrations=min(
             self.point_mass.demonstrations, 30), methods=self.point_mass.methods.shortened(300))
@@ -294,32 +303,42 @@ def make_expert(config: DiffusionMultimodalConfig, task: str, seed: int | None) 
                        seed=seed)
 
 
-def _episode(env: Any, task: str, act: Callable[[Any], Any], horizon: int, seed: int
-             ) -> tuple[Episode, int]:
-    """One rollout and its mode."""
-    if task == "point-mass":
-        episode = rollout(env, act, horizon, seed)
-        return episode, passing_side(episode.trajectory)
-    episode = rollout(env, act, horizon, seed, probe=lambda e: float(e.contacts))
-    assert episode.probes is not None
-    return episode, sweep_side(episode.trajectory, episode.probes)
+def _expert_actor(config: DiffusionMultimodalConfig, task: str, env: Any, seed: int
+                  ) -> Callable[[Any], Any]:
+    """One test episode's expert, seeded by the episode's seed (for :class:`EachEpisode`)."""
+    del env
+    return make_expert(config, task, seed)
 
 
-def _score(config: DiffusionMultimodalConfig, task: str, act: Callable[[Any], Any],
-           reset: Callable[[int], None], seeds: list[int]) -> Scores:
-    env = make_env(config, task)
+def _contacts(env: Any) -> float:
+    return float(env.contacts)
+
+
+def evaluate(config: DiffusionMultimodalConfig, task: str, policy: Any, seeds: list[int],
+             render: int = 0) -> Evaluation:
+    """``policy``'s episodes on ``seeds``, in lockstep, with their trajectories (and Push-T's
+    pusher-block contacts after every step, for the mode)."""
+    return evaluate_policy(
+        partial(make_env, config, task, "rgb_array" if render else None), policy, seeds,
+        horizon=config.study(task).horizon, keep_trajectories=True, render=render,
+        probes={"contacts": _contacts} if task == "push-t" else None)
+
+
+def scores(config: DiffusionMultimodalConfig, task: str, evaluation: Evaluation) -> Scores:
+    """Success, mode, path and the task's own figures of each episode."""
     horizon = config.study(task).horizon
     success, side, paths, collision, final, best = [], [], [], [], [], []
-    for seed in seeds:
-        reset(seed)
-        episode, mode = _episode(env, task, act, horizon, seed)
+    for episode in evaluation.episodes:
+        trajectory = episode.trajectory
+        assert trajectory is not None
         success.append(episode.success)
-        side.append(mode)
-        observations = episode.trajectory.observations
+        observations = trajectory.observations
         if task == "point-mass":
+            side.append(passing_side(trajectory))
             paths.append(np.asarray(observations))
-            collision.append(len(episode.trajectory) < horizon and not episode.success)
+            collision.append(episode.length < horizon and not episode.success)
         else:
+            side.append(sweep_side(trajectory, episode.probes["contacts"]))
             paths.append(np.asarray(observations["agent_pos"]))
             covered = pusht_coverages(observations, config.push_t.world)
             final.append(float(covered[-1]))
@@ -335,7 +354,7 @@ def demonstrations(config: DiffusionMultimodalConfig, task: str, index: int
     """Training seed ``index``'s successful expert episodes, the seeds of every episode it
     ran, and how many failed (discarded)."""
     study = config.study(task)
-    source = stream(seed_sequence(config.seed), TASKS.index(task), LEARNERS, index, DEMOS)
+    source = stream(config.run.seed, TASKS.index(task), LEARNERS, index, DEMOS)
     env = make_env(config, task)
     episodes: list[Trajectory] = []
     seeds: list[int] = []
@@ -359,101 +378,97 @@ def demonstrations(config: DiffusionMultimodalConfig, task: str, index: int
     return episodes, seeds, failed
 
 
-def _bc_actor(policy: Any, deterministic: bool) -> Callable[[Any], Any]:
-    """BC's action function: the mean (MSE) or a sample of the mixture (GMM)."""
-    return lambda observation: policy.act(observation, deterministic)
+def _expert_scores(job: tuple[DiffusionMultimodalConfig, str, list[int]]) -> Scores:
+    """The expert on the test seeds, each episode's expert seeded by its seed."""
+    config, task, test_seeds = job
+    return scores(config, task, evaluate(config, task, EachEpisode(
+        partial(_expert_actor, config, task)), test_seeds))
 
 
-def _seeded_reset(policy: Any) -> Callable[[int], None]:
-    return lambda seed: policy.reset(seed=seed)
-
-
-def _seed_outcome(job: tuple[DiffusionMultimodalConfig, str, int, list[int]]
+def _seed_outcome(job: tuple[DiffusionMultimodalConfig, str, int, list[int], str | None]
                   ) -> dict[str, Any]:
     """Train every method on training seed ``index``'s demonstrations; score each on the
-    test seeds."""
-    config, task, index, test_seeds = job
-    torch.set_num_threads(1)
+    test seeds (a cell of the study). Given the run directory (the first training seed), also
+    sample the chunk picture's chunks and write the videos there."""
+    config, task, index, test_seeds, run_path = job
     methods = config.study(task).methods
     demos, _, failed = demonstrations(config, task, index)
-    learners = stream(seed_sequence(config.seed), TASKS.index(task), LEARNERS, index)
+    learners = stream(config.run.seed, TASKS.index(task), LEARNERS, index)
     out: dict[str, Any] = {"_failed": failed}
     policies: dict[str, Any] = {}
-    for number, (name, learner) in enumerate((("bc-mse", methods.bc_mse),
-                                              ("bc-gmm", methods.bc_gmm))):
-        policy = train_bc(demos, learner, seed=stream(learners, 1 + number), progress=False)
-        deterministic = name == "bc-mse"
-        policies[name] = (policy, deterministic)
-        out[name] = _score(config, task, _bc_actor(policy, deterministic),
-                           _seeded_reset(policy), test_seeds)
+    for child, (name, learner) in enumerate((("bc-mse", methods.bc_mse),
+                                             ("bc-gmm", methods.bc_gmm))):
+        policy = train_bc(demos, learner, seed=stream(learners, 1 + child), progress=False)
+        policies[name] = policy
+        out[name] = scores(config, task, evaluate(config, task, _bc_actor(name, policy),
+                                                  test_seeds))
     diffusion = train_diffusion(demos, methods.diffusion, seed=stream(learners, 3),
                                 progress=False)
     for name, (sampler, steps) in methods.samplers().items():
         diffusion.set_sampler(sampler, steps)
         began = time.process_time()
-        scores = _score(config, task, diffusion.act, _seeded_reset(diffusion), test_seeds)
+        found = scores(config, task, evaluate(config, task, diffusion, test_seeds))
         chunks = sum(int(np.ceil((len(p) - 1) / methods.diffusion.policy.action_horizon))
-                     for p in scores.paths)
-        out[name] = replace(scores, seconds_per_chunk=(time.process_time() - began) / chunks)
-    if index == 0:  # for the pictures and videos
-        out["_policies"] = (demos, {**policies, "diffusion": diffusion})
+                     for p in found.paths)
+        out[name] = replace(found, seconds_per_chunk=(time.process_time() - began) / chunks)
+    if run_path is not None:  # the pictures' chunks and the videos (plain data in the cell)
+        out["_chunks"] = sampled_chunks(config, task, demos, diffusion)
+        out["_videos"] = _videos(run_path, config, task, {**policies, "diffusion": diffusion},
+                                 test_seeds)
     return out
+
+
+def _bc_actor(name: str, policy: Any) -> Any:
+    """BC (MSE) acts with its regression; BC (GMM) samples its mixture."""
+    return policy if name == "bc-mse" else Sampled(policy)
 
 
 def run(config: DiffusionMultimodalConfig) -> Path:
     """Run the comparison on every task; returns the run directory."""
     config = config.effective()
     require(*(["pusht"] if "push-t" in config.tasks else []),
-            *(["video"] if config.videos else []), what="diffusion-multimodal")
-    run_dir = RunDirectory.create("diffusion-multimodal", config.out_root)
-    run_dir.write_config(config)
-    summary: dict[str, Any] = {"tasks": {}, "quick": config.quick,
+            *(["video"] if config.videos else []), what=NAME)
+    study = Study.start(NAME, config)
+    summary: dict[str, Any] = {"tasks": {}, "quick": config.run.quick,
                                "training_seeds": config.training_seeds,
                                "evaluation_episodes": config.evaluation_episodes}
     lines: list[str] = []
+    console: list[str] = []
     for task in config.tasks:
-        result = _run_task(config, task, run_dir)
+        result = _run_task(study, config, task)
         summary["tasks"][task] = result
         lines += _report(task, result, config)
-    run_dir.write_summary(summary)
-    run_dir.write_markdown("# diffusion-multimodal\n\n" + "\n".join(lines) + "\n")
-    print("\n".join(lines))
-    run_dir.close()
-    return run_dir.path
+        console += _report(task, result, config, markdown=False)
+    return study.finish(summary, [f"# {NAME}", "", *lines], console)
 
 
-def _run_task(config: DiffusionMultimodalConfig, task: str, run_dir: RunDirectory
-              ) -> dict[str, Any]:
-    root = stream(seed_sequence(config.seed), TASKS.index(task))
+def _run_task(study: Study, config: DiffusionMultimodalConfig, task: str) -> dict[str, Any]:
+    root = study.stream(TASKS.index(task))
     seen = [s for index in range(config.training_seeds)
             for s in demonstrations(config, task, index)[1]]
     test_seeds = env_seeds(stream(root, TEST), config.evaluation_episodes, exclude=seen)
-    holder: dict[str, Any] = {}
-
-    def expert_reset(seed: int) -> None:
-        holder["expert"] = make_expert(config, task, seed)
-
-    expert_scores = _score(config, task, lambda o: holder["expert"](o), expert_reset,
-                           test_seeds)
-    jobs = [(config, task, index, test_seeds) for index in range(config.training_seeds)]
-    outcomes: list[dict[str, Any]] = map_jobs(_seed_outcome, jobs, config.workers,
-                                              f"{task}: training seeds", config.progress)
-    demos, policies = outcomes[0].pop("_policies")
-    failed = [int(o.pop("_failed")) for o in outcomes]
+    expert_scores = study.cell(f"{task}/expert", _expert_scores, (config, task, test_seeds))
+    jobs = [(config, task, index, test_seeds, str(study.path) if index == 0 else None)
+            for index in range(config.training_seeds)]
+    outcomes: list[dict[str, Any]] = study.cells(
+        _seed_outcome, jobs, [f"{task}/seed-{index}" for index in range(len(jobs))],
+        f"{task}: training seeds")
+    failed = [int(o["_failed"]) for o in outcomes]
     result = summarise(config, task, expert_scores, outcomes,
                        numpy_generator(stream(root, BOOTSTRAP)))
     result["expert_failed_demonstrations"] = failed
-    plots = [_plot_rollouts(run_dir, config, task, expert_scores, outcomes[0]),
-             _plot_chunks(run_dir, config, task, demos, policies["diffusion"])]
-    result["plots"] = [str(p.relative_to(run_dir.path)) for p in plots]
-    result["videos"] = _videos(run_dir, config, task, policies, test_seeds)
+    plots = [_plot_rollouts(study, config, task, expert_scores, outcomes[0]),
+             _plot_chunks(study, config, task, outcomes[0]["_chunks"])]
+    result["plots"] = [study.relative(p) for p in plots]
+    result["videos"] = outcomes[0]["_videos"]
     return result
 
 
 def summarise(config: DiffusionMultimodalConfig, task: str, expert: Scores,
               outcomes: list[dict[str, Any]], generator: np.random.Generator
               ) -> dict[str, Any]:
-    """Rows per method with intervals, and the paired differences."""
+    """Rows per method with seed intervals (and the bootstrap beside them), and the paired
+    comparisons (Holm over the 8 pairs)."""
     methods = config.study(task).methods
 
     def modes(side: np.ndarray) -> dict[str, float]:
@@ -470,70 +485,79 @@ def summarise(config: DiffusionMultimodalConfig, task: str, expert: Scores,
         rows[0]["collision"] = float(expert.collision.mean())
     success = {}
     for method in methods.names():
-        scores = [o[method] for o in outcomes]
-        success[method] = np.stack([s.success for s in scores]).astype(float)
+        found = [o[method] for o in outcomes]
+        success[method] = np.stack([s.success for s in found]).astype(float)
         row: dict[str, Any] = {"method": method, "label": LABELS[method],
-                               "success": crossed_bootstrap_summary(success[method], generator),
-                               **modes(np.concatenate([s.side for s in scores])),
+                               "success": interval_summary(success[method], generator),
+                               **modes(np.concatenate([s.side for s in found])),
                                "per_seed_success": success[method].mean(axis=1).tolist(),
                                "seconds_per_chunk": float(np.mean([s.seconds_per_chunk
-                                                                   for s in scores]))}
+                                                                   for s in found]))}
         if task == "point-mass":
-            row["collision"] = float(np.mean([s.collision.mean() for s in scores]))
+            row["collision"] = float(np.mean([s.collision.mean() for s in found]))
         else:
             for name in ("final_coverage", "max_coverage"):
-                row[name] = crossed_bootstrap_summary(
-                    np.stack([getattr(s, name) for s in scores]), generator)
+                row[name] = interval_summary(np.stack([getattr(s, name) for s in found]),
+                                             generator)
         rows.append(row)
     pairs = [(m, b) for m in methods.samplers() for b in BC_METHODS]
     pairs += [("diffusion-dpm-solver++", "diffusion-ddpm"),
               ("diffusion-dpm-solver++", "diffusion-ddim")]
-    differences = []
-    for a, b in pairs:
-        interval = crossed_bootstrap_summary(success[a] - success[b], generator)
-        differences.append({"a": a, "b": b, **interval, "sentence": difference_sentence(
-            LABELS[a], LABELS[b], interval["mean"], interval["low"], interval["high"],
-            what="success rate")})
+    comparisons = compare({(LABELS[a], LABELS[b]): success[a] - success[b] for a, b in pairs},
+                          what="success rate")
+    differences = [{**c.to_json(), "a": a, "b": b}
+                   for (a, b), c in zip(pairs, comparisons, strict=True)]
     study = config.study(task)
     return {"demonstrations": study.demonstrations, "horizon": study.horizon, "rows": rows,
             "differences": differences}
 
 
-def _report(task: str, result: dict[str, Any], config: DiffusionMultimodalConfig
-            ) -> list[str]:
+def _report(task: str, result: dict[str, Any], config: DiffusionMultimodalConfig,
+            markdown: bool = True) -> list[str]:
+    """The task's section of summary.md (``markdown``), or the same as plain console text."""
+    def text(value: str) -> str:
+        return escape(value) if markdown else value
+
     mode_names = ("left / right" if task == "point-mass" else
                   "clockwise / anticlockwise / direct")
-    extra = "collisions" if task == "point-mass" else "final coverage | max coverage"
-    lines = [f"## {task}", "",
-             f"{result['demonstrations']} demonstrations per seed, {config.training_seeds} "
-             f"training seeds x {config.evaluation_episodes} paired test episodes per method "
-             f"(horizon {result['horizon']}; 95% two-way bootstrap intervals over seeds and "
-             "episodes).", "",
-             f"| method | success | 95% interval | {extra} | {mode_names} | CPU s per chunk |",
-             "|---|---|---|---|---|---|" + ("---|" if task != "point-mass" else "")]
+    extra = ["collisions"] if task == "point-mass" else ["final coverage", "max coverage"]
+    rows = []
     for row in result["rows"]:
         success = row["success"]
-        interval = (f"[{success['low']:.2f}, {success['high']:.2f}]" if "low" in success
-                    else "(reference)")
+        if "low" in success:
+            bounds = f"[{number(success['low'])}, {number(success['high'])}]"
+            bootstrap = (f"[{number(success['bootstrap_low'])}, "
+                         f"{number(success['bootstrap_high'])}]")
+        else:
+            bounds = bootstrap = "(reference)"
         if task == "point-mass":
-            figures = f"{row['collision']:.2f}"
+            figures = [number(row["collision"])]
             sides = f"{row['mode_minus']:.2f} / {row['mode_plus']:.2f}"
         else:
-            figures = " | ".join(
-                f"{row[k]['mean']:.3f}" + (f" [{row[k]['low']:.3f}, {row[k]['high']:.3f}]"
-                                           if "low" in row[k] else "")
-                for k in ("final_coverage", "max_coverage"))
+            figures = [interval(row[k], 3) for k in ("final_coverage", "max_coverage")]
             sides = (f"{row['mode_minus']:.2f} / {row['mode_plus']:.2f} / "
                      f"{row['mode_none']:.2f}")
         seconds = f"{row['seconds_per_chunk']:.4f}" if "seconds_per_chunk" in row else ""
-        lines.append(f"| {row['label']} | {success['mean']:.2f} | {interval} | {figures} | "
-                     f"{sides} | {seconds} |")
-    lines += ["", *[d["sentence"] for d in result["differences"]]]
+        rows.append([row["label"], number(success["mean"]), bounds, bootstrap, *figures,
+                     sides, seconds])
+    lines = [f"## {task}", "", text(
+        f"{result['demonstrations']} demonstrations per seed, {config.training_seeds} "
+        f"training seeds x {config.evaluation_episodes} paired test episodes per method "
+        f"(horizon {result['horizon']}). Intervals: 95% Student t over the per-seed means "
+        "(the two-way bootstrap over seeds and episodes beside it); differences by a paired "
+        f"t-test over the seeds, Holm-adjusted over the {len(result['differences'])} pairs "
+        "(no significance from fewer than 3 seeds)."), "",
+        *markdown_table(["method", "success", "95% interval", "bootstrap", *extra,
+                         mode_names, "CPU s per chunk"], rows, raw=not markdown),
+        "", *[f"- {text(d['sentence'])}" for d in result["differences"]]]
     failed = result.get("expert_failed_demonstrations", [])
     if any(failed):
         lines += ["", f"Failed expert demonstrations discarded per training seed: {failed}."]
-    if config.quick:
+    if config.run.quick:
         lines += ["", "A --quick smoke run: too few seeds and episodes for conclusions."]
+    if markdown:
+        lines += ["", *[f"![{escape(Path(p).stem)}]({p})" for p in result["plots"]]]
+        lines += [f"- [{escape(Path(v).stem)}]({v})" for v in result["videos"]]
     return [*lines, ""]
 
 
@@ -563,7 +587,7 @@ def _scene(axis: Any, config: DiffusionMultimodalConfig, task: str,
     axis.set_yticks([])
 
 
-def _plot_rollouts(run_dir: RunDirectory, config: DiffusionMultimodalConfig, task: str,
+def _plot_rollouts(study: Study, config: DiffusionMultimodalConfig, task: str,
                    expert: Scores, outcome: dict[str, Any]) -> Path:
     import matplotlib
 
@@ -583,25 +607,31 @@ def _plot_rollouts(run_dir: RunDirectory, config: DiffusionMultimodalConfig, tas
     figure.suptitle(f"{task}: the {what}'s test paths (first training seed; red: failed)",
                     fontsize=9)
     figure.tight_layout()
-    output = run_dir.plot_path(f"{task}_rollouts")
+    output = study.plot_path(f"{task}_rollouts")
     figure.savefig(output, dpi=120)
     plt.close(figure)
     return output
 
 
-def _plot_chunks(run_dir: RunDirectory, config: DiffusionMultimodalConfig, task: str,
-                 demos: list[Trajectory], diffusion: Any) -> Path:
-    """Chunks sampled at one start by each sampler: on the point mass drawn as the
-    positions they lead to (``p + dt v_max cumsum(a)``), on Push-T as the pusher targets
-    they command."""
-    import matplotlib
+@dataclass(frozen=True)
+class SampledChunks:
+    """Chunks sampled at one start by each sampler (what the chunk picture draws): on the
+    point mass the positions they lead to (``p + dt v_max cumsum(a)``), on Push-T the pusher
+    targets they command."""
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    panels: list[tuple[str, np.ndarray]]
+    """(sampler label, ``(count, T_p (+1), 2)`` lines)."""
+    start: dict[str, np.ndarray] | None
+    """Push-T: the first demonstration's first observation (None on the point mass)."""
+    prediction_horizon: int
 
+
+def sampled_chunks(config: DiffusionMultimodalConfig, task: str, demos: list[Trajectory],
+                   diffusion: Any, count: int = 64) -> SampledChunks:
+    """``count`` chunks per sampler from one start (the point mass's mean start, Push-T's
+    first demonstration's), each sampler from the same generator seed."""
     methods = config.study(task).methods
     horizon = diffusion.config.observation_horizon
-    count = 64
     first = demos[0].observations
     if task == "point-mass":
         world = config.point_mass.world
@@ -621,24 +651,36 @@ def _plot_chunks(run_dir: RunDirectory, config: DiffusionMultimodalConfig, task:
             chunks = np.concatenate([np.tile(start, (count, 1, 1)),
                                      start + np.cumsum(moves, axis=1)], axis=1)
         panels.append((LABELS[method], chunks))
-    figure, axes = plt.subplots(1, len(panels), figsize=(2.8 * len(panels), 3.0))
-    for axis, (title, lines) in zip(axes, panels, strict=True):
+    return SampledChunks(panels, shown, diffusion.config.prediction_horizon)
+
+
+def _plot_chunks(study: Study, config: DiffusionMultimodalConfig, task: str,
+                 sampled: SampledChunks) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = sampled.start
+    figure, axes = plt.subplots(1, len(sampled.panels), figsize=(2.8 * len(sampled.panels),
+                                                                 3.0))
+    for axis, (title, lines) in zip(axes, sampled.panels, strict=True):
         _scene(axis, config, task, shown)
         if shown is not None:
             axis.plot(*shown["agent_pos"], "o", color="royalblue")
         for line in lines:
             axis.plot(line[:, 0], line[:, 1], alpha=0.4, linewidth=0.8)
         axis.set_title(title, fontsize=8)
-    figure.suptitle(f"{task}: {count} action chunks (T_p = "
-                    f"{diffusion.config.prediction_horizon}) sampled at one start", fontsize=9)
+    figure.suptitle(f"{task}: {len(sampled.panels[0][1])} action chunks (T_p = "
+                    f"{sampled.prediction_horizon}) sampled at one start", fontsize=9)
     figure.tight_layout()
-    output = run_dir.plot_path(f"{task}_sampled_chunks")
+    output = study.plot_path(f"{task}_sampled_chunks")
     figure.savefig(output, dpi=120)
     plt.close(figure)
     return output
 
 
-def _videos(run_dir: RunDirectory, config: DiffusionMultimodalConfig, task: str,
+def _videos(run_path: str, config: DiffusionMultimodalConfig, task: str,
             policies: dict[str, Any], test_seeds: list[int]) -> list[str]:
     """The first ``videos`` test episodes of BC (MSE), BC (GMM) and Diffusion (DDIM)."""
     from mimetic.evaluation.video import write_video
@@ -646,26 +688,20 @@ def _videos(run_dir: RunDirectory, config: DiffusionMultimodalConfig, task: str,
     written: list[str] = []
     if not config.videos:
         return written
-    env = make_env(config, task, render_mode="rgb_array")
     diffusion = policies["diffusion"]
     diffusion.set_sampler(*config.study(task).methods.samplers()["diffusion-ddim"])
-    actors: dict[str, tuple[Callable[[Any], Any], Callable[..., None]]] = {
-        name: (_bc_actor(*policies[name]), policies[name][0].reset) for name in BC_METHODS}
-    actors["diffusion-ddim"] = (diffusion.act, diffusion.reset)
+    actors = {name: _bc_actor(name, policies[name]) for name in BC_METHODS}
+    actors["diffusion-ddim"] = diffusion
     scale = 4 if task == "point-mass" else 1
-    for name, (act, reset) in actors.items():
-        for number, seed in enumerate(test_seeds[: config.videos]):
-            reset(seed=seed)
-            observation, _ = env.reset(seed=seed)
-            frames = [env.render()]
-            for _ in range(config.study(task).horizon):
-                observation, _, terminated, truncated, _ = env.step(act(observation))
-                frames.append(env.render())
-                if terminated or truncated:
-                    break
+    for name, actor in actors.items():
+        recorded = evaluate(config, task, actor, test_seeds[: config.videos],
+                            render=config.videos)
+        for index, episode in enumerate(recorded.episodes):
+            assert episode.frames is not None
             big = [np.repeat(np.repeat(np.asarray(f), scale, axis=0), scale, axis=1)
-                   for f in frames]
-            path = write_video(big, run_dir.file(f"videos/{task}_{name}_{number}.mp4"),
-                               fps=20 if task == "point-mass" else 10)
-            written.append(str(path.relative_to(run_dir.path)))
+                   for f in episode.frames]
+            relative = f"videos/{task}_{name}_{index}.mp4"
+            (Path(run_path) / relative).parent.mkdir(parents=True, exist_ok=True)
+            write_video(big, Path(run_path) / relative, fps=20 if task == "point-mass" else 10)
+            written.append(relative)
     return written
