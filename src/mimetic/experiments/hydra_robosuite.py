@@ -12,15 +12,24 @@ is reported as the demonstrator's success rate). Methods, all trained on the sam
 
 For every task, number of demonstrations, method and training seed (each seed its own
 demonstrations), the policy is evaluated on the same test episodes (paired seeds, disjoint
-from every demonstration seed). Success rates carry 95% two-way bootstrap intervals over
-seeds and episodes, and HYDRA's paired differences against each baseline say whether they are
-significant. Plots: success against demonstrations per task, and one HYDRA episode's mode
-sequence; videos of HYDRA and BC on the same test episode.
+from every demonstration seed), :data:`EPISODE_BATCH` of them in lockstep
+(:func:`mimetic.evaluation.episodes.evaluate_policy`). Success rates carry 95% Student-t
+intervals over the per-seed means (the two-way bootstrap over seeds and episodes beside
+them), and HYDRA's paired differences against each baseline are paired t-tests over the
+seeds, Holm-adjusted over every difference of the task's table (no significance from fewer
+than 3 seeds). Plots (``plots/``): success against demonstrations per task, and one HYDRA
+episode's mode sequence; videos (``videos/``) of HYDRA and BC on the same test episode.
+
+Each training seed's demonstrations and each (demonstrations, method, training seed) learner
+are cells of the study, run on spawned worker processes (MuJoCo's EGL does not survive a
+fork); ``--resume RUN_DIR`` recomputes only the missing ones.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
@@ -29,14 +38,15 @@ import numpy as np
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.hydra import HydraLearnerConfig, relabel, train_hydra
 from mimetic.core.configs import check_choices
-from mimetic.core.executor import map_jobs
 from mimetic.core.extras import require
 from mimetic.core.seeding import env_seeds, numpy_generator, seed_sequence, stream
-from mimetic.core.statistics import crossed_bootstrap_summary, difference_sentence
+from mimetic.core.statistics import compare, interval_summary
 from mimetic.core.types import Trajectory
 from mimetic.envs.robosuite_experts import HORIZONS, ExpertConfig
+from mimetic.evaluation.episodes import evaluate_policy
 from mimetic.policies.hydra import HydraConfig
-from mimetic.reporting.runs import RunDirectory
+from mimetic.reporting.study import RunField, RunOptions, Study
+from mimetic.reporting.tables import escape, interval, markdown_table
 from mimetic.training.config import TrainerConfig
 
 Task = Literal["Lift", "Stack", "PickPlaceCan"]
@@ -47,6 +57,10 @@ LABELS = {"bc-gaussian": "BC (Gaussian)", "bc-gmm": "BC (GMM)",
           "hydra": "HYDRA"}
 TEST, DEMOS, BOOTSTRAP = 0, 1, 2
 """Children of a task's stream (demonstrations: ``(1, r)`` for training seed ``r``)."""
+EPISODE_BATCH = 4
+"""Test episodes stepped together. Each is its own robosuite environment (about 175 MB and
+1.3 s to build with state observations, 440 MB with cameras), while a policy call is a
+small part of a 10 ms step, so a few at a time."""
 
 
 def _trainer(steps: int, batch_size: int) -> TrainerConfig:
@@ -84,16 +98,11 @@ class HydraRobosuiteConfig:
     save_demonstrations: bool = True
     """Write training seed 0's demonstrations (with w and m) to a store in the run
     directory (`mimetic train hydra --data` reads it)."""
-    seed: int = 0
-    """Root seed: demonstrations, test episodes, training."""
-    workers: int = 2
-    """Processes for the independent (seed, method) jobs."""
-    quick: bool = False
-    """A smoke run: Lift only, 5 demonstrations, 1 seed, 5 episodes, 200 steps."""
-    progress: bool = True
-    """Show progress bars."""
-    out_root: str | None = None
-    """Folder that receives the run directory."""
+    run: RunField = field(default_factory=lambda: RunOptions(workers=2))
+    """Seed (demonstrations, test episodes), workers (the demonstrations of each training
+    seed and the (demonstrations, method, seed) learners in parallel, spawned processes;
+    default 2), --quick (Lift only, 5 demonstrations, 1 seed, 5 episodes, 200 steps),
+    output, resume."""
 
     def __post_init__(self) -> None:
         check_choices(self)
@@ -103,18 +112,18 @@ class HydraRobosuiteConfig:
         if not self.demonstrations or min(self.demonstrations) < 1:
             raise ValueError(f"demonstrations: expected positive counts, got "
                              f"{self.demonstrations}")
-        for name in ("training_seeds", "evaluation_episodes", "steps", "batch_size",
-                     "workers"):
+        for name in ("training_seeds", "evaluation_episodes", "steps", "batch_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
         if not self.tasks:
             raise ValueError("tasks: expected at least one task")
 
     def effective(self) -> HydraRobosuiteConfig:
-        if not self.quick:
+        """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
+        if not self.run.quick:
             return self
         return replace(self, tasks=("Lift",), demonstrations=(5,), training_seeds=1,
-                       evaluation_episodes=5, steps=200, quick=False)
+                       evaluation_episodes=5, steps=200)
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -159,46 +168,56 @@ def _learner(config: HydraRobosuiteConfig, method: str, seed_index: int) -> Any:
     return HydraLearnerConfig(config.hydra, trainer)
 
 
+class _ModeLogged:
+    """A HYDRA policy whose per-episode mode logs (``mode_logs[i]``: 1 dense, 0 waypoint per
+    executed step) are kept across the lockstep batches of one evaluation."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+        self.logs: list[list[int]] = []
+        self._open = False
+
+    def _collect(self) -> None:
+        if self._open:
+            self.logs += [list(log) for log in self.policy.mode_logs]
+            self._open = False
+
+    def reset(self, n: int = 1, generators: Sequence[Any] | None = None) -> None:
+        self._collect()
+        self.policy.reset(n, generators)
+        self._open = True
+
+    def act_batch(self, observations: Any, episodes: Sequence[int] | None = None
+                  ) -> np.ndarray:
+        return np.asarray(self.policy.act_batch(observations, episodes))
+
+    def episode_logs(self) -> list[list[int]]:
+        """Every evaluated episode's mode log, in the order of the seeds."""
+        self._collect()
+        return self.logs
+
+
 def evaluate(policy: Any, task: str, observation: str, seeds: list[int],
              video: Path | None = None) -> dict[str, Any]:
     """Success, episode length and (HYDRA) the share of dense steps on each test seed; the
     first episode's mode sequence; an mp4 of the first episode when ``video`` is given."""
-    env = _make_env(task, observation, render=video is not None)
-    success, lengths, dense = [], [], []
-    first_modes: list[int] = []
-    frames: list[np.ndarray] = []
-    try:
-        for index, seed in enumerate(seeds):
-            observation_now, info = env.reset(seed=seed)
-            policy.reset(seed=seed)
-            done, steps = False, 0
-            while not done:
-                if video is not None and index == 0:
-                    frames.append(env.render())
-                observation_now, _, terminated, truncated, info = env.step(
-                    policy.act(observation_now))
-                steps += 1
-                done = terminated or truncated
-            success.append(bool(info["success"]))
-            lengths.append(steps)
-            log = list(getattr(policy, "mode_log", []))
-            dense.append(float(np.mean(log)) if log else float("nan"))
-            if index == 0:
-                first_modes = log
-    finally:
-        env.close()
-    if video is not None and frames:
+    actor = _ModeLogged(policy) if hasattr(policy, "mode_logs") else policy
+    evaluation = evaluate_policy(partial(_make_env, task, observation, video is not None),
+                                 actor, seeds, horizon=HORIZONS[task],
+                                 batch_size=EPISODE_BATCH, render=int(video is not None))
+    logs = actor.episode_logs() if isinstance(actor, _ModeLogged) else [[] for _ in seeds]
+    first = evaluation.episodes[0]
+    if video is not None and first.frames:
         from mimetic.evaluation.video import write_video
 
-        write_video(frames, video)
-    return {"success": np.array(success, dtype=np.float64), "length": np.array(lengths),
-            "dense_fraction": np.array(dense), "first_modes": first_modes}
+        write_video(first.frames, video)
+    return {"success": evaluation.success.astype(np.float64), "length": evaluation.lengths,
+            "dense_fraction": np.array([float(np.mean(log)) if log else float("nan")
+                                        for log in logs]),
+            "first_modes": logs[0]}
 
 
 def _job(job: tuple[Any, ...]) -> dict[str, Any]:
-    import torch
-
-    torch.set_num_threads(1)
     config, task, count, method, seed_index, demos, test_seeds, video = job
     data = demos[:count]
     if method in ("bc-gmm-relabelled", "hydra"):
@@ -208,7 +227,8 @@ def _job(job: tuple[Any, ...]) -> dict[str, Any]:
     else:
         policy = train_hydra(data, _learner(config, method, seed_index), progress=False)
     policy.eval()
-    return evaluate(policy, task, config.observation, test_seeds, video)
+    return evaluate(policy, task, config.observation, test_seeds,
+                    None if video is None else Path(video))
 
 
 def _demos_job(job: tuple[Any, ...]) -> tuple[list[Trajectory], int]:
@@ -224,55 +244,56 @@ def run(config: HydraRobosuiteConfig) -> Path:
     require_robosuite()
     config = config.effective()
     require(*(["video"] if config.videos else []), what="hydra-robosuite videos")
-    run_dir = RunDirectory.create("hydra-robosuite", config.out_root)
-    run_dir.write_config(config)
+    study = Study.start("hydra-robosuite", config)
     summary: dict[str, Any] = {"tasks": {}, "observation": config.observation,
                                "training_seeds": config.training_seeds,
                                "evaluation_episodes": config.evaluation_episodes,
                                "steps": config.steps, "batch_size": config.batch_size}
     lines: list[str] = []
+    console: list[str] = []
     for task in config.tasks:
-        result = _run_task(config, task, run_dir)
+        result = _run_task(study, config, task)
         summary["tasks"][task] = result
         lines += report(task, result, config)
-    run_dir.write_summary(summary)
-    run_dir.write_markdown("# hydra-robosuite\n\n" + "\n".join(lines) + "\n")
-    print("\n".join(lines))
-    run_dir.close()
-    return run_dir.path
+        console += report(task, result, config, markdown=False)
+    return study.finish(summary, ["# hydra-robosuite", "", *lines], console)
 
 
-def _run_task(config: HydraRobosuiteConfig, task: str, run_dir: RunDirectory
-              ) -> dict[str, Any]:
-    root = stream(seed_sequence(config.seed), ("Lift", "Stack", "PickPlaceCan").index(task))
+def _run_task(study: Study, config: HydraRobosuiteConfig, task: str) -> dict[str, Any]:
+    root = study.stream(("Lift", "Stack", "PickPlaceCan").index(task))
     most = max(config.demonstrations)
     demo_seeds = [env_seeds(stream(root, DEMOS, r), 3 * most + 10)
                   for r in range(config.training_seeds)]
     test_seeds = env_seeds(stream(root, TEST), config.evaluation_episodes,
                            exclude=[s for seeds in demo_seeds for s in seeds])
-    recorded = map_jobs(_demos_job, [(task, config.observation, most, seeds, config.expert)
-                                     for seeds in demo_seeds], config.workers,
-                        f"{task}: demonstrations", config.progress, start_method="spawn")
+    spawned = study.executor(start_method="spawn")  # MuJoCo's EGL and fork
+    recorded = study.cells(
+        _demos_job, [(task, config.observation, most, seeds, config.expert)
+                     for seeds in demo_seeds],
+        [f"{task}/demonstrations/seed-{r}" for r in range(config.training_seeds)],
+        f"{task}: demonstrations", executor=spawned)
     demos = [d for d, _ in recorded]
     attempted = sum(a for _, a in recorded)
     if config.save_demonstrations:
         from mimetic.data.store import DemonstrationStore
 
+        store_path = study.path / f"{task.lower()}-demonstrations.hdf5"
+        store_path.unlink(missing_ok=True)  # a resumed run writes it again
         store = DemonstrationStore.create(
-            run_dir.path / f"{task.lower()}-demonstrations.hdf5", f"robosuite/{task}",
+            store_path, f"robosuite/{task}",
             {"task": task, "observation": config.observation, "controller": "OSC_POSE",
              "demonstrator": "scripted", "training_seed": 0})
         store.append(demos[0])
-    jobs = []
+    jobs, keys = [], []
     for count in config.demonstrations:
         for method in config.methods:
             for r in range(config.training_seeds):
                 video = None
                 if config.videos and r == 0 and count == most and method in ("hydra", "bc-gmm"):
-                    video = run_dir.path / f"{task.lower()}-{method}.mp4"
+                    video = str(study.run_dir.file(f"videos/{task.lower()}-{method}.mp4"))
                 jobs.append((config, task, count, method, r, demos[r], test_seeds, video))
-    outcomes = map_jobs(_job, jobs, config.workers, f"{task}: train and evaluate",
-                        config.progress, start_method="spawn")  # MuJoCo's EGL and fork
+                keys.append(f"{task}/{count}-demos/{method}/seed-{r}")
+    outcomes = study.cells(_job, jobs, keys, f"{task}: train and evaluate", executor=spawned)
     generator = numpy_generator(stream(root, BOOTSTRAP))
     cells: dict[str, dict[str, Any]] = {}
     successes: dict[tuple[int, str], np.ndarray] = {}
@@ -283,7 +304,7 @@ def _run_task(config: HydraRobosuiteConfig, task: str, run_dir: RunDirectory
             success = np.stack([o["success"] for o in rows])
             successes[(count, method)] = success
             dense = np.concatenate([o["dense_fraction"] for o in rows])
-            cell = {"success": crossed_bootstrap_summary(success, generator),
+            cell = {"success": interval_summary(success, generator),
                     "length": float(np.mean([o["length"].mean() for o in rows])),
                     "per_seed": [float(s.mean()) for s in success],
                     "episodes": success.astype(int).tolist()}
@@ -295,30 +316,27 @@ def _run_task(config: HydraRobosuiteConfig, task: str, run_dir: RunDirectory
     pairs = [("hydra", m) for m in config.methods if m != "hydra" and "hydra" in config.methods]
     if {"bc-gmm", "bc-gmm-relabelled"} <= set(config.methods):
         pairs.append(("bc-gmm-relabelled", "bc-gmm"))  # what relabelling does for BC
-    differences = []
-    for count in config.demonstrations:
-        for method, baseline in pairs:
-            diff = successes[(count, method)] - successes[(count, baseline)]
-            interval = crossed_bootstrap_summary(diff, generator)
-            differences.append({"demonstrations": count, "method": method,
-                                "baseline": baseline, **interval,
-                                "sentence": difference_sentence(
-                                    LABELS[method], LABELS[baseline], interval["mean"],
-                                    interval["low"], interval["high"], what="success rate")})
+    compared = [(count, method, baseline) for count in config.demonstrations
+                for method, baseline in pairs]
+    comparisons = compare({(LABELS[m], f"{LABELS[b]} at {c} demonstrations"):
+                           successes[(c, m)] - successes[(c, b)] for c, m, b in compared},
+                          what="success rate")
+    differences = [{**comparison.to_json(), "demonstrations": count, "method": method,
+                    "baseline": baseline}
+                   for (count, method, baseline), comparison in zip(compared, comparisons,
+                                                                    strict=True)]
     demo_steps = [len(t) for d in demos for t in d]
     dense_share = [float(np.mean((t.labels or {})["modes"])) for d in demos for t in d]
     result = {"demonstrator_success": most * config.training_seeds / attempted,
               "demonstrator_attempts": attempted, "demonstration_length": float(
                   np.mean(demo_steps)), "demonstration_dense_share": float(np.mean(dense_share)),
               "test_seeds": test_seeds, "cells": cells, "differences": differences}
-    result["plots"] = [str(p.relative_to(run_dir.path)) for p in
-                       _plots(run_dir, config, task, cells)]
-    result["videos"] = sorted(str(j[-1].relative_to(run_dir.path)) for j in jobs
-                              if j[-1] is not None)
+    result["plots"] = [study.relative(p) for p in _plots(study, config, task, cells)]
+    result["videos"] = sorted(study.relative(j[-1]) for j in jobs if j[-1] is not None)
     return result
 
 
-def _plots(run_dir: RunDirectory, config: HydraRobosuiteConfig, task: str,
+def _plots(study: Study, config: HydraRobosuiteConfig, task: str,
            cells: dict[str, Any]) -> list[Path]:
     from matplotlib.figure import Figure
 
@@ -340,7 +358,7 @@ def _plots(run_dir: RunDirectory, config: HydraRobosuiteConfig, task: str,
              title=f"{task} ({config.observation}): success vs demonstrations")
     axis.grid(alpha=0.3)
     axis.legend(fontsize=8)
-    path = run_dir.path / f"{task.lower()}-success.png"
+    path = study.plot_path(f"{task.lower()}-success")
     figure.savefig(path, dpi=110)
     paths.append(path)
     modes = cells.get("hydra_modes", {}).get("modes")
@@ -350,32 +368,37 @@ def _plots(run_dir: RunDirectory, config: HydraRobosuiteConfig, task: str,
         axis.step(np.arange(len(modes)), modes, where="post")
         axis.set(xlabel="step", yticks=[0, 1], yticklabels=["waypoint", "dense"],
                  title=f"{task}: HYDRA's mode over one test episode")
-        path = run_dir.path / f"{task.lower()}-modes.png"
+        path = study.plot_path(f"{task.lower()}-modes")
         figure.savefig(path, dpi=110)
         paths.append(path)
     return paths
 
 
-def report(task: str, result: dict[str, Any], config: HydraRobosuiteConfig) -> list[str]:
-    """The markdown lines of one task."""
-    lines = [f"## {task} ({config.observation})", "",
-             f"Demonstrator: {result['demonstrator_success']:.2f} success over "
-             f"{result['demonstrator_attempts']} noisy episodes (only successes kept); "
-             f"{result['demonstration_length']:.0f} steps per demonstration, "
-             f"{result['demonstration_dense_share']:.2f} of them dense. "
-             f"{config.training_seeds} training seeds x {config.evaluation_episodes} paired "
-             f"test episodes; {config.steps} steps at batch {config.batch_size}; 95% two-way "
-             "bootstrap intervals.", "",
-             "| method | " + " | ".join(f"{c} demos" for c in config.demonstrations) + " |",
-             "|---|" + "---|" * len(config.demonstrations)]
-    for method in config.methods:
-        row = [LABELS[method]]
-        for count in config.demonstrations:
-            s = result["cells"][f"{count}/{method}"]["success"]
-            row.append(f"{s['mean']:.2f} [{s['low']:.2f}, {s['high']:.2f}]")
-        lines.append("| " + " | ".join(row) + " |")
-    lines.append("")
-    lines += [f"- {d['demonstrations']} demos: {d['sentence']}" for d in result["differences"]]
+def report(task: str, result: dict[str, Any], config: HydraRobosuiteConfig,
+           markdown: bool = True) -> list[str]:
+    """The markdown lines of one task (``markdown=False``: the same as console text)."""
+    def text(value: str) -> str:
+        return escape(value) if markdown else value
+
+    rows = [[LABELS[method], *[interval(result["cells"][f"{count}/{method}"]["success"])
+                               for count in config.demonstrations]]
+            for method in config.methods]
+    lines = [f"## {task} ({config.observation})", "", text(
+        f"Demonstrator: {result['demonstrator_success']:.2f} success over "
+        f"{result['demonstrator_attempts']} noisy episodes (only successes kept); "
+        f"{result['demonstration_length']:.0f} steps per demonstration, "
+        f"{result['demonstration_dense_share']:.2f} of them dense. "
+        f"{config.training_seeds} training seeds x {config.evaluation_episodes} paired "
+        f"test episodes; {config.steps} steps at batch {config.batch_size}. Intervals: 95% "
+        "Student t over the per-seed means; differences by a paired t-test over the seeds, "
+        f"Holm-adjusted over the {len(result['differences'])} below (no significance from "
+        "fewer than 3 seeds)."), "",
+        *markdown_table(["method", *[f"{c} demos" for c in config.demonstrations]], rows,
+                        raw=not markdown), ""]
+    lines += [f"- {text(d['sentence'])}" for d in result["differences"]]
+    if markdown:
+        lines += ["", *[f"![{escape(Path(p).stem)}]({p})" for p in result["plots"]]]
+        lines += [f"- [{escape(Path(v).stem)}]({v})" for v in result["videos"]]
     lines.append("")
     return lines
 
