@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,9 @@ from mimetic.evaluation.expert_check import (
     run,
 )
 from mimetic.reporting.study import RunOptions
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "reporting"))
+from report_check import report_problems
 
 
 def test_labels_that_are_a_function_of_the_features_agree_with_their_neighbours() -> None:
@@ -70,6 +74,7 @@ def test_run_writes_a_summary_and_a_plot(tmp_path: Path) -> None:
     assert set(summary["recovery"]["lock"]) == {"1", "5", "10"}
     assert (path / summary["plots"][0]).exists()
     assert "recover" in (path / "summary.md").read_text()
+    assert report_problems(path) == []  # the report shows the plot and the text as written
 
 
 def test_bad_settings_are_refused() -> None:

@@ -159,9 +159,3 @@ class LocalExecutor:
             bar.close()
         return [results[i] for i in range(len(jobs))]
 
-
-def map_jobs(function: Callable[[Job], Any], jobs: Sequence[Job], workers: int,
-             desc: str, progress: bool = True, start_method: StartMethod = "fork"
-             ) -> list[Any]:
-    """``LocalExecutor(workers, start_method).map(function, jobs, desc, progress)``."""
-    return LocalExecutor(workers, start_method).map(function, jobs, desc, progress)

@@ -230,20 +230,3 @@ def interval_summary(values: np.ndarray, generator: np.random.Generator | None =
         out |= {"bootstrap_low": low, "bootstrap_high": high}
     return out
 
-
-def crossed_bootstrap_summary(values: np.ndarray, generator: np.random.Generator
-                              ) -> dict[str, float]:
-    """:func:`crossed_bootstrap_interval` as ``{"mean", "low", "high"}`` (experiments not yet
-    on :func:`interval_summary`)."""
-    mean, low, high = crossed_bootstrap_interval(values, generator)
-    return {"mean": mean, "low": low, "high": high}
-
-
-def difference_sentence(name_a: str, name_b: str, mean: float, low: float, high: float,
-                        what: str = "cost", level: float = 0.95) -> str:
-    """One sentence on whether ``a - b`` (with its interval) differs from 0 (experiments not
-    yet on :func:`compare`)."""
-    verdict = ("significant" if low > 0 or high < 0 else "not significant")
-    return (f"{name_a} minus {name_b} ({what}): {mean:+.2f}, {level:.0%} interval "
-            f"[{low:+.2f}, {high:+.2f}]: {verdict} at the {1 - level:.0%} level"
-            f"{'' if verdict == 'significant' else ' (the interval contains 0)'}.")

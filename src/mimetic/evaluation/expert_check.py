@@ -39,6 +39,7 @@ from mimetic.envs.tasks import ImitationTask, episode_costs, imitation_task
 from mimetic.evaluation.episodes import EachEpisode, EpisodeResult, evaluate_policy, expert_actor
 from mimetic.reporting.plots import line_plot
 from mimetic.reporting.study import RunField, RunOptions, Study
+from mimetic.reporting.tables import escape, markdown_table
 
 PerturbationKind = Literal["lock", "random"]
 EPISODES, PERTURBATIONS, RANDOM_POLICY, NEIGHBOURS = 0, 1, 2, 3
@@ -387,16 +388,14 @@ def report_lines(report: ExpertReport, title: str) -> list[str]:
              f"({title}): return {mean:.1f} +/- {half:.1f}, task cost {cost:.1f} +/- "
              f"{cost_half:.1f} steps; a random policy returns "
              f"{report.random_return[0]:.1f} +/- {report.random_return[1]:.1f}.", "",
-             report.verdict(), "",
-             "| k | " + " | ".join(f"recovered ({kind}) | extra cost ({kind})"
-                                   for kind in report.recovery) + " |",
-             "|---|" + "---|---|" * len(report.recovery)]
+             escape(report.verdict()), ""]
     ks = sorted({k for rates in report.recovery.values() for k in rates})
-    for k in ks:
-        cells = [f"{report.recovery[kind].get(k, float('nan')):.2f} | "
-                 f"{report.extra_cost[kind].get(k, float('nan')):.1f}"
-                 for kind in report.recovery]
-        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    header = ["k", *(f"{what} ({kind})" for kind in report.recovery
+                     for what in ("recovered", "extra cost"))]
+    rows = [[k, *(value for kind in report.recovery for value in (
+        f"{report.recovery[kind].get(k, float('nan')):.2f}",
+        f"{report.extra_cost[kind].get(k, float('nan')):.1f}"))] for k in ks]
+    lines += markdown_table(header, rows)
     lines += ["", "Label disagreement with the nearest neighbour from another episode "
               "(divided by that of random pairs; per action dimension; 0 = a function of "
               "what the learner sees, 1 = unrelated):", ""]

@@ -82,6 +82,12 @@ RunField = Annotated[RunOptions, tyro.conf.OmitArgPrefixes]
 _KEY = re.compile(r"^[A-Za-z0-9][\w.=+-]*(/[A-Za-z0-9][\w.=+-]*)*$", re.ASCII)
 
 
+def plain_text(line: str) -> str:
+    """A markdown line as a terminal shows it: markdown's backslash escapes and ``&lt;``
+    undone (what :func:`mimetic.reporting.tables.escape` added for the report)."""
+    return re.sub(r"\\([\\`*_|\[\]])", r"\1", line).replace("&lt;", "<")
+
+
 def _comparable(config: Any) -> dict[str, Any]:
     """The JSON form of ``config`` without the result-neutral run options."""
     data = to_jsonable(config)
@@ -187,13 +193,15 @@ class Study:
     def finish(self, summary: Mapping[str, Any], markdown: Sequence[str],
                console: Sequence[str] | None = None) -> Path:
         """Write ``summary.json`` (with the cell counts) and ``summary.md``, flush the
-        metrics, print ``console`` (default: the markdown), and return the run directory."""
+        metrics, print ``console`` (default: the markdown as plain text), and return the
+        run directory."""
         record = {**summary, "cells": {"loaded": self.cells_loaded,
                                        "computed": self.cells_computed}}
         self.run_dir.write_summary(record)
         self.run_dir.write_markdown("\n".join(markdown).rstrip("\n") + "\n")
         self.run_dir.close()
-        print("\n".join(console if console is not None else markdown))
+        print("\n".join(console if console is not None else
+                        (plain_text(line) for line in markdown)))
         return self.path
 
     # ------------------------------------------------------------------------- pieces
