@@ -108,14 +108,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         result = entry.load_run()(config)
     except (ValueError, FileNotFoundError, KeyError, ImportError) as error:
-        failed = mark_failed(before, error)
-        _write_reports(before)
-        if debug:
-            raise
-        where = "".join(f"\n(run directory {p} marked failed)" for p in failed)
-        print(f"mimetic {command} {name}: {_with_extra(error)}{where}\n"
-              "(--debug shows the traceback)", file=sys.stderr)
-        return 2
+        return _failed(f"mimetic {command} {name}", error, before, debug,
+                       "--debug shows the traceback")
     except BaseException as error:  # a bug or an interrupt: mark the run, keep the traceback
         mark_failed(before, error)
         _write_reports(before)
@@ -127,6 +121,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     for report in reports:
         print(f"report: {report}")
     return 0
+
+
+def _failed(prefix: str, error: BaseException, before: int, debug: bool, hint: str) -> int:
+    """An expected error (bad input, a missing file or extra): mark the run directories the
+    command created as failed, write their reports, say what went wrong in two lines and
+    return exit status 2 (or re-raise with ``--debug``)."""
+    from mimetic.reporting.runs import mark_failed
+
+    failed = mark_failed(before, error)
+    _write_reports(before)
+    if debug:
+        raise error
+    where = "".join(f"\n(run directory {p} marked failed)" for p in failed)
+    print(f"{prefix}: {_with_extra(error)}{where}\n({hint})", file=sys.stderr)
+    return 2
 
 
 def _resume_argument(args: Sequence[str]) -> str | None:
@@ -248,15 +257,8 @@ def _sweep(rest: list[str], debug: bool) -> int:
         folder = run_sweep(name, entry.load_run(), base, parse_grid(grid_specs), random,
                            seed, values.get("--resume"))
     except (ValueError, FileNotFoundError, KeyError, ImportError) as error:
-        failed = mark_failed(before, error)
-        _write_reports(before)
-        if debug:
-            raise
-        where = "".join(f"\n(run directory {p} marked failed)" for p in failed)
-        print(f"mimetic sweep {name}: {_with_extra(error)}{where}\n"
-              "(mimetic sweep --help shows the grammar; --debug the traceback)",
-              file=sys.stderr)
-        return 2
+        return _failed(f"mimetic sweep {name}", error, before, debug,
+                       "mimetic sweep --help shows the grammar; --debug the traceback")
     except BaseException as error:
         mark_failed(before, error)
         _write_reports(before)

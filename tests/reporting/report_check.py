@@ -70,8 +70,13 @@ def expected_segments(markdown: str) -> list[str]:
 
 
 def report_problems(run_dir: Path) -> list[str]:
-    """What the run's report fails to show; empty when it is faithful."""
-    page = run_report(run_dir)
+    """What the run's report fails to show; empty when it is faithful. (The report's own
+    drawings of metrics.csv are left out here: they are not the run's figures, they cost
+    seconds per run, and tests/reporting/test_html_report.py checks them.)"""
+    from unittest import mock
+
+    with mock.patch("mimetic.reporting.html._metric_figures", return_value=""):
+        page = run_report(run_dir)
     problems = []
     for picture in sorted(run_dir.rglob("*.png")):
         parts = picture.relative_to(run_dir).parts

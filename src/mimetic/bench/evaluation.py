@@ -92,31 +92,33 @@ class Setup:
 
 
 def _point_mass(config: EvalBenchConfig, horizon: int) -> Setup:
-    from mimetic.algorithms.diffusion import DiffusionLearnerConfig, train_diffusion
     from mimetic.collection.rollouts import rollout
     from mimetic.envs.point_mass import PointMassEnv, TwoWayExpert
-    from mimetic.policies.diffusion import DiffusionConfig
-    from mimetic.training.config import TrainerConfig
 
     env = PointMassEnv(max_episode_steps=horizon)
     seeds = env_seeds(stream(config.seed, 0), config.demonstrations)
     demos = [rollout(env, TwoWayExpert(noise=0.05, seed=s), horizon, s).trajectory
              for s in seeds]
+    return Setup(partial(PointMassEnv, max_episode_steps=horizon), _diffusion(config, demos),
+                 horizon, "Diffusion Policy (U-Net, DDIM-10), point mass")
+
+
+def _diffusion(config: EvalBenchConfig, demos: list[Any]) -> Any:
+    """The study's Diffusion Policy (U-Net (32, 64, 128)) trained on ``demos``, DDIM-10."""
+    from mimetic.algorithms.diffusion import DiffusionLearnerConfig, train_diffusion
+    from mimetic.policies.diffusion import DiffusionConfig
+    from mimetic.training.config import TrainerConfig
+
     policy = train_diffusion(demos, DiffusionLearnerConfig(
         DiffusionConfig(down_dims=(32, 64, 128), step_embedding=64),
         TrainerConfig(steps=config.training_steps, batch_size=64, checkpoint_every=0)),
         seed=stream(config.seed, 1), progress=False)
-    policy.set_sampler("ddim", 10)
-    return Setup(partial(PointMassEnv, max_episode_steps=horizon), policy, horizon,
-                 "Diffusion Policy (U-Net, DDIM-10), point mass")
+    return policy.set_sampler("ddim", 10)
 
 
 def _push_t(config: EvalBenchConfig, horizon: int) -> Setup:
-    from mimetic.algorithms.diffusion import DiffusionLearnerConfig, train_diffusion
     from mimetic.collection.rollouts import rollout
     from mimetic.envs.push_t import PushTConfig, PushTEnv, PushTExpert
-    from mimetic.policies.diffusion import DiffusionConfig
-    from mimetic.training.config import TrainerConfig
 
     world = PushTConfig()
     make = partial(PushTEnv, world, "environment_state_agent_pos", horizon)
@@ -124,12 +126,8 @@ def _push_t(config: EvalBenchConfig, horizon: int) -> Setup:
     seeds = env_seeds(stream(config.seed, 0), config.demonstrations)
     demos = [rollout(env, PushTExpert(world, noise=2.0, seed=s), horizon, s).trajectory
              for s in seeds]
-    policy = train_diffusion(demos, DiffusionLearnerConfig(
-        DiffusionConfig(down_dims=(32, 64, 128), step_embedding=64),
-        TrainerConfig(steps=config.training_steps, batch_size=64, checkpoint_every=0)),
-        seed=stream(config.seed, 1), progress=False)
-    policy.set_sampler("ddim", 10)
-    return Setup(make, policy, horizon, "Diffusion Policy (U-Net, DDIM-10), Push-T")
+    return Setup(make, _diffusion(config, demos), horizon,
+                 "Diffusion Policy (U-Net, DDIM-10), Push-T")
 
 
 def _lane(config: EvalBenchConfig, horizon: int) -> Setup:

@@ -142,7 +142,7 @@ class IrlContinuousConfig:
     videos: bool = True
     """Write one video per method and task (first training seed)."""
     run: RunField = field(default_factory=RunOptions)
-    """Seed (task ``i`` uses its stream ``i``), workers (training seeds in parallel, spawned,
+    """Seed (task i uses its stream i), workers (training seeds in parallel, spawned,
     one torch thread each; results do not depend on it), --quick (1 training seed, 5
     demonstrations, 5 episodes, a few thousand environment steps, 200 BC steps, 4 PPO
     environments), output, resume."""

@@ -137,54 +137,41 @@ class PolicySpec:
     def check_observation(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
         """One unbatched observation as arrays, checked against the spec: every key present,
         per-sample shapes, uint8 images, finite vectors (errors name the key and the fix)."""
-        checked = {}
-        for key, shape in self.observation_shapes.items():
-            if key not in observation:
-                raise KeyError(f"observation: missing key {key!r}; the policy was trained on "
-                               f"{sorted(self.observation_shapes)}")
-            value = np.asarray(observation[key])
-            if value.shape != shape:
-                raise ValueError(f"observation[{key!r}]: expected per-sample shape {shape}, "
-                                 f"got {value.shape}")
-            if len(shape) == 3:
-                if value.dtype != np.uint8:
-                    raise ValueError(f"observation[{key!r}]: expected a uint8 image (0-255), "
-                                     f"got {value.dtype}; convert with "
-                                     "(image * 255).astype(np.uint8)")
-            elif not np.all(np.isfinite(value)):
-                raise ValueError(f"observation[{key!r}]: contains NaN or infinite values")
-            checked[key] = value
-        return checked
+        return {key: self._checked(key, observation, shape, batched=False)
+                for key, shape in self.observation_shapes.items()}
 
     def check_batch(self, observations: Mapping[str, Any]) -> tuple[dict[str, np.ndarray], int]:
         """A batch of observations (key -> ``(B, ...)``) checked like
         :meth:`check_observation`, and ``B``; errors name the key (and the row for NaN)."""
-        checked: dict[str, np.ndarray] = {}
-        batch = None
-        for key, shape in self.observation_shapes.items():
-            if key not in observations:
-                raise KeyError(f"observation: missing key {key!r}; the policy was trained on "
-                               f"{sorted(self.observation_shapes)}")
-            value = np.asarray(observations[key])
-            if value.shape[1:] != shape or value.ndim != len(shape) + 1:
-                raise ValueError(f"observation[{key!r}]: expected per-sample shape {shape} in "
-                                 f"a batch (B, *{shape}), got {value.shape}")
-            if batch is None:
-                batch = value.shape[0]
-            elif value.shape[0] != batch:
-                raise ValueError(f"observation[{key!r}]: {value.shape[0]} rows, other keys "
-                                 f"have {batch}")
-            if len(shape) == 3:
-                if value.dtype != np.uint8:
-                    raise ValueError(f"observation[{key!r}]: expected a uint8 image (0-255), "
-                                     f"got {value.dtype}; convert with "
-                                     "(image * 255).astype(np.uint8)")
-            elif not np.all(np.isfinite(value)):
-                row = int(np.flatnonzero(~np.isfinite(value.reshape(len(value), -1)).all(1))[0])
-                raise ValueError(f"observation[{key!r}]: row {row} contains NaN or infinite "
-                                 "values")
-            checked[key] = value
-        return checked, int(batch or 0)
+        checked = {key: self._checked(key, observations, shape, batched=True)
+                   for key, shape in self.observation_shapes.items()}
+        rows = {key: len(value) for key, value in checked.items()}
+        if len(set(rows.values())) > 1:
+            raise ValueError(f"observation: keys have different numbers of rows {rows}")
+        return checked, next(iter(rows.values()), 0)
+
+    def _checked(self, key: str, observations: Mapping[str, Any], shape: tuple[int, ...],
+                 batched: bool) -> np.ndarray:
+        if key not in observations:
+            raise KeyError(f"observation: missing key {key!r}; the policy was trained on "
+                           f"{sorted(self.observation_shapes)}")
+        value = np.asarray(observations[key])
+        sample = value.shape[1:] if batched else value.shape
+        if sample != shape or (batched and value.ndim != len(shape) + 1):
+            where = f" in a batch (B, *{shape})" if batched else ""
+            raise ValueError(f"observation[{key!r}]: expected per-sample shape {shape}{where}, "
+                             f"got {value.shape}")
+        if len(shape) == 3:
+            if value.dtype != np.uint8:
+                raise ValueError(f"observation[{key!r}]: expected a uint8 image (0-255), got "
+                                 f"{value.dtype}; convert with (image * 255).astype(np.uint8)")
+        elif not np.all(np.isfinite(value)):
+            row = ""
+            if batched:
+                bad = ~np.isfinite(value.reshape(len(value), -1)).all(axis=1)
+                row = f" row {int(np.flatnonzero(bad)[0])}"
+            raise ValueError(f"observation[{key!r}]:{row} contains NaN or infinite values")
+        return value
 
     def to_json(self) -> dict[str, Any]:
         return {"observation_shapes": {k: list(v) for k, v in self.observation_shapes.items()},
