@@ -77,3 +77,17 @@ def test_a_study_without_torch_does_not_load_it() -> None:
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
     assert done.stdout.strip() == "False"
+
+
+def test_a_torch_imported_inside_the_block_starts_with_one_thread() -> None:
+    import subprocess
+    import sys
+
+    code = ("import os\nfrom mimetic.core.executor import limit_threads\n"
+            "with limit_threads(1):\n    import torch\n    inside = torch.get_num_threads()\n"
+            "print(inside, 'OMP_NUM_THREADS' in os.environ)")
+    environment = {k: v for k, v in __import__("os").environ.items()
+                   if k not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True, env=environment)
+    assert done.stdout.split() == ["1", "False"]

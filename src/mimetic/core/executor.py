@@ -43,20 +43,26 @@ def worker_count(requested: int) -> int:
     return os.cpu_count() or 1
 
 
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+"""Read by OpenMP, MKL and OpenBLAS when they load (torch's OpenMP pool: at ``import torch``)."""
+
+
 @contextlib.contextmanager
 def limit_threads(threads: int = 1) -> Iterator[None]:
-    """Run the block with ``threads`` torch intra-op threads (where torch is loaded) and
-    ``threads`` BLAS/OpenMP threads (threadpoolctl), restoring the caller's after.
+    """Run the block with ``threads`` torch intra-op threads and ``threads`` BLAS/OpenMP
+    threads (threadpoolctl), restoring the caller's after.
 
     One thread per process is what reinforcement-learning loops and small networks want on a
     CPU (SAC is 8x slower with two torch threads than with one), and what a benchmark needs
-    for CPU times that compare. Torch is limited only when it is already imported: a job's
-    module imports it when the job is unpickled in a worker, and a study that never uses it
-    (the tabular ones) does not pay for loading it."""
+    for CPU times that compare. A study that never uses torch (the tabular ones) does not
+    load it: where torch is not imported yet, the block sets ``OMP_NUM_THREADS`` and friends,
+    so a torch imported inside it starts with ``threads`` threads (and keeps them)."""
     from threadpoolctl import threadpool_limits
 
     if threads < 1:
         raise ValueError(f"threads: expected >= 1, got {threads}")
+    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+    os.environ.update({name: str(threads) for name in THREAD_VARIABLES})
     torch: Any = sys.modules.get("torch")
     previous = torch.get_num_threads() if torch is not None else None
     if torch is not None:
@@ -65,6 +71,11 @@ def limit_threads(threads: int = 1) -> Iterator[None]:
         with threadpool_limits(limits=threads):
             yield
     finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
         if torch is not None and previous is not None:
             torch.set_num_threads(previous)
 
