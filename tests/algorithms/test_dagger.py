@@ -15,10 +15,10 @@ from mimetic.algorithms.dagger import (
     training_steps,
 )
 from mimetic.collection.rollouts import rollout
-from mimetic.evaluation.episodes import evaluate_policy
 from mimetic.core.seeding import env_seeds, stream
 from mimetic.core.statistics import confidence_interval
 from mimetic.envs.experts import CallableExpert, ReacherExpert
+from mimetic.evaluation.episodes import evaluate_policy
 from mimetic.policies.bc import BCConfig
 from mimetic.training.config import TrainerConfig
 

@@ -53,7 +53,6 @@ from mimetic.policies.diffusion.schedulers import (
     squared_cosine_betas,
 )
 
-
 TRACE_MAX_BATCH = 16
 """Largest batch sampled through a TorchScript trace (larger ones run the eager network)."""
 TRACE_AFTER = 3
