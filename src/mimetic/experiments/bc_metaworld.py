@@ -39,8 +39,7 @@ from mimetic.envs.metaworld import MetaWorldEnv, MetaWorldExpert
 from mimetic.evaluation.episodes import Evaluation, evaluate_policy
 from mimetic.evaluation.video import write_video
 from mimetic.policies.bc import BCConfig, BCPolicy
-from mimetic.reporting.runs import RunDirectory
-from mimetic.reporting.study import RunField, RunOptions, Study
+from mimetic.reporting.study import CellRunDirectory, RunField, RunOptions, Study
 from mimetic.reporting.tables import escape, markdown_table, number
 from mimetic.training.config import TrainerConfig
 
@@ -122,23 +121,6 @@ class _StateKeyed:
         return self.policy.act_batch({"state": np.asarray(observations)}, episodes)
 
 
-class _CellFiles(RunDirectory):
-    """The study's folder as a cell sees it (possibly on a worker): files (the demonstration
-    store, checkpoints, videos) are written into it, while the training's metric rows are
-    kept and returned with the cell for the study to log (a worker must not rewrite
-    ``metrics.csv``)."""
-
-    def __init__(self, path: str) -> None:
-        super().__init__(path, tensorboard=False)
-        self.rows: list[tuple[str, int, dict[str, float]]] = []
-
-    def log(self, series: str, step: int, **metrics: float) -> None:
-        self.rows.append((series, int(step), {k: float(v) for k, v in metrics.items()}))
-
-    def flush_metrics(self) -> Path:
-        return self.path / "metrics.csv"
-
-
 @dataclass(frozen=True)
 class TaskOutcome:
     """One task's cell: its summary row, videos and training metric rows."""
@@ -165,8 +147,7 @@ def run(config: BcMetaWorldConfig) -> Path:
     rows = [o.row for o in outcomes]
     videos = [v for o in outcomes for v in o.videos]
     for index, outcome in enumerate(outcomes):
-        for series, step, metrics in outcome.metrics:
-            study.run_dir.log(series, step, **metrics)
+        study.log_rows(outcome.metrics)
         study.run_dir.log("tasks", index, **{k: v for k, v in outcome.row.items()
                                              if isinstance(v, float)})
     plot = _success_plot(study.plot_path("success"), rows, config.evaluation_episodes)
@@ -190,7 +171,7 @@ def run(config: BcMetaWorldConfig) -> Path:
 def _task_outcome(job: tuple[BcMetaWorldConfig, int, str, str]) -> TaskOutcome:
     """Demonstrations, both learners, their evaluation and videos for one task (a cell)."""
     config, task_index, task, run_path = job
-    files = _CellFiles(run_path)
+    files = CellRunDirectory(run_path)
     cell = stream(config.run.seed, task_index)
     demo_seeds = env_seeds(stream(cell, DEMOS), config.demonstrations)
     test_seeds = env_seeds(stream(cell, TEST), config.evaluation_episodes, exclude=demo_seeds)

@@ -67,8 +67,7 @@ from mimetic.evaluation.tasks import expert_policy, score_task
 from mimetic.evaluation.video import write_video
 from mimetic.policies.bc import BCConfig
 from mimetic.reporting.plots import line_plot
-from mimetic.reporting.runs import RunDirectory
-from mimetic.reporting.study import RunField, RunOptions, Study
+from mimetic.reporting.study import CellRunDirectory, RunField, RunOptions, Study
 from mimetic.reporting.tables import escape, interval, markdown_table, number
 from mimetic.training.config import TrainerConfig
 
@@ -208,22 +207,6 @@ class SeedOutcome:
     """Training seed 0: the rows its learners and DAgger logged, for the study's metrics."""
 
 
-class _Recorded(RunDirectory):
-    """The run directory as a cell sees it: files (checkpoints) are written where they
-    belong, metric rows are kept and handed back to the study, which logs them once (one
-    process writes ``metrics.csv`` and the TensorBoard events, on any number of workers)."""
-
-    def __init__(self, path: str | Path) -> None:
-        super().__init__(path, tensorboard=False)
-        self.rows: list[tuple[str, int, dict[str, float]]] = []
-
-    def log(self, series: str, step: int, **metrics: float) -> None:
-        self.rows.append((series, int(step), {k: float(v) for k, v in metrics.items()}))
-
-    def flush_metrics(self) -> Path:
-        return self.path / "metrics.csv"  # the study writes it
-
-
 def _seed_outcome(job: _SeedJob) -> SeedOutcome:
     """Run DAgger for training seed ``job.index``, train BC at each compared round on as many
     expert labels, and score both on the test tracks."""
@@ -233,7 +216,7 @@ def _seed_outcome(job: _SeedJob) -> SeedOutcome:
     person = config.expert == "keyboard"
     seeds = _runs(config)[index]
     progress = config.run.progress and config.run.workers == 1
-    recorder = _Recorded(job.run_path) if index == 0 else None
+    recorder = CellRunDirectory(job.run_path) if index == 0 else None
     returns: dict[tuple[str, int], np.ndarray] = {}
     successes: dict[tuple[str, int], np.ndarray] = {}
     labels: dict[tuple[str, int], int] = {}
@@ -323,8 +306,7 @@ def run(config: DaggerCarRacingConfig) -> Path:
     outcomes: list[SeedOutcome] = study.cells(
         _seed_outcome, jobs, [f"seed-{index}" for index in range(config.training_seeds)],
         "training seeds")
-    for series, step, metrics in outcomes[0].logged:
-        study.run_dir.log(series, step, **metrics)
+    study.log_rows(outcomes[0].logged)
 
     summary = summarise(config, rounds, outcomes, test_seeds, expert_scores, random_scores,
                         report)

@@ -131,6 +131,27 @@ def stored_config(kind: type, run_dir: str | os.PathLike[str]) -> Any:
         raise ValueError(f"{path}: not a configuration of this experiment ({error})") from None
 
 
+MetricRow = tuple[str, int, dict[str, float]]
+"""``(series, step, {metric: value})``: one row of ``metrics.csv``."""
+
+
+class CellRunDirectory(RunDirectory):
+    """The run directory as a cell sees it, possibly on a worker: files (checkpoints, stores,
+    videos) are written into it where they belong, while metric rows are kept in ``rows``
+    and returned with the cell for :meth:`Study.log_rows`, so one process writes
+    ``metrics.csv`` and the TensorBoard events on any number of workers."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        super().__init__(path, tensorboard=False)
+        self.rows: list[MetricRow] = []
+
+    def log(self, series: str, step: int, **metrics: float) -> None:
+        self.rows.append((series, int(step), {k: float(v) for k, v in metrics.items()}))
+
+    def flush_metrics(self) -> Path:
+        return self.path / "metrics.csv"  # the study writes it
+
+
 class Study:
     """A running study: its run directory, options, seeds, executor and cells."""
 
@@ -212,6 +233,11 @@ class Study:
     def executor(self, start_method: StartMethod = "fork", threads: int = 1) -> Executor:
         """The executor the run options ask for (local processes; ``workers`` of them)."""
         return LocalExecutor(self.options.workers, start_method, threads)
+
+    def log_rows(self, rows: Sequence[MetricRow]) -> None:
+        """Log the metric rows a cell's :class:`CellRunDirectory` collected."""
+        for series, step, metrics in rows:
+            self.run_dir.log(series, step, **metrics)
 
     def plot_path(self, name: str) -> Path:
         """``plots/<name>.png`` (where reports look for figures)."""
