@@ -10,7 +10,7 @@ from pathlib import Path
 import mimetic
 
 LAYERS: list[set[str]] = [
-    {"core"},                                                   # data types, configs, seeds
+    {"core", "peers"},                    # data types, configs, seeds; peers' scripts
     {"data", "tabular", "nn", "reporting", "control"},         # storage, MDPs, nets, reports
     {"envs", "dmp", "irl", "routes", "policies"},               # worlds, experts, models
     {"collection", "evaluation", "training"},                   # rollouts, scoring, training

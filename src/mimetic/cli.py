@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mimetic import __version__
+from mimetic.peers import PeerFailed
 from mimetic.registry import BENCHMARKS, EXPERIMENTS, EXPERTS, TRAINERS, Entry
 
 USAGE = """\
@@ -107,7 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if config is None:
             return 2
         result = entry.load_run()(config)
-    except (ValueError, FileNotFoundError, KeyError, ImportError) as error:
+    except (ValueError, FileNotFoundError, KeyError, ImportError, PeerFailed) as error:
         return _failed(f"mimetic {command} {name}", error, before, debug,
                        "--debug shows the traceback")
     except BaseException as error:  # a bug or an interrupt: mark the run, keep the traceback
@@ -256,7 +257,7 @@ def _sweep(rest: list[str], debug: bool) -> int:
             raise ValueError("--random and --sweep-seed: expected integers") from None
         folder = run_sweep(name, entry.load_run(), base, parse_grid(grid_specs), random,
                            seed, values.get("--resume"))
-    except (ValueError, FileNotFoundError, KeyError, ImportError) as error:
+    except (ValueError, FileNotFoundError, KeyError, ImportError, PeerFailed) as error:
         return _failed(f"mimetic sweep {name}", error, before, debug,
                        "mimetic sweep --help shows the grammar; --debug the traceback")
     except BaseException as error:

@@ -11,7 +11,6 @@ import pytest
 import torch
 
 from mimetic.algorithms.irl_continuous import (
-    REFERENCE_SCRIPT,
     IrlLearnerConfig,
     PPOConfig,
     _ReturnScale,
@@ -25,6 +24,7 @@ from mimetic.collection.rollouts import rollout
 from mimetic.core.types import Trajectory
 from mimetic.envs.cost_map import CostMapConfig, CostMapEnv, position_cost
 from mimetic.envs.cost_map_expert import CostMapExpert
+from mimetic.peers import PeerUnavailable
 
 CONFIG = CostMapConfig()
 
@@ -129,7 +129,6 @@ def test_imitation_reference_checks_before_running(tmp_path: Path,
     with pytest.raises(ValueError, match="no counterpart"):
         imitation_reference(sys.executable, "gail", no_peer, transitions, IrlLearnerConfig(),
                             0, [1], tmp_path)
-    with pytest.raises(FileNotFoundError, match=r"irl_reference\.py"):
+    with pytest.raises(PeerUnavailable, match=r"no such interpreter.*irl_reference\.py"):
         imitation_reference(str(tmp_path / "python"), "gail", task, transitions,
                             IrlLearnerConfig(), 0, [1], tmp_path)
-    assert REFERENCE_SCRIPT.exists()

@@ -25,10 +25,8 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import json
 import os
 import random
-import subprocess
 import tempfile
 import time
 from collections import deque
@@ -41,6 +39,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from mimetic import peers
 from mimetic.core.configs import check_choices
 from mimetic.core.executor import limit_threads
 from mimetic.core.seeding import SeedLike, numpy_generator, stream, torch_seed
@@ -815,8 +814,6 @@ def reward_correlation(reward: RewardFunction, transitions: Transitions,
 
 
 # ------------------------------------------------------------------------ the peer
-REFERENCE_SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "irl_reference.py"
-"""Runs imitation 1.0.1's GAIL or AIRL in its own venv (see its docstring for the set-up)."""
 
 
 def imitation_reference(python: str, algorithm: str, task: Any, demos: Transitions,
@@ -829,9 +826,7 @@ def imitation_reference(python: str, algorithm: str, task: Any, demos: Transitio
     """
     if task.peer_env is None:
         raise ValueError(f"{task.name}: imitation has no counterpart of this task")
-    if not Path(python).exists():
-        raise FileNotFoundError(f"reference python {python}: no such interpreter; see "
-                                f"{REFERENCE_SCRIPT} for how to set one up")
+    peers.require(python, "irl")
     folder.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(suffix=".npz", dir=folder)
     os.close(fd)
@@ -857,11 +852,6 @@ def imitation_reference(python: str, algorithm: str, task: Any, demos: Transitio
                "allow_variable_horizon": bool(getattr(task, "terminates", False))}
     environment = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     try:
-        done = subprocess.run([python, str(REFERENCE_SCRIPT)], input=json.dumps(payload),
-                              text=True, capture_output=True, env=environment, check=False)
+        return peers.run(python, "irl", request=payload, env=environment)
     finally:
         Path(name).unlink(missing_ok=True)
-    if done.returncode != 0:
-        raise RuntimeError(f"{REFERENCE_SCRIPT.name} ({algorithm}, {task.name}) failed under "
-                           f"{python}:\n{done.stderr[-3000:]}")
-    return dict(json.loads(done.stdout.strip().splitlines()[-1]))

@@ -7,7 +7,7 @@ network evaluation and to one action chunk with DDPM-100, DDIM-10 and DPM-Solver
 5 steps; the whole :meth:`~mimetic.policies.diffusion.DiffusionPolicy.sample_chunks`, with
 the observation scaling), and training samples per second (loss, backward, AdamW step;
 batch 64). The reference is ``DiffusionConditionalUnet1d`` of lerobot 0.3.2 with diffusers
-0.43.0's DDIM and DDPM schedulers, run by ``benchmarks/diffusion_reference.py`` under
+0.43.0's DDIM and DDPM schedulers, run by ``mimetic/peers/diffusion_reference.py`` under
 ``--reference-python`` (lerobot does not install beside mimetic). Speed-ups are medians'
 ratios; whether fewer solver steps keep the success rate is measured by
 ``mimetic run diffusion-multimodal`` (``docs/diffusion.md``).
@@ -15,9 +15,7 @@ ratios; whether fewer solver steps keep the success rate is measured by
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,10 +25,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from mimetic import peers
 from mimetic.reporting.runs import RunDirectory
-
-REFERENCE_SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / \
-    "diffusion_reference.py"
 
 
 @dataclass(frozen=True)
@@ -49,7 +45,7 @@ class DiffusionBenchConfig:
     """Batch of the training-throughput figure."""
     reference_python: str | None = None
     """Python of a venv with lerobot 0.3.2 (--no-deps), diffusers 0.43.0 and einops (see
-    benchmarks/diffusion_reference.py); None: only mimetic's figures."""
+    mimetic/peers/diffusion_reference.py); None: only mimetic's figures."""
     out_root: str | None = None
     """Folder that receives the run directory."""
 
@@ -148,25 +144,18 @@ def _ours(config: DiffusionBenchConfig) -> list[dict[str, Any]]:
 def _reference(config: DiffusionBenchConfig) -> dict[str, Any] | None:
     if config.reference_python is None:
         return None
-    if not Path(config.reference_python).exists():
-        raise FileNotFoundError(f"--reference-python {config.reference_python}: no such "
-                                f"interpreter; see {REFERENCE_SCRIPT} for how to set one up")
     condition = OBSERVATION_HORIZON * sum(SHAPES.values())
-    payload = json.dumps({"sizes": [{"down_dims": list(s), "step_embed": config.step_embedding}
-                                    for s in config.sizes],
-                          "action_dim": ACTION_DIM, "condition_dim": condition,
-                          "horizon": HORIZON, "train_batch": config.train_batch,
-                          "repeats": config.repeats})
-    done = subprocess.run([config.reference_python, str(REFERENCE_SCRIPT)], input=payload,
-                          text=True, capture_output=True, check=False)
-    if done.returncode != 0:
-        raise RuntimeError(f"{REFERENCE_SCRIPT} failed under {config.reference_python}:\n"
-                           f"{done.stderr[-2000:]}")
-    return dict(json.loads(done.stdout))
+    return peers.run(config.reference_python, "diffusion", request={
+        "sizes": [{"down_dims": list(s), "step_embed": config.step_embedding}
+                  for s in config.sizes],
+        "action_dim": ACTION_DIM, "condition_dim": condition, "horizon": HORIZON,
+        "train_batch": config.train_batch, "repeats": config.repeats})
 
 
 def run(config: DiffusionBenchConfig) -> Path:
     """Time both; returns the run directory."""
+    if config.reference_python is not None:  # before anything is timed or written
+        peers.require(config.reference_python, "diffusion")
     run_dir = RunDirectory.create("bench-diffusion", config.out_root)
     run_dir.write_config(config)
     threads = torch.get_num_threads()
@@ -214,7 +203,7 @@ def run(config: DiffusionBenchConfig) -> Path:
                          f"{ratio['training']:.2f}x the samples per second.")
     else:
         lines += ["", "No reference run (pass --reference-python, see "
-                      "benchmarks/diffusion_reference.py)."]
+                      "mimetic/peers/diffusion_reference.py)."]
     run_dir.write_summary(summary)
     run_dir.write_markdown("\n".join(lines) + "\n")
     print("\n".join(lines))

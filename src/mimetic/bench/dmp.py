@@ -3,7 +3,7 @@
 CPU time of the fit + reproduction of every demonstration (50 basis functions per dimension,
 1,000 samples, starting at rest: the same protocol for every library) and of one DMP rolled
 out to many new goals at once; in the same run, movement_primitives and pydmps through
-``benchmarks/dmp_reference.py`` run by ``--reference-python`` (a virtual environment where
+``mimetic/peers/dmp_reference.py`` run by ``--reference-python`` (a virtual environment where
 they are installed; they are not mimetic dependencies). Every library runs in its own process
 with one BLAS thread (``OMP_NUM_THREADS=1`` and friends) and is timed by CPU time, so the
 machine's load (printed beside the figures) does not enter the ratio. mimetic runs twice:
@@ -24,11 +24,11 @@ from typing import Any
 
 import numpy as np
 
+from mimetic import peers
 from mimetic.data.lasa import load_lasa
 from mimetic.dmp.discrete import DMPConfig, RegressionCache, fit, integrate, rollout_many
 from mimetic.reporting.runs import RunDirectory
 
-REFERENCE_SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "dmp_reference.py"
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
 
@@ -108,19 +108,19 @@ def _ours(config: DmpBenchConfig, hold: str, substeps: int) -> dict[str, Any]:
 
 def _references(config: DmpBenchConfig) -> dict[str, Any]:
     python = config.reference_python or sys.executable
-    if not REFERENCE_SCRIPT.is_file():
-        return {"error": f"{REFERENCE_SCRIPT} not found (run from a source checkout)"}
-    result = subprocess.run([python, str(REFERENCE_SCRIPT), str(config.reference_goals)],
-                            capture_output=True, text=True, check=False, timeout=1800,
-                            env={**os.environ, **ONE_THREAD})
-    if result.returncode != 0:
-        return {"error": f"{python} {REFERENCE_SCRIPT.name} failed: "
-                         f"{(result.stderr or result.stdout).strip()[-400:]}"}
-    return dict(json.loads(result.stdout.strip().splitlines()[-1]))
+    if config.reference_python is None and (why := peers.problem(python, "dmp")) is not None:
+        return {"error": f"not run: {python} {why} (give --reference-python)"}
+    try:
+        return peers.run(python, "dmp", args=[str(config.reference_goals)], timeout=1800,
+                         env={**os.environ, **ONE_THREAD})
+    except peers.PeerFailed as error:
+        return {"error": str(error)[-400:]}
 
 
 def run(config: DmpBenchConfig) -> Path:
     """Run the benchmark, print the comparison and write the run directory."""
+    if config.reference_python is not None:  # before anything is timed or written
+        peers.require(config.reference_python, "dmp")
     run_dir = RunDirectory.create("bench-dmp", config.out_root)
     run_dir.write_config(config)
     load_before = os.getloadavg()
@@ -151,16 +151,16 @@ def run(config: DmpBenchConfig) -> Path:
         lines.append(f"{name + ', demo v0':<36}{'':>20}{moving['mean_error']:>11.3f}"
                      f"{moving['mean_rmse']:>8.3f}{moving['worst_demo_error']:>8.2f}"
                      f"{moving['mean_end_error']:>8.3f}")
-    peers = {n: r for n, r in rows.items() if not n.startswith("mimetic") and "error" not in r}
+    others = {n: r for n, r in rows.items() if not n.startswith("mimetic") and "error" not in r}
     summary: dict[str, Any] = {"benchmark": "dmp", "rows": rows,
                                "load_average": {"before": load_before, "after": load_after}}
-    if peers:
-        fastest = min(peers, key=lambda n: peers[n]["fit_and_rollout_seconds"])
-        best_error = min(r["mean_error"] for r in peers.values())
+    if others:
+        fastest = min(others, key=lambda n: others[n]["fit_and_rollout_seconds"])
+        best_error = min(r["mean_error"] for r in others.values())
         summary["faster_reference"] = fastest
         summary["speedups"] = {}
         for name, row in ours.items():
-            ratio = peers[fastest]["fit_and_rollout_seconds"] / row["fit_and_rollout_seconds"]
+            ratio = others[fastest]["fit_and_rollout_seconds"] / row["fit_and_rollout_seconds"]
             summary["speedups"][name] = ratio
             verdict = ("lower" if row["mean_error"] < best_error else "not lower")
             lines.append(f"{name}: {ratio:.1f}x faster (CPU time) than the faster reference "

@@ -11,7 +11,7 @@ Peak memory is the transition model's bytes plus the peak that ``tracemalloc`` (
 its buffers to it) sees during one iteration. Building the dense model is not timed.
 
 With ``--reference-python`` (a virtual environment with imitation 1.0.1) the same MDPs of
-``--reference-sizes`` go to ``benchmarks/mce_reference.py``, which times imitation's MCE IRL
+``--reference-sizes`` go to ``mimetic/peers/mce_reference.py``, which times imitation's MCE IRL
 passes (``mce_partition_fh`` and ``mce_occupancy_measures``, on its dense model) in a process
 with one BLAS thread; ours is timed by CPU time too, with BLAS held to one thread
 (``threadpoolctl``: with two, OpenBLAS's idle threads spin and add CPU time that buys no wall
@@ -22,10 +22,8 @@ model.
 from __future__ import annotations
 
 import gc
-import json
 import os
 import platform
-import subprocess
 import tempfile
 import time
 import tracemalloc
@@ -38,6 +36,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from mimetic import peers
 from mimetic.bench.dense_reference import dense_maxent_gradient, dense_transitions
 from mimetic.irl.maxent import (
     MaxEntStatistics,
@@ -76,7 +75,7 @@ class IrlBenchConfig:
     seed: int = 0
     """Seed of theta and the demonstrations."""
     reference_python: str | None = None
-    """Python of a venv with imitation 1.0.1 (benchmarks/mce_reference.py times its MCE IRL
+    """Python of a venv with imitation 1.0.1 (mimetic/peers/mce_reference.py times its MCE IRL
     passes on the same MDPs); None: no reference."""
     reference_sizes: tuple[int, ...] = (16, 32, 64)
     """Side lengths the reference runs on (its dense model needs 8 S^2 A bytes)."""
@@ -84,7 +83,6 @@ class IrlBenchConfig:
     """Folder that receives the run directory."""
 
 
-REFERENCE_SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "mce_reference.py"
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
@@ -117,6 +115,8 @@ def _sparse_gradient(mdp: TabularMDP, theta: np.ndarray, statistics: MaxEntStati
 
 def run(config: IrlBenchConfig) -> Path:
     """Run the benchmark, print the table and write the run directory."""
+    if config.reference_python is not None and set(config.sizes) & set(config.reference_sizes):
+        peers.require(config.reference_python, "mce")  # before anything is timed or written
     with threadpool_limits(limits=1):  # one BLAS thread, as the reference gets
         return _run(config)
 
@@ -227,17 +227,13 @@ def _reference(config: IrlBenchConfig, cases: list[tuple[int, float, Path]],
                rows: list[dict[str, Any]]) -> dict[str, Any]:
     """imitation's MCE IRL passes on the saved MDPs, beside our causal variant."""
     assert config.reference_python is not None
-    if not REFERENCE_SCRIPT.is_file():
-        return {"error": f"{REFERENCE_SCRIPT} not found (run from a source checkout)"}
-    done = subprocess.run([config.reference_python, str(REFERENCE_SCRIPT),
-                           *(str(path) for _, _, path in cases)], capture_output=True,
-                          text=True, check=False, timeout=3600,
-                          env={**os.environ, **ONE_THREAD})
-    if done.returncode != 0:
-        error = (done.stderr or done.stdout).strip()[-400:]
+    try:
+        result = peers.run(config.reference_python, "mce",
+                           args=[str(path) for _, _, path in cases], timeout=3600,
+                           env={**os.environ, **ONE_THREAD})
+    except peers.PeerFailed as error:
         print(f"imitation reference failed: {error}")
-        return {"error": error}
-    result = dict(json.loads(done.stdout.strip().splitlines()[-1]))
+        return {"error": str(error)}
     print(f"\nbeside imitation {result['imitation']}'s MCE IRL (dense passes, 1 BLAS thread, "
           "CPU seconds):")
     print(f"{'states':>8} {'slip':>5} {'imitation passes':>17} {'imitation train':>16} "

@@ -4,7 +4,7 @@ For each task and method, one run of ``steps`` environment steps of the full loo
 rollouts, the reward update (GAIL's / AIRL's discriminator, GCL's importance-sampled cost
 step) and the PPO update -- on one torch thread, from the same demonstrations, with the same
 PPO settings, beside imitation 1.0.1's GAIL and AIRL (``--reference-python``, a venv set up
-as ``benchmarks/irl_reference.py`` describes) in the same run. Figures: wall-clock steps per
+as ``mimetic/peers/irl_reference.py`` describes) in the same run. Figures: wall-clock steps per
 second and steps per CPU second (the latter is less sensitive to other load on a shared
 machine; the load average is printed beside them). Learning quality is measured by
 ``mimetic run irl-continuous`` (``docs/irl-continuous.md``), not here.
@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from mimetic import peers
 from mimetic.algorithms.irl_continuous import (
     IrlLearnerConfig,
     PPOConfig,
@@ -55,7 +56,7 @@ class IrlContinuousBenchConfig:
     gcl: GCLConfig = field(default_factory=GCLConfig)
     """GCL's cost update."""
     reference_python: str | None = None
-    """Python of a venv with imitation 1.0.1 (benchmarks/irl_reference.py); None: ours
+    """Python of a venv with imitation 1.0.1 (mimetic/peers/irl_reference.py); None: ours
     only."""
     seed: int = 0
     """Seed of the demonstrations and the learners."""
@@ -73,6 +74,8 @@ class IrlContinuousBenchConfig:
 
 def run(config: IrlContinuousBenchConfig) -> Path:
     """Time every (task, method) and the peer's; returns the run directory."""
+    if config.reference_python is not None:  # before anything is timed or written
+        peers.require(config.reference_python, "irl")
     run_dir = RunDirectory.create("bench-irl-continuous", config.out_root)
     run_dir.write_config(config)
     load_before = list(os.getloadavg())

@@ -3,7 +3,7 @@ on the same actions, and the seconds per step of each.
 
 The scripted expert drives mimetic's environment from ``episodes`` random starts; its
 actions are replayed open-loop in gym-pusht from the same starts
-(``benchmarks/pusht_reference.py``, run by ``--reference-python``: a virtual environment
+(``mimetic/peers/pusht_reference.py``, run by ``--reference-python``: a virtual environment
 with gym-pusht, which cannot be installed beside mimetic's extras). Reported per step
 ``1, 10, 50, ...``: the median and 90th percentile over episodes of the distance between
 the two pushers, the two blocks, their angles and coverages; the share of episodes with the
@@ -15,9 +15,7 @@ step agrees closely.
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -26,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from mimetic import peers
 from mimetic.core.seeding import numpy_generator
 from mimetic.reporting.runs import RunDirectory
 
-REFERENCE_SCRIPT = Path(__file__).resolve().parents[3] / "benchmarks" / "pusht_reference.py"
 MARKS = (1, 10, 50, 100, 200, 300)
 
 
@@ -44,7 +42,7 @@ class PushTBenchConfig:
     one_step_states: int = 500
     """Visited states each given one action in both environments."""
     reference_python: str | None = None
-    """Python of a venv with gym-pusht 0.1.8 (see benchmarks/pusht_reference.py); None:
+    """Python of a venv with gym-pusht 0.1.8 (see mimetic/peers/pusht_reference.py); None:
     this interpreter, if gym_pusht imports here."""
     seed: int = 0
     """Seeds the starts, the expert and the choice of one-step states."""
@@ -112,18 +110,12 @@ def _ours(config: PushTBenchConfig) -> dict[str, Any]:
 
 
 def _reference(config: PushTBenchConfig, request: dict[str, Any]) -> dict[str, Any]:
-    python = config.reference_python or sys.executable
-    if not Path(python).exists():
-        raise FileNotFoundError(f"--reference-python {python}: no such interpreter; see "
-                                f"{REFERENCE_SCRIPT} for how to set one up")
-    payload = json.dumps({k: request[k] for k in ("starts", "actions", "one_step_states",
-                                                  "one_step_actions")})
-    done = subprocess.run([python, str(REFERENCE_SCRIPT)], input=payload, text=True,
-                          capture_output=True, check=False)
-    if done.returncode != 0:
-        raise RuntimeError(f"{REFERENCE_SCRIPT} failed under {python} (is gym-pusht 0.1.8 "
-                           f"installed there?):\n{done.stderr[-2000:]}")
-    return dict(json.loads(done.stdout))
+    return peers.run(_python(config), "pusht", request={
+        k: request[k] for k in ("starts", "actions", "one_step_states", "one_step_actions")})
+
+
+def _python(config: PushTBenchConfig) -> str:
+    return config.reference_python or sys.executable
 
 
 def distances(ours: np.ndarray, theirs: np.ndarray) -> dict[str, np.ndarray]:
@@ -168,6 +160,7 @@ def compare(ours: dict[str, Any], theirs: dict[str, Any], threshold: float = 0.9
 
 def run(config: PushTBenchConfig) -> Path:
     """Run the comparison; returns the run directory."""
+    peers.require(_python(config), "pusht")  # before anything is timed or written
     run_dir = RunDirectory.create("bench-pusht", config.out_root)
     run_dir.write_config(config)
     load = os.getloadavg()

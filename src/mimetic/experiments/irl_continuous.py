@@ -33,7 +33,7 @@ cell of the study, run on the executor (``--workers``, spawned processes) and sa
 finishes; ``--resume RUN_DIR`` skips the saved ones.
 
 With ``--reference-python`` (a venv with imitation 1.0.1, see
-``benchmarks/irl_reference.py``), imitation's GAIL and AIRL run on the same demonstrations,
+``mimetic/peers/irl_reference.py``), imitation's GAIL and AIRL run on the same demonstrations,
 environment budget and PPO settings, and are scored on the same test seeds, side by side
 (cost map: the same task file; Reacher: imitation's gymnasium 0.29 has Reacher-v4 only).
 
@@ -56,6 +56,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from mimetic import peers
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.irl_continuous import (
     IrlLearnerConfig,
@@ -137,7 +138,7 @@ class IrlContinuousConfig:
     """Also train PPO on the true reward with the re-optimisation budget: what the RL step
     reaches when the reward is right (the ceiling of re-optimisation)."""
     reference_python: str | None = None
-    """Python of a venv with imitation 1.0.1 (benchmarks/irl_reference.py): its GAIL and
+    """Python of a venv with imitation 1.0.1 (mimetic/peers/irl_reference.py): its GAIL and
     AIRL run beside ours; None: ours only."""
     videos: bool = True
     """Write one video per method and task (first training seed)."""
@@ -159,7 +160,8 @@ class IrlContinuousConfig:
                 raise ValueError(f"{name}: expected >= 1 or None, got {getattr(self, name)}")
         if self.reference_python is not None and not Path(self.reference_python).exists():
             raise ValueError(f"reference_python: {self.reference_python} does not exist; "
-                             "create the venv described in benchmarks/irl_reference.py")
+                             "create the venv described in the docstring of "
+                             "mimetic/peers/irl_reference.py (python -m mimetic.peers irl)")
 
     def effective(self) -> IrlContinuousConfig:
         """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
@@ -418,6 +420,8 @@ def run(config: IrlContinuousConfig) -> Path:
     require(*(["mujoco"] if set(config.tasks) & {"reacher", "double-pendulum"} else []),
             *(["video"] if config.videos else []), what=f"irl-continuous --tasks "
             f"{' '.join(config.tasks)}")
+    if config.reference_python is not None:  # before any cell trains
+        peers.require(config.reference_python, "irl")
     study = Study.start("irl-continuous", config)
     executor = study.executor(start_method="spawn")
     summary: dict[str, Any] = {"tasks": {}, "machine_load": _load()}

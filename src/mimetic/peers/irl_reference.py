@@ -11,7 +11,7 @@ gymnasium 0.29.1's ``*-v4`` MuJoCo envs target)::
     /work/peers/imitation/bin/pip install torch==2.13.0
     /work/peers/imitation/bin/pip install imitation==1.0.1 "gymnasium[mujoco]==0.29.1" \\
         stable-baselines3==2.2.1 torch==2.13.0 mujoco==2.3.7 "numpy<2"
-    /work/peers/imitation/bin/python benchmarks/irl_reference.py < payload.json
+    /work/peers/imitation/bin/python "$(python -m mimetic.peers irl)" < payload.json
 
 (imitation's own pins accept this set as it is; ``pip check`` is clean. The resolver also
 brings in numpy 1.26.4, scipy 1.17.1, sacred 0.8.7, datasets 5.0.1, seals 0.2.1.)

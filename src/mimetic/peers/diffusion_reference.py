@@ -39,7 +39,7 @@ def load_unet() -> Any:
                          "(pip install --no-deps lerobot==0.3.2)")
     source = Path(next(iter(spec.submodule_search_locations))) / "policies" / "diffusion" / \
         "modeling_diffusion.py"
-    stand_ins = {
+    stand_ins: dict[str, dict[str, Any]] = {
         "torchvision": {},
         "lerobot": {}, "lerobot.policies": {}, "lerobot.policies.diffusion": {},
         "lerobot.constants": {"ACTION": "action", "OBS_ENV_STATE": "observation.environment_state",
