@@ -5,6 +5,7 @@ the tree shows the architecture."""
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import mimetic
@@ -39,11 +40,14 @@ def _imports() -> dict[tuple[str, str], list[str]]:
             continue
         package = relative.parts[0] if len(relative.parts) > 1 else relative.stem
         for node in ast.walk(ast.parse(path.read_text())):
-            names = ([node.module] if isinstance(node, ast.ImportFrom) and node.module
+            names = ([f"mimetic.{a.name}" for a in node.names]  # from mimetic import peers
+                     if isinstance(node, ast.ImportFrom) and node.module == "mimetic"
+                     else [node.module] if isinstance(node, ast.ImportFrom) and node.module
                      else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
             for name in names:
                 parts = name.split(".")
-                if parts[0] == "mimetic" and len(parts) > 1 and parts[1] != package:
+                if (parts[0] == "mimetic" and len(parts) > 1 and parts[1] != package
+                        and not parts[1].startswith("__")):  # __version__ is no package
                     found.setdefault((package, parts[1]), []).append(str(relative))
     return found
 
@@ -67,3 +71,18 @@ def test_the_check_sees_lazy_imports() -> None:
     imports = _imports()
     assert ("policies", "registry") in imports  # imported inside a function
     assert ("bench", "experiments") not in imports
+    assert ("bench", "peers") in imports  # from mimetic import peers
+
+
+def test_the_architecture_page_shows_this_layer_map() -> None:
+    page = (Path(__file__).parents[1] / "docs" / "architecture.md").read_text()
+    rows = [line for line in page.splitlines() if re.match(r"\| \d+ \|", line)]
+    shown = [set(re.findall(r"`(\w+)`", row.split("|")[2])) for row in rows]
+    assert shown == LAYERS, "docs/architecture.md's table differs from LAYERS"
+
+
+def test_every_folder_says_what_it_is_for() -> None:
+    root = Path(mimetic.__file__).parent
+    silent = [str(init.relative_to(root)) for init in sorted(root.rglob("__init__.py"))
+              if not ast.get_docstring(ast.parse(init.read_text()))]
+    assert not silent, f"__init__.py without a docstring: {silent}"
