@@ -38,6 +38,7 @@ def load_entry(target: str) -> Any:
 
 
 _GRID = "mimetic.experiments.irl_gridworld"
+_TABULAR = "mimetic.irl.tabular_jobs"
 
 EXPERIMENTS: dict[str, Entry] = {
     "quickstart": Entry(f"{_GRID}:quickstart_config", f"{_GRID}:run_quickstart",
@@ -130,9 +131,9 @@ TRAINERS: dict[str, Entry] = {
     "hydra": Entry("mimetic.algorithms.hydra:TrainHydraConfig", "mimetic.algorithms.hydra:run",
                    "HYDRA (Belkhale et al. 2023) from a store with waypoint and mode labels "
                    "(--data FILE.hdf5), on one process or under torchrun."),
-    "maxent-irl": Entry(f"{_GRID}:TrainMaxEntConfig", f"{_GRID}:train",
+    "maxent-irl": Entry(f"{_TABULAR}:TrainMaxEntConfig", f"{_TABULAR}:train",
                         "Maximum Entropy IRL (Ziebart et al. 2008) on a tabular world."),
-    "apprenticeship": Entry(f"{_GRID}:TrainApprenticeshipConfig", f"{_GRID}:train",
+    "apprenticeship": Entry(f"{_TABULAR}:TrainApprenticeshipConfig", f"{_TABULAR}:train",
                             "Apprenticeship learning (Abbeel & Ng 2004) on a tabular world."),
 }
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from mimetic.algorithms.irl_continuous import PPOConfig
 from mimetic.bench.irl_continuous import IrlContinuousBenchConfig, _markdown, _ratios, run
+from mimetic.irl.ppo import PPOConfig
 
 
 def test_tiny_bench(tmp_path: Path) -> None:

@@ -20,7 +20,7 @@ from mimetic.control.waypoints import (
 )
 from mimetic.core.rotations import quaternion_multiply, rotvec_to_quaternion
 from mimetic.envs import robosuite_tasks
-from mimetic.envs.robosuite_experts import HORIZONS, record_episode
+from mimetic.envs.robosuite_experts import HORIZONS, scripted_demonstration
 from mimetic.envs.robosuite_tasks import RobosuiteEnv
 
 pytestmark = pytest.mark.slow
@@ -100,7 +100,7 @@ def test_the_waypoint_controller_reaches_a_waypoint_on_the_arm(lift: RobosuiteEn
 def test_the_noisy_demonstrators_succeed(task: str, episodes: int) -> None:
     env = RobosuiteEnv(task, "state", max_episode_steps=HORIZONS[task])
     try:
-        outcomes = [record_episode(env, seed) for seed in range(episodes)]
+        outcomes = [scripted_demonstration(env, seed) for seed in range(episodes)]
     finally:
         env.close()
     assert [ok for _, ok in outcomes] == [True] * episodes

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import mimetic.envs  # noqa: F401  (registers the environments)
-from mimetic.evaluation.video import record_episode, write_video
+from mimetic.evaluation.video import record_video, write_video
 
 
 def test_write_video_round_trips_frame_count_and_size(tmp_path: Path) -> None:
@@ -22,10 +22,10 @@ def test_write_video_round_trips_frame_count_and_size(tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == ["clip.mp4"]  # no temporary left
 
 
-def test_record_episode_of_a_gridworld(tmp_path: Path) -> None:
+def test_record_video_of_a_gridworld(tmp_path: Path) -> None:
     env = gym.make("mimetic/GridWorld-v0", size=6, macrocells=3, horizon=8,
                    render_mode="rgb_array")
-    path, episode_return = record_episode(env, lambda o: 3, horizon=8, seed=0,
+    path, episode_return = record_video(env, lambda o: 3, horizon=8, seed=0,
                                           path=tmp_path / "episode.mp4", fps=4)
     assert imageio.get_reader(path).count_frames() == 9
     assert np.isfinite(episode_return)

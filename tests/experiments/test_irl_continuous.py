@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mimetic.algorithms.irl_continuous import PPOConfig
 from mimetic.experiments.irl_continuous import IrlContinuousConfig, _binned_curve, run
 from mimetic.irl.gcl import GCLConfig
+from mimetic.irl.ppo import PPOConfig
 from mimetic.reporting.study import RunOptions
 
 

@@ -1,2 +1,3 @@
 """Learning algorithms that compose the layers below: behaviour cloning, DAgger, Diffusion
-Policy and HYDRA training, the store training job, and the continuous inverse-RL loop."""
+Policy and HYDRA training, and the store training job (inverse RL lives in
+:mod:`mimetic.irl`)."""

@@ -152,14 +152,14 @@ def _lane(config: EvalBenchConfig, horizon: int) -> Setup:
 
 def _lift(config: EvalBenchConfig, horizon: int) -> Setup:
     from mimetic.algorithms.hydra import HydraLearnerConfig, relabel, train_hydra
-    from mimetic.envs.robosuite_experts import record_episode
+    from mimetic.envs.robosuite_experts import scripted_demonstration
     from mimetic.envs.robosuite_tasks import RobosuiteEnv
     from mimetic.training.config import TrainerConfig
 
     make = partial(RobosuiteEnv, "Lift", "state", max_episode_steps=horizon)
     env = make()
     seeds = env_seeds(stream(config.seed, 0), config.demonstrations)
-    demos = [relabel(record_episode(env, s)[0]) for s in seeds]
+    demos = [relabel(scripted_demonstration(env, s)[0]) for s in seeds]
     env.close()
     policy = train_hydra(demos, HydraLearnerConfig(trainer=TrainerConfig(
         steps=config.training_steps, batch_size=64, checkpoint_every=0)),

@@ -18,19 +18,16 @@ from pathlib import Path
 from typing import Any, Literal
 
 from mimetic import peers
-from mimetic.algorithms.irl_continuous import (
-    IrlLearnerConfig,
-    PPOConfig,
-    imitation_reference,
-    learn_reward,
-    transitions_of,
-)
 from mimetic.collection.rollouts import rollout
 from mimetic.core.configs import check_choices
 from mimetic.core.seeding import env_seeds, stream
 from mimetic.envs.irl_tasks import TASK_NAMES, TaskName, continuous_irl_task
 from mimetic.irl.adversarial import AdversarialConfig
+from mimetic.irl.continuous import IrlLearnerConfig, learn_reward
 from mimetic.irl.gcl import GCLConfig
+from mimetic.irl.imitation_peer import imitation_reference
+from mimetic.irl.ppo import PPOConfig
+from mimetic.irl.transitions import transitions_of
 from mimetic.reporting.runs import RunDirectory
 
 BenchTask = TaskName

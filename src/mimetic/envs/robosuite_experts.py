@@ -11,7 +11,7 @@ waypoints (the high level) are exact: the premise of HYDRA's action relabelling.
 Every step records ``(s, a, w, m)``: the action executed, the waypoint ``w`` (in waypoint
 segments the target being reached; in dense segments the pose where the segment ends, as for
 human data, :func:`~mimetic.control.waypoints.segment_waypoints`), and the mode ``m``
-(0 waypoint, 1 dense). :func:`record_episode` returns a
+(0 waypoint, 1 dense). :func:`scripted_demonstration` returns a
 :class:`~mimetic.core.types.Trajectory` with ``labels = {"waypoints", "modes"}``.
 
 Needs the optional extra ``robosuite``.
@@ -281,7 +281,7 @@ class _Noise:
 
 
 # ----------------------------------------------------------------------------- recording
-def record_episode(env: RobosuiteEnv, seed: int, config: ExpertConfig | None = None,
+def scripted_demonstration(env: RobosuiteEnv, seed: int, config: ExpertConfig | None = None,
                    noisy: bool = True) -> tuple[Trajectory, bool]:
     """One demonstration from ``env.reset(seed=seed)``: a trajectory with
     ``labels = {"waypoints": (T, 7), "modes": (T,)}`` and ``info``-free steps, and whether

@@ -1,6 +1,6 @@
 """mp4 videos of rollouts (imageio with its bundled ffmpeg; no system install needed).
 
-``record_episode`` runs one episode of an environment created with ``render_mode="rgb_array"``
+``record_video`` runs one episode of an environment created with ``render_mode="rgb_array"``
 and writes its frames; ``write_video`` writes any ``(T, H, W, 3)`` uint8 frames. Files are
 written to a temporary name and renamed, so a crash never leaves half a video.
 """
@@ -49,7 +49,7 @@ def write_video(frames: Sequence[np.ndarray] | np.ndarray, path: str | os.PathLi
     return path
 
 
-def record_episode(env: Any, act: Callable[[Any], Any], horizon: int, seed: int,
+def record_video(env: Any, act: Callable[[Any], Any], horizon: int, seed: int,
                    path: str | os.PathLike[str], fps: int = 20) -> tuple[Path, float]:
     """Roll out ``act`` in ``env`` (``render_mode="rgb_array"``); returns the video and the
     episode's return."""

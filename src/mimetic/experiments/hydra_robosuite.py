@@ -138,7 +138,7 @@ def record_demonstrations(task: str, observation: str, count: int, seeds: list[i
                           expert: ExpertConfig) -> tuple[list[Trajectory], int]:
     """The first ``count`` successful demonstrations over ``seeds``, and how many episodes
     were attempted."""
-    from mimetic.envs.robosuite_experts import record_episode
+    from mimetic.envs.robosuite_experts import scripted_demonstration
 
     env = _make_env(task, observation)
     demos: list[Trajectory] = []
@@ -147,7 +147,7 @@ def record_demonstrations(task: str, observation: str, count: int, seeds: list[i
         for seed in seeds:
             if len(demos) == count:
                 break
-            trajectory, success = record_episode(env, seed, expert)
+            trajectory, success = scripted_demonstration(env, seed, expert)
             attempted += 1
             if success:
                 demos.append(trajectory)

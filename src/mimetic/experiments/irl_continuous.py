@@ -58,17 +58,6 @@ import numpy as np
 
 from mimetic import peers
 from mimetic.algorithms.bc import LearnerConfig, train_bc
-from mimetic.algorithms.irl_continuous import (
-    IrlLearnerConfig,
-    PPOConfig,
-    Transitions,
-    TrueReward,
-    imitation_reference,
-    learn_reward,
-    reoptimise,
-    reward_correlation,
-    transitions_of,
-)
 from mimetic.collection.rollouts import Episode, rollout
 from mimetic.core.configs import check_choices
 from mimetic.core.extras import require
@@ -84,7 +73,13 @@ from mimetic.envs.irl_tasks import (
 from mimetic.evaluation.episodes import EachEpisode, evaluate_policy
 from mimetic.evaluation.video import write_video
 from mimetic.irl.adversarial import AdversarialConfig
+from mimetic.irl.continuous import IrlLearnerConfig, learn_reward, reoptimise
 from mimetic.irl.gcl import GCLConfig
+from mimetic.irl.imitation_peer import imitation_reference
+from mimetic.irl.metrics import transition_reward_correlation
+from mimetic.irl.ppo import PPOConfig
+from mimetic.irl.rewards import TrueReward
+from mimetic.irl.transitions import Transitions, transitions_of
 from mimetic.policies.bc import BCConfig
 from mimetic.reporting.plots import interval_plot, reward_heatmaps
 from mimetic.reporting.study import RunField, RunOptions, Study
@@ -365,7 +360,7 @@ def _seed_run(config: IrlContinuousConfig, kit: ContinuousIrlTask, budget: TaskB
                          env_steps=learned.env_steps, curve=learned.curve,
                          rounds=[vars(r) for r in learned.rounds])
             entry["returns"], entry["successes"] = _scores(kit, learned, test_seeds)
-            entry["correlation"] = reward_correlation(learned.reward, *pool)
+            entry["correlation"] = transition_reward_correlation(pool[1], learned.reward, pool[0])
             again = reoptimise(train_make, learned.reward, demo_transitions,
                                replace(learner, steps=reopt_steps,
                                        seed=env_seed(stream(task_stream, _REOPT, index,

@@ -8,15 +8,23 @@
   experiments also report the demonstrations' mean return).
 * **Feature-expectation distance** (Abbeel & Ng 2004): ``||mu_E - mu(pi)||_2``.
 * **Reward correlation**: Pearson correlation of learned and true state rewards (IRL rewards
-  are defined only up to scale and shift, so correlation, not error, is the fair comparison).
+  are defined only up to scale and shift, so correlation, not error, is the fair comparison);
+  on continuous tasks, of the learned and true rewards of the same transitions
+  (:func:`transition_reward_correlation`). Both take the true reward first.
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mimetic.tabular.mdp import TabularMDP
 from mimetic.tabular.planning import policy_value, value_iteration
+
+if TYPE_CHECKING:  # the tabular metrics load no torch
+    from mimetic.irl.rewards import RewardFunction
+    from mimetic.irl.transitions import Transitions
 
 
 def optimal_value(mdp: TabularMDP, reward: np.ndarray) -> float:
@@ -67,3 +75,15 @@ def reward_correlation(true_reward: np.ndarray, learned_reward: np.ndarray) -> f
     b = np.asarray(learned_reward, dtype=np.float64) - np.mean(learned_reward)
     denominator = float(np.linalg.norm(a) * np.linalg.norm(b))
     return float(a @ b) / denominator if denominator > 0 else 0.0
+
+
+def transition_reward_correlation(true_rewards: np.ndarray, reward: RewardFunction,
+                                  transitions: Transitions) -> float:
+    """Pearson correlation of the true rewards ``(N,)`` of ``transitions`` and the learned
+    ``reward`` on them (0 when either is constant to 1e-12)."""
+    learned = reward(transitions.observations, transitions.actions,
+                     transitions.next_observations, transitions.terminated)
+    true_rewards = np.asarray(true_rewards, np.float64)
+    if learned.std() < 1e-12 or true_rewards.std() < 1e-12:
+        return 0.0
+    return float(np.corrcoef(learned, true_rewards)[0, 1])

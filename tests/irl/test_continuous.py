@@ -10,20 +10,15 @@ import numpy as np
 import pytest
 import torch
 
-from mimetic.algorithms.irl_continuous import (
-    IrlLearnerConfig,
-    PPOConfig,
-    _ReturnScale,
-    imitation_reference,
-    learn_reward,
-    reoptimise,
-    reward_correlation,
-    transitions_of,
-)
 from mimetic.collection.rollouts import rollout
 from mimetic.core.types import Trajectory
 from mimetic.envs.cost_map import CostMapConfig, CostMapEnv, position_cost
 from mimetic.envs.cost_map_expert import CostMapExpert
+from mimetic.irl.continuous import IrlLearnerConfig, learn_reward, reoptimise
+from mimetic.irl.imitation_peer import imitation_reference
+from mimetic.irl.metrics import transition_reward_correlation
+from mimetic.irl.ppo import PPOConfig, ReturnScale
+from mimetic.irl.transitions import transitions_of
 from mimetic.peers import PeerUnavailable
 
 CONFIG = CostMapConfig()
@@ -65,7 +60,7 @@ def test_transitions_of(demonstrations: list[Trajectory]) -> None:
 
 def test_return_scale_divides_by_the_return_std() -> None:
     rewards = np.random.default_rng(0).normal(2.0, 3.0, (500, 4))
-    scaled = _ReturnScale(4, gamma=0.0)(rewards, np.zeros((500, 4), bool))
+    scaled = ReturnScale(4, gamma=0.0)(rewards, np.zeros((500, 4), bool))
     np.testing.assert_allclose(scaled, rewards / rewards.std(), rtol=1e-9)
 
 
@@ -102,7 +97,7 @@ def test_learning_on_the_point_mass(method: str, demonstrations: list[Trajectory
                for s in range(5)]
     pool = transitions_of(demonstrations + randoms)
     truth = -position_cost(CONFIG, pool.next_observations)
-    assert reward_correlation(result.reward, pool, truth) > 0.5
+    assert transition_reward_correlation(truth, result.reward, pool) > 0.5
 
 
 def test_reoptimising_the_true_reward_matches_plain_rl(demonstrations: list[Trajectory]
