@@ -13,7 +13,7 @@ from pathlib import Path
 
 from mimetic import __version__
 from mimetic.peers import PeerFailed
-from mimetic.registry import BENCHMARKS, EXPERIMENTS, EXPERTS, TRAINERS, Entry
+from mimetic.registry import BENCHMARKS, EXPERIMENTS, EXPERTS, RECORDERS, TRAINERS, Entry
 
 USAGE = """\
 usage: mimetic COMMAND NAME [OPTIONS]
@@ -26,6 +26,7 @@ commands:
   bench NAME       run a benchmark and print its figures       (mimetic bench --list)
   check-expert ENV measure an expert before it teaches: return, recovery from forced
                    mistakes, predictability of its labels (mimetic check-expert --list)
+  record NAME      record demonstrations into a store          (mimetic record --list)
   data info FILE   summarise a demonstration store (HDF5, robomimic layout)
   data check FILE  check a demonstration store; exit 1 and list problems if damaged
   data import|export SOURCE OUT [--format robomimic|zarr|minari|lerobot]
@@ -53,6 +54,7 @@ TABLES: dict[str, tuple[str, dict[str, Entry]]] = {
     "train": ("algorithms", TRAINERS),
     "bench": ("benchmarks", BENCHMARKS),
     "check-expert": ("experts", EXPERTS),
+    "record": ("recorders", RECORDERS),
 }
 
 

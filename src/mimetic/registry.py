@@ -43,70 +43,75 @@ _TABULAR = "mimetic.irl.tabular_jobs"
 EXPERIMENTS: dict[str, Entry] = {
     "quickstart": Entry(f"{_GRID}:quickstart_config", f"{_GRID}:run_quickstart",
                         "A one-minute tour: both IRL methods on an 8x8 gridworld."),
-    "irl-gridworld": Entry(f"{_GRID}:IrlGridworldConfig", f"{_GRID}:run",
+    "irl-gridworld": Entry(f"{_GRID}:IrlGridworldStudyConfig", f"{_GRID}:run",
                            "Apprenticeship learning and MaxEnt IRL on an N x N gridworld, "
                            "value difference vs number of demonstrations."),
     "compounding-errors": Entry(
-        "mimetic.experiments.compounding_errors:CompoundingErrorsConfig",
+        "mimetic.experiments.compounding_errors:CompoundingErrorsStudyConfig",
         "mimetic.experiments.compounding_errors:run",
         "BC vs DAgger regret against the horizon at a fixed label budget (lane keeping; "
         "--env reacher or carracing), with epsilon, u and the T^2 / u T epsilon bounds of "
         "Ross & Bagnell 2010 and Ross et al. 2011; 3 seeds x 50 paired episodes."),
-    "dmp-lasa": Entry("mimetic.experiments.dmp_lasa:DmpLasaConfig",
+    "dmp-lasa": Entry("mimetic.experiments.dmp_lasa:DmpLasaStudyConfig",
                       "mimetic.experiments.dmp_lasa:run",
                       "DMPs on the 30 LASA handwriting shapes: reproduction error and a "
                       "gallery (needs the 'lasa' extra; 'mujoco' too unless --no-arm)."),
     "dagger-carracing": Entry(
-        "mimetic.experiments.dagger_carracing:DaggerCarRacingConfig",
+        "mimetic.experiments.dagger_carracing:DaggerCarRacingStudyConfig",
         "mimetic.experiments.dagger_carracing:run",
         "BC vs DAgger on CarRacing-v3 from frame and dashboard, with a privileged teacher "
         "checked first: return and success vs labels over 3 seeds x 50 paired tracks, "
         "significance, videos (needs the 'box2d' extra; hours; --quick for a smoke run)."),
     "diffusion-multimodal": Entry(
-        "mimetic.experiments.diffusion_multimodal:DiffusionMultimodalConfig",
+        "mimetic.experiments.diffusion_multimodal:DiffusionMultimodalStudyConfig",
         "mimetic.experiments.diffusion_multimodal:run",
         "BC (MSE, GMM) vs Diffusion Policy (DDPM, DDIM, DPM-Solver++) where demonstrators "
         "succeed two ways: a point mass past an obstacle and Push-T (extra 'pusht'): "
         "success, coverage, mode coverage, sampled chunks, videos; 3 seeds x 50 paired "
         "episodes (point mass 12 minutes, Push-T about an hour on 2 cores; --quick)."),
     "hydra-robosuite": Entry(
-        "mimetic.experiments.hydra_robosuite:HydraRobosuiteConfig",
+        "mimetic.experiments.hydra_robosuite:HydraRobosuiteStudyConfig",
         "mimetic.experiments.hydra_robosuite:run",
         "BC (Gaussian, GMM; raw and relabelled) vs HYDRA (with and without relabelling) on "
         "robosuite Lift, Stack and PickPlaceCan from scripted noisy demonstrators: success "
         "vs demonstrations, mode sequences, videos (extra 'robosuite'; --quick)."),
-    "hydra-demos": Entry(
-        "mimetic.experiments.hydra_robosuite:HydraDemosConfig",
-        "mimetic.experiments.hydra_robosuite:run_demos",
-        "Record (s, a, w, m) demonstrations of a robosuite task into a store: the scripted "
-        "noisy demonstrator, or you at the keyboard with a key that toggles the mode."),
     "bc-metaworld": Entry(
-        "mimetic.experiments.bc_metaworld:BcMetaWorldConfig",
+        "mimetic.experiments.bc_metaworld:BcMetaWorldStudyConfig",
         "mimetic.experiments.bc_metaworld:run",
         "BC from Meta-World's scripted experts, from state and from two cameras + "
         "proprioception: success rates, videos (needs the 'metaworld' extra)."),
     "routes": Entry(
-        "mimetic.experiments.routes:RoutesConfig", "mimetic.experiments.routes:run",
+        "mimetic.experiments.routes:RoutesStudyConfig", "mimetic.experiments.routes:run",
         "Ziebart et al. 2008's driver route table on the Coquimbo road network: Time-based, "
         "Max Margin, Action, Action (Cost) and MaxEnt, fitted per driver style and pooled, "
         "with oracle ceilings; weights and maps."),
     "routes-panel": Entry(
-        "mimetic.experiments.routes:RoutesPanelConfig", "mimetic.experiments.routes:run_panel",
+        "mimetic.experiments.routes:RoutesPanelStudyConfig", "mimetic.experiments.routes:run_panel",
         "The route models when drivers take perturbed shortest paths or MaxEnt-drawn "
         "routes, with one style or a mixture, beside each cell's oracle (a synthetic city by "
         "default)."),
     "irl-objectworld": Entry(
-        "mimetic.experiments.irl_objectworld:IrlObjectWorldConfig",
+        "mimetic.experiments.irl_objectworld:IrlObjectWorldStudyConfig",
         "mimetic.experiments.irl_objectworld:run",
         "Linear MaxEnt, deep MaxEnt (Wulfmeier et al. 2015) and apprenticeship learning on "
         "ObjectWorld: expected value difference vs number of demonstrations over seeds."),
     "irl-continuous": Entry(
-        "mimetic.experiments.irl_continuous:IrlContinuousConfig",
+        "mimetic.experiments.irl_continuous:IrlContinuousStudyConfig",
         "mimetic.experiments.irl_continuous:run",
         "Guided Cost Learning, GAIL, AIRL and BC on continuous control (a point mass with a "
         "hidden cost map, Reacher-v5, ...): learner return, a fresh policy re-optimised on "
         "the learned reward, learned-vs-true cost correlation, over seeds (--quick)."),
 }
+
+RECORDERS: dict[str, Entry] = {
+    "robosuite": Entry(
+        "mimetic.collection.robosuite_demos:RobosuiteDemosConfig",
+        "mimetic.collection.robosuite_demos:record",
+        "Record HYDRA's (s, a, w, m) demonstrations of a robosuite task into a store: the "
+        "scripted noisy demonstrator, or you at the keyboard with a key that toggles the mode "
+        "(extra 'robosuite')."),
+}
+"""Recorders ``mimetic record`` runs: they write demonstrations into a store, not a study."""
 
 _CHECK = "mimetic.evaluation.expert_check"
 EXPERTS: dict[str, Entry] = {

@@ -19,9 +19,9 @@ from mimetic.control.waypoints import (
     waypoint_reached,
 )
 from mimetic.core.rotations import quaternion_multiply, rotvec_to_quaternion
-from mimetic.envs import robosuite_tasks
+from mimetic.envs import robosuite
+from mimetic.envs.robosuite import RobosuiteEnv
 from mimetic.envs.robosuite_experts import HORIZONS, scripted_demonstration
-from mimetic.envs.robosuite_tasks import RobosuiteEnv
 
 pytestmark = pytest.mark.slow
 
@@ -63,7 +63,7 @@ def test_the_extra_is_named_when_robosuite_is_missing(monkeypatch: pytest.Monkey
     monkeypatch.setattr(importlib.util, "find_spec",
                         lambda name, *a: None if name == "robosuite" else real(name, *a))
     with pytest.raises(ModuleNotFoundError, match=r"mimetic\[robosuite\]"):
-        robosuite_tasks.require_robosuite()
+        robosuite.require_robosuite()
 
 
 def test_camera_frames_are_flipped_upright() -> None:
@@ -71,7 +71,7 @@ def test_camera_frames_are_flipped_upright() -> None:
     try:
         observation, _ = env.reset(seed=0)
         raw = env.raw_observation()
-        for key, camera in robosuite_tasks.CAMERAS.items():
+        for key, camera in robosuite.CAMERAS.items():
             assert observation[key].shape == (32, 32, 3) and observation[key].dtype == np.uint8
             np.testing.assert_array_equal(observation[key], raw[f"{camera}_image"][::-1])
         # agentview looks at the robot from the front: the robot (dark) is in the top rows

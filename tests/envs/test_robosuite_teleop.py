@@ -20,7 +20,7 @@ pytest.importorskip("robosuite", reason="teleoperation needs the robosuite extra
 pygame = pytest.importorskip("pygame", reason="teleoperation needs pygame (box2d extra)")
 
 from mimetic.data.store import DemonstrationStore  # noqa: E402
-from mimetic.envs.robosuite_tasks import RobosuiteEnv  # noqa: E402
+from mimetic.envs.robosuite import RobosuiteEnv  # noqa: E402
 from mimetic.envs.robosuite_teleop import KeyboardTeleop, teleop_bindings  # noqa: E402
 
 pytestmark = pytest.mark.slow
@@ -102,7 +102,7 @@ def test_a_person_records_a_labelled_demonstration_with_real_keys(x_screen: str,
     out = tmp_path / "teleop.hdf5"
     env = {**os.environ, "DISPLAY": x_screen, "SDL_VIDEODRIVER": "x11"}
     process = subprocess.Popen(
-        [sys.executable, "-m", "mimetic", "run", "hydra-demos", "--demonstrator", "keyboard",
+        [sys.executable, "-m", "mimetic", "record", "robosuite", "--demonstrator", "keyboard",
          "--episodes", "1", "--max-steps", "400", "--out", str(out)],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 

@@ -11,7 +11,7 @@ import pytest
 
 from mimetic.algorithms.bc import LearnerConfig
 from mimetic.data.store import DemonstrationStore, check_store
-from mimetic.experiments.bc_metaworld import BcMetaWorldConfig, run
+from mimetic.experiments.bc_metaworld import BcMetaWorldStudyConfig, run
 from mimetic.policies.bc import BCConfig
 from mimetic.reporting.study import RunOptions
 from mimetic.training.config import TrainerConfig
@@ -27,8 +27,8 @@ def tiny(steps: int, batch_size: int = 8, keypoints: int = 4, **policy: object) 
                          TrainerConfig(steps=steps, batch_size=batch_size, checkpoint_every=0))
 
 
-def _config(tmp_path: Path, **changes: object) -> BcMetaWorldConfig:
-    config = BcMetaWorldConfig(tasks=("reach-v3",), demonstrations=2, horizon=15,
+def _config(tmp_path: Path, **changes: object) -> BcMetaWorldStudyConfig:
+    config = BcMetaWorldStudyConfig(tasks=("reach-v3",), demonstrations=2, horizon=15,
                                evaluation_episodes=1, image_size=16, state_learner=tiny(3),
                                pixel_learner=tiny(3),
                                run=RunOptions(out_root=str(tmp_path), progress=False))
@@ -72,7 +72,7 @@ def test_a_resumed_run_recomputes_only_the_missing_cell(tmp_path: Path) -> None:
 
 
 def test_quick_shrinks_the_run_once() -> None:
-    quick = BcMetaWorldConfig(run=RunOptions(quick=True)).effective()
+    quick = BcMetaWorldStudyConfig(run=RunOptions(quick=True)).effective()
     assert quick.tasks == ("reach-v3",) and quick.demonstrations == 5
     assert quick.evaluation_episodes == 3 and quick.pixel_learner.trainer.steps == 200
     assert quick.effective() == quick

@@ -11,7 +11,7 @@ import pytest
 
 from mimetic.algorithms.bc import LearnerConfig
 from mimetic.experiments.compounding_errors import (
-    CompoundingErrorsConfig,
+    CompoundingErrorsStudyConfig,
     fitted_exponent,
     growth_exponent,
     run,
@@ -47,7 +47,7 @@ def test_an_exponent_is_claimed_only_where_epsilon_t_is_at_most_one() -> None:
 
 def test_lane_keeping_run_scores_every_learner_on_the_same_test_episodes(
         tmp_path: Path) -> None:
-    config = CompoundingErrorsConfig(
+    config = CompoundingErrorsStudyConfig(
         horizons=(10, 20, 40), labels=40, episode_steps=10, dagger_rounds=2,
         training_seeds=2, evaluation_episodes=4, validation_episodes=1, check_episodes=2,
         learner=tiny(20), run=RunOptions(out_root=str(tmp_path), progress=False))
@@ -77,9 +77,9 @@ def test_parallel_training_seeds_give_the_same_figures(tmp_path: Path) -> None:
     base = dict(horizons=(10, 20), labels=20, episode_steps=10, dagger_rounds=2,
                 training_seeds=2, evaluation_episodes=3, validation_episodes=1,
                 check_episodes=2, learner=tiny(10))
-    one = json.loads((run(CompoundingErrorsConfig(**base, run=RunOptions(  # type: ignore[arg-type]
+    one = json.loads((run(CompoundingErrorsStudyConfig(**base, run=RunOptions(  # type: ignore[arg-type]
         out_root=str(tmp_path / "a"), progress=False))) / "summary.json").read_text())
-    two = json.loads((run(CompoundingErrorsConfig(**base, run=RunOptions(  # type: ignore[arg-type]
+    two = json.loads((run(CompoundingErrorsStudyConfig(**base, run=RunOptions(  # type: ignore[arg-type]
         workers=2, out_root=str(tmp_path / "b"), progress=False))) / "summary.json").read_text())
     assert one["rows"] == two["rows"]
     assert one["epsilon"] == two["epsilon"]
@@ -87,22 +87,22 @@ def test_parallel_training_seeds_give_the_same_figures(tmp_path: Path) -> None:
 
 def test_label_budgets_must_split_evenly() -> None:
     with pytest.raises(ValueError, match="labels: expected a multiple"):
-        CompoundingErrorsConfig(labels=105, episode_steps=10)
+        CompoundingErrorsStudyConfig(labels=105, episode_steps=10)
     with pytest.raises(ValueError, match="dagger_rounds: expected >= 2 and dividing"):
-        CompoundingErrorsConfig(labels=300, episode_steps=100, dagger_rounds=2)
+        CompoundingErrorsStudyConfig(labels=300, episode_steps=100, dagger_rounds=2)
     with pytest.raises(ValueError, match="env"):
-        CompoundingErrorsConfig(env="pong")  # type: ignore[arg-type]
+        CompoundingErrorsStudyConfig(env="pong")  # type: ignore[arg-type]
 
 
 def test_quick_shrinks_the_run() -> None:
-    quick = CompoundingErrorsConfig(run=RunOptions(quick=True)).effective()
+    quick = CompoundingErrorsStudyConfig(run=RunOptions(quick=True)).effective()
     assert quick.training_seeds == 2 and quick.evaluation_episodes == 10
     assert max(quick.horizons) <= 100
 
 
 def test_reacher_runs_as_a_secondary_setting(tmp_path: Path) -> None:
     pytest.importorskip("mujoco")
-    config = CompoundingErrorsConfig(
+    config = CompoundingErrorsStudyConfig(
         env="reacher", horizons=(5, 10), labels=20, episode_steps=10, dagger_rounds=2,
         training_seeds=1, evaluation_episodes=2, validation_episodes=1, check_episodes=2,
         learner=tiny(10), run=RunOptions(out_root=str(tmp_path), progress=False))
@@ -112,7 +112,7 @@ def test_reacher_runs_as_a_secondary_setting(tmp_path: Path) -> None:
 
 def test_carracing_runs_from_frame_and_dashboard(tmp_path: Path) -> None:
     pytest.importorskip("Box2D", reason="CarRacing needs the box2d extra")
-    config = CompoundingErrorsConfig(
+    config = CompoundingErrorsStudyConfig(
         env="carracing", horizons=(4, 8), labels=8, episode_steps=4, dagger_rounds=2,
         training_seeds=1, evaluation_episodes=1, validation_episodes=1, check_episodes=2,
         pixel_learner=tiny(2, 4, keypoints=2),

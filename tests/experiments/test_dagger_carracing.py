@@ -10,7 +10,7 @@ import pytest
 
 from mimetic.algorithms.bc import LearnerConfig
 from mimetic.algorithms.dagger import DAggerConfig
-from mimetic.experiments.dagger_carracing import DaggerCarRacingConfig, run
+from mimetic.experiments.dagger_carracing import DaggerCarRacingStudyConfig, run
 from mimetic.policies.bc import BCConfig
 from mimetic.reporting.study import RunOptions
 from mimetic.training.config import TrainerConfig
@@ -27,7 +27,7 @@ def tiny(steps: int, batch_size: int = 8, keypoints: int = 4, **policy: object) 
 
 
 def test_run_compares_bc_and_dagger_at_equal_labels(tmp_path: Path) -> None:
-    config = DaggerCarRacingConfig(
+    config = DaggerCarRacingStudyConfig(
         dagger=DAggerConfig(iterations=2, episodes_per_iteration=1, horizon=25,
                             validation_episodes=1, schedule="exponential", beta=0.5,
                             learner=tiny(4)),
@@ -78,7 +78,7 @@ def test_a_person_at_the_keyboard_can_be_the_expert(tmp_path: Path,
         return expert
 
     monkeypatch.setattr(experiment, "carracing_keyboard_expert", person_holding_gas)
-    config = DaggerCarRacingConfig(
+    config = DaggerCarRacingStudyConfig(
         dagger=DAggerConfig(iterations=2, episodes_per_iteration=1, horizon=10,
                             validation_episodes=1, learner=tiny(2, 4, keypoints=2)),
         compare_rounds=(1, 2), evaluation_episodes=1, expert="keyboard",
@@ -87,15 +87,15 @@ def test_a_person_at_the_keyboard_can_be_the_expert(tmp_path: Path,
     assert [Path(v).stem for v in summary["videos"]] == ["bc", "dagger"]
     assert [r["labels_dagger"] for r in summary["rows"]] == [10, 20]
     with pytest.raises(ValueError, match="expert"):
-        DaggerCarRacingConfig(expert="joystick")  # type: ignore[arg-type]
+        DaggerCarRacingStudyConfig(expert="joystick")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="beta_1 must be 1"):
-        DaggerCarRacingConfig(dagger=DAggerConfig(schedule="constant", beta=0.5))
+        DaggerCarRacingStudyConfig(dagger=DAggerConfig(schedule="constant", beta=0.5))
     with pytest.raises(ValueError, match="beta: expected a probability"):
         DAggerConfig(schedule="exponential", beta=1.5)
 
 
 def test_the_old_expert_and_pixels_only_are_selectable_and_quick_shrinks(tmp_path: Path) -> None:
-    config = DaggerCarRacingConfig(
+    config = DaggerCarRacingStudyConfig(
         dagger=DAggerConfig(iterations=1, episodes_per_iteration=1, horizon=12,
                             validation_episodes=1, learner=tiny(2, 4, keypoints=2)),
         compare_rounds=(1, 5), training_seeds=1, evaluation_episodes=1, check_episodes=0,
@@ -104,17 +104,17 @@ def test_the_old_expert_and_pixels_only_are_selectable_and_quick_shrinks(tmp_pat
     summary = json.loads((run(config) / "summary.json").read_text())
     assert [r["iteration"] for r in summary["rows"]] == [1]  # round 5 is past the run
     assert summary["observation"] == "pixels" and summary["videos"] == []
-    quick = DaggerCarRacingConfig(run=RunOptions(quick=True)).effective()
+    quick = DaggerCarRacingStudyConfig(run=RunOptions(quick=True)).effective()
     assert quick.training_seeds == 1 and quick.dagger.iterations == 2
     assert quick.effective() == quick  # idempotent
     with pytest.raises(ValueError, match="compare_rounds"):
-        run(DaggerCarRacingConfig(compare_rounds=(9,), check_episodes=0,
+        run(DaggerCarRacingStudyConfig(compare_rounds=(9,), check_episodes=0,
                                   dagger=DAggerConfig(iterations=2),
                                   run=RunOptions(out_root=str(tmp_path))))
 
 
 def test_a_resumed_run_computes_only_the_missing_training_seed(tmp_path: Path) -> None:
-    config = DaggerCarRacingConfig(
+    config = DaggerCarRacingStudyConfig(
         dagger=DAggerConfig(iterations=1, episodes_per_iteration=1, horizon=10,
                             validation_episodes=1, learner=tiny(2, 4, keypoints=2)),
         compare_rounds=(1,), training_seeds=2, evaluation_episodes=2, check_episodes=0,

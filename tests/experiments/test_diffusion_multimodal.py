@@ -14,7 +14,7 @@ from mimetic.algorithms.bc import LearnerConfig
 from mimetic.algorithms.diffusion import DiffusionLearnerConfig
 from mimetic.core.types import Trajectory
 from mimetic.experiments.diffusion_multimodal import (
-    DiffusionMultimodalConfig,
+    DiffusionMultimodalStudyConfig,
     MethodsConfig,
     PointMassStudy,
     PushTStudy,
@@ -41,8 +41,8 @@ TINY = MethodsConfig(
 
 
 def _tiny(workers: int = 1, tasks: tuple[str, ...] = ("point-mass",),
-          out_root: Path | None = None) -> DiffusionMultimodalConfig:
-    return DiffusionMultimodalConfig(
+          out_root: Path | None = None) -> DiffusionMultimodalStudyConfig:
+    return DiffusionMultimodalStudyConfig(
         tasks=tasks,  # type: ignore[arg-type]
         point_mass=PointMassStudy(demonstrations=4, horizon=50, methods=TINY),
         push_t=PushTStudy(demonstrations=2, horizon=250, methods=TINY),
@@ -149,8 +149,8 @@ def test_config_is_checked_and_quick_shrinks_the_run() -> None:
     with pytest.raises(ValueError, match="ddim_steps and fast_steps: expected 1"):
         MethodsConfig(ddim_steps=500)
     with pytest.raises(ValueError, match="tasks: expected distinct"):
-        DiffusionMultimodalConfig(tasks=("push-t", "push-t"))
-    quick = DiffusionMultimodalConfig(run=RunOptions(quick=True)).effective()
+        DiffusionMultimodalStudyConfig(tasks=("push-t", "push-t"))
+    quick = DiffusionMultimodalStudyConfig(run=RunOptions(quick=True)).effective()
     assert quick.training_seeds == 1 and quick.evaluation_episodes == 10
     assert quick.push_t.methods.diffusion.trainer.steps == 300
     assert quick.point_mass.methods.bc_mse.trainer.steps == 300

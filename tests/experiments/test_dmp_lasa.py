@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from mimetic.experiments.dmp_lasa import QUICK_SHAPES, DmpLasaConfig, run
+from mimetic.experiments.dmp_lasa import QUICK_SHAPES, DmpLasaStudyConfig, run
 from mimetic.reporting.study import RunOptions
 
 
 def test_run_reports_per_shape_errors_and_draws_the_gallery(tmp_path: Path) -> None:
-    path = run(DmpLasaConfig(shapes=("Angle", "Line"),
+    path = run(DmpLasaStudyConfig(shapes=("Angle", "Line"),
                              run=RunOptions(out_root=str(tmp_path), progress=False)))
     summary = json.loads((path / "summary.json").read_text())
     assert set(summary["shapes"]) == {"Angle", "Line"}
@@ -33,7 +33,7 @@ def test_run_reports_per_shape_errors_and_draws_the_gallery(tmp_path: Path) -> N
 
 def test_unknown_shapes_are_rejected_with_the_list(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="unknown LASA shape 'Circle'"):
-        run(DmpLasaConfig(shapes=("Circle",),
+        run(DmpLasaStudyConfig(shapes=("Circle",),
                           run=RunOptions(out_root=str(tmp_path), progress=False)))
 
 
@@ -45,7 +45,7 @@ def test_the_arm_needs_mujoco_and_says_so_before_anything_is_written(
     monkeypatch.setattr(importlib.util, "find_spec",
                         lambda name, *a: None if name == "mujoco" else real(name, *a))
     with pytest.raises(ModuleNotFoundError, match=r"extra 'mujoco'.*--no-arm"):
-        run(DmpLasaConfig(shapes=("Angle",),
+        run(DmpLasaStudyConfig(shapes=("Angle",),
                           run=RunOptions(out_root=str(tmp_path), progress=False)))
     assert list(tmp_path.iterdir()) == []
 
@@ -68,7 +68,7 @@ def test_the_cli_names_the_missing_extra_in_two_lines(
 
 
 def test_a_resumed_run_fits_only_the_missing_shape(tmp_path: Path) -> None:
-    config = DmpLasaConfig(shapes=("Angle", "Multi_Models_1"), dtw_points=20, arm=False,
+    config = DmpLasaStudyConfig(shapes=("Angle", "Multi_Models_1"), dtw_points=20, arm=False,
                            run=RunOptions(workers=2, out_root=str(tmp_path), progress=False))
     path = run(config)
     first = json.loads((path / "summary.json").read_text())
@@ -83,8 +83,8 @@ def test_a_resumed_run_fits_only_the_missing_shape(tmp_path: Path) -> None:
 
 
 def test_quick_fits_three_shapes_once() -> None:
-    quick = DmpLasaConfig(run=RunOptions(quick=True)).effective()
+    quick = DmpLasaStudyConfig(run=RunOptions(quick=True)).effective()
     assert quick.shapes == QUICK_SHAPES and quick.effective() == quick
-    named = DmpLasaConfig(shapes=("Line", "Angle", "Sine", "Worm"),
+    named = DmpLasaStudyConfig(shapes=("Line", "Angle", "Sine", "Worm"),
                           run=RunOptions(quick=True)).effective()
     assert named.shapes == ("Line", "Angle", "Sine")

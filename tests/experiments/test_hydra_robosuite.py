@@ -1,5 +1,4 @@
-"""``mimetic run hydra-robosuite`` end to end on a tiny budget (and resumed), and
-``hydra-demos``."""
+"""``mimetic run hydra-robosuite`` end to end on a tiny budget (and resumed)."""
 
 from __future__ import annotations
 
@@ -12,11 +11,10 @@ import pytest
 
 pytest.importorskip("robosuite", reason="the HYDRA study needs the robosuite extra")
 
-from mimetic.cli import main
 from mimetic.data.store import DemonstrationStore
 from mimetic.experiments.hydra_robosuite import (
     METHODS,
-    HydraRobosuiteConfig,
+    HydraRobosuiteStudyConfig,
     run,
 )
 from mimetic.reporting.study import RunOptions
@@ -25,7 +23,7 @@ pytestmark = pytest.mark.slow
 
 
 def test_a_tiny_study_reports_every_method_with_intervals(tmp_path: Path) -> None:
-    path = run(HydraRobosuiteConfig(tasks=("Lift",), demonstrations=(1, 2), training_seeds=2,
+    path = run(HydraRobosuiteStudyConfig(tasks=("Lift",), demonstrations=(1, 2), training_seeds=2,
                                     evaluation_episodes=2, steps=20,
                                     run=RunOptions(workers=2, progress=False,
                                                    out_root=str(tmp_path))))
@@ -63,7 +61,7 @@ def test_a_tiny_study_reports_every_method_with_intervals(tmp_path: Path) -> Non
 
 
 def test_a_resumed_study_recomputes_only_the_missing_cell(tmp_path: Path) -> None:
-    config = HydraRobosuiteConfig(tasks=("Lift",), demonstrations=(1,),
+    config = HydraRobosuiteStudyConfig(tasks=("Lift",), demonstrations=(1,),
                                   methods=("bc-gaussian", "hydra"), training_seeds=1,
                                   evaluation_episodes=1, steps=5, videos=False,
                                   save_demonstrations=False,
@@ -80,22 +78,8 @@ def test_a_resumed_study_recomputes_only_the_missing_cell(tmp_path: Path) -> Non
     assert second["tasks"]["Lift"]["cells"] == first["tasks"]["Lift"]["cells"]
 
 
-def test_hydra_demos_writes_a_store_that_train_hydra_reads(tmp_path: Path) -> None:
-    out = tmp_path / "demos.hdf5"
-    assert main(["run", "hydra-demos", "--episodes", "2", "--out", str(out)]) == 0
-    assert main(["run", "hydra-demos", "--episodes", "1", "--seed", "5", "--out",
-                 str(out)]) == 0  # appends
-    store = DemonstrationStore(out)
-    assert len(store) == 3 and store.env_args["env_name"] == "robosuite/Lift"
-    assert main(["train", "hydra", "--data", str(out), "--trainer.steps", "5",
-                 "--trainer.batch-size", "8", "--no-progress", "--out-root",
-                 str(tmp_path / "runs")]) == 0
-    (summary,) = (tmp_path / "runs").glob("train-hydra-*/summary.json")
-    assert json.loads(summary.read_text())["windows"] == sum(store.info()["lengths"])
-
-
 def test_bad_options_are_named() -> None:
     with pytest.raises(ValueError, match="methods"):
-        HydraRobosuiteConfig(methods=("dagger",))
+        HydraRobosuiteStudyConfig(methods=("dagger",))
     with pytest.raises(ValueError, match="demonstrations"):
-        HydraRobosuiteConfig(demonstrations=(0,))
+        HydraRobosuiteStudyConfig(demonstrations=(0,))

@@ -11,14 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mimetic.experiments.irl_continuous import IrlContinuousConfig, _binned_curve, run
+from mimetic.experiments.irl_continuous import IrlContinuousStudyConfig, _binned_curve, run
 from mimetic.irl.gcl import GCLConfig
 from mimetic.irl.ppo import PPOConfig
 from mimetic.reporting.study import RunOptions
 
 
 def test_tiny_run_writes_everything(tmp_path: Path) -> None:
-    config = IrlContinuousConfig(tasks=("cost-map",), gcl=GCLConfig(lcr=0.01, mono=0.01),
+    config = IrlContinuousStudyConfig(tasks=("cost-map",), gcl=GCLConfig(lcr=0.01, mono=0.01),
                                  run=RunOptions(quick=True, out_root=str(tmp_path),
                                                 progress=False))
     folder = run(config)
@@ -56,7 +56,7 @@ def test_workers_do_not_change_the_figures(tmp_path: Path) -> None:
             "ppo": PPOConfig(n_envs=2, n_steps=120)}
     figures = []
     for workers in (1, 2):
-        folder = run(IrlContinuousConfig(**tiny, run=RunOptions(  # type: ignore[arg-type]
+        folder = run(IrlContinuousStudyConfig(**tiny, run=RunOptions(  # type: ignore[arg-type]
             workers=workers, out_root=str(tmp_path / str(workers)), progress=False)))
         summary = json.loads((folder / "summary.json").read_text())
         figures.append({m: r["return"] for m, r in summary["tasks"]["cost-map"]["methods"]
@@ -66,7 +66,7 @@ def test_workers_do_not_change_the_figures(tmp_path: Path) -> None:
     # figures
     (folder / "summary.json").unlink()
     (folder / "cells" / "cost-map" / "seed-1.pkl").unlink()
-    config = IrlContinuousConfig(**tiny, run=RunOptions(  # type: ignore[arg-type]
+    config = IrlContinuousStudyConfig(**tiny, run=RunOptions(  # type: ignore[arg-type]
         workers=1, resume=str(folder), progress=False))
     assert run(config) == folder
     summary = json.loads((folder / "summary.json").read_text())
@@ -84,11 +84,11 @@ def test_binned_curve_means_over_seeds() -> None:
 
 def test_config_errors() -> None:
     with pytest.raises(ValueError, match="tasks"):
-        IrlContinuousConfig(tasks=("hopper",))  # type: ignore[arg-type]
+        IrlContinuousStudyConfig(tasks=("hopper",))  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="reference_python"):
-        IrlContinuousConfig(reference_python="/no/such/python")
+        IrlContinuousStudyConfig(reference_python="/no/such/python")
     with pytest.raises(ValueError, match="episodes"):
-        IrlContinuousConfig(episodes=0)
+        IrlContinuousStudyConfig(episodes=0)
 
 
 def _fake_peer(tmp_path: Path) -> Path:
@@ -109,7 +109,7 @@ print(json.dumps({{"returns": [1.0] * len(payload["eval_seeds"]), "wall_seconds"
 
 
 def test_double_pendulum_run_and_what_the_peer_is_told(tmp_path: Path) -> None:
-    config = IrlContinuousConfig(
+    config = IrlContinuousStudyConfig(
         tasks=("double-pendulum",), methods=("bc", "gail"), training_seeds=1,
         demonstrations=2, episodes=2, steps=480, reoptimise_steps=240, bc_steps=5,
         videos=False, true_reward_reference=False,
@@ -135,7 +135,7 @@ def test_learners_train_in_an_absorbing_state_only_where_episodes_end_early() ->
 
     pendulum = continuous_irl_task("double-pendulum", 30)
     cost_map = continuous_irl_task("cost-map")
-    on, off = IrlContinuousConfig(absorbing=True), IrlContinuousConfig()
+    on, off = IrlContinuousStudyConfig(absorbing=True), IrlContinuousStudyConfig()
     env = _training_make(on, pendulum)()
     assert isinstance(env, AbsorbAfterTermination) and env.horizon == 30
     env.close()
@@ -144,6 +144,6 @@ def test_learners_train_in_an_absorbing_state_only_where_episodes_end_early() ->
 
 
 def test_quick_shrinks_the_run_once() -> None:
-    quick = IrlContinuousConfig(run=RunOptions(quick=True)).effective()
+    quick = IrlContinuousStudyConfig(run=RunOptions(quick=True)).effective()
     assert quick.training_seeds == 1 and quick.episodes == 5 and quick.steps == 3840
     assert quick.run.quick and quick.effective() == quick

@@ -9,15 +9,15 @@ from pathlib import Path
 import pytest
 
 from mimetic.core.types import TrajectorySet
-from mimetic.experiments.irl_gridworld import IrlGridworldConfig, quickstart_config, run
+from mimetic.experiments.irl_gridworld import IrlGridworldStudyConfig, quickstart_config, run
 from mimetic.irl.maxent import MaxEntConfig
 from mimetic.reporting.study import RunOptions
 from mimetic.reporting.tables import escape
 from mimetic.tabular.gridworld import GridWorldConfig
 
 
-def _tiny(tmp_path: Path, **options: object) -> IrlGridworldConfig:
-    return IrlGridworldConfig(world=GridWorldConfig(size=6, macrocells=3, horizon=10),
+def _tiny(tmp_path: Path, **options: object) -> IrlGridworldStudyConfig:
+    return IrlGridworldStudyConfig(world=GridWorldConfig(size=6, macrocells=3, horizon=10),
                               num_demos=10, demo_counts=(2, 10), repetitions=2,
                               maxent=MaxEntConfig(max_iterations=40),
                               run=RunOptions(out_root=str(tmp_path), progress=False,

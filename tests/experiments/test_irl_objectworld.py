@@ -12,7 +12,7 @@ import pytest
 from mimetic.core.types import TrajectorySet
 from mimetic.experiments.irl_objectworld import (
     METHODS,
-    IrlObjectWorldConfig,
+    IrlObjectWorldStudyConfig,
     run,
     seed_world,
 )
@@ -22,7 +22,7 @@ from mimetic.reporting.study import RunOptions
 from mimetic.tabular.objectworld import ObjectWorldConfig
 
 
-def _tiny(tmp_path: Path, **changes: object) -> IrlObjectWorldConfig:
+def _tiny(tmp_path: Path, **changes: object) -> IrlObjectWorldStudyConfig:
     options: dict[str, object] = {
         "world": ObjectWorldConfig(size=6, num_objects=6, features="continuous", horizon=8),
         "demo_counts": (2, 6), "seeds": (0, 1, 2),
@@ -30,11 +30,11 @@ def _tiny(tmp_path: Path, **changes: object) -> IrlObjectWorldConfig:
         "deep": DeepMaxEntConfig(hidden=(8,), max_iterations=20),
         "run": RunOptions(out_root=str(tmp_path), progress=False)}
     options.update(changes)
-    return IrlObjectWorldConfig(**options)  # type: ignore[arg-type]
+    return IrlObjectWorldStudyConfig(**options)  # type: ignore[arg-type]
 
 
 def test_quick_run_writes_the_summary_table_and_plots(tmp_path: Path) -> None:
-    path = run(IrlObjectWorldConfig(run=RunOptions(quick=True, out_root=str(tmp_path),
+    path = run(IrlObjectWorldStudyConfig(run=RunOptions(quick=True, out_root=str(tmp_path),
                                                    progress=False)))
     summary = json.loads((path / "summary.json").read_text())
     assert summary["quick"] is True

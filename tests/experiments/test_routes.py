@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from mimetic.experiments.routes import MODELS, RoutesConfig, RouteTableConfig, run
+from mimetic.experiments.routes import MODELS, RoutesStudyConfig, RouteTableConfig, run
 from mimetic.reporting.study import RunOptions
 from mimetic.routes.action import ActionRouteConfig
 from mimetic.routes.max_margin import MaxMarginConfig
@@ -26,9 +26,9 @@ def _city(iterations: int = 10, batch: int = 30, **changes: object) -> dict[str,
 
 
 def _small_city(tmp_path: Path, iterations: int = 10, batch: int = 30, workers: int = 1,
-                **changes: object) -> RoutesConfig:
+                **changes: object) -> RoutesStudyConfig:
     """The small city's route table, run in ``tmp_path``."""
-    return RoutesConfig(**_city(iterations, batch, **changes),  # type: ignore[arg-type]
+    return RoutesStudyConfig(**_city(iterations, batch, **changes),  # type: ignore[arg-type]
                         run=RunOptions(out_root=str(tmp_path), progress=False,
                                        workers=workers))
 
@@ -71,7 +71,7 @@ def test_the_table_has_every_model_weights_and_maps(tmp_path: Path) -> None:
     assert "| MaxEnt |" in (path / "summary.md").read_text()
     assert summary["cells"] == {"loaded": 0, "computed": 1}
     with pytest.raises(ValueError, match="network"):
-        RoutesConfig(network="pittsburgh")  # type: ignore[arg-type]
+        RoutesStudyConfig(network="pittsburgh")  # type: ignore[arg-type]
 
 
 def test_worker_processes_give_the_same_tables(tmp_path: Path) -> None:
@@ -84,7 +84,7 @@ def test_worker_processes_give_the_same_tables(tmp_path: Path) -> None:
         tables.append([summary[name] for name in ("table", "pooled_table", "ceilings")])
     assert tables[0] == tables[1]
     with pytest.raises(ValueError, match="workers: expected >= 0"):
-        RoutesConfig(run=RunOptions(workers=-1))
+        RoutesStudyConfig(run=RunOptions(workers=-1))
 
 
 def test_one_style_gives_one_table_and_the_oracle_ceiling(tmp_path: Path) -> None:
@@ -134,7 +134,7 @@ def test_two_generator_seeds_give_intervals_but_claim_no_order(tmp_path: Path) -
     # a resumed run recomputes only the generator seed whose cell is missing
     (path / "summary.json").unlink()
     (path / "cells" / "generator-seed-1.pkl").unlink()
-    resumed = json.loads((run(RoutesConfig(**_city(  # type: ignore[arg-type]
+    resumed = json.loads((run(RoutesStudyConfig(**_city(  # type: ignore[arg-type]
         4, 24, seeds=(1,), ceiling_mixtures=0, per_style=False), run=RunOptions(
         resume=str(path), progress=False))) / "summary.json").read_text())
     assert resumed["cells"] == {"loaded": 1, "computed": 1}
@@ -143,7 +143,7 @@ def test_two_generator_seeds_give_intervals_but_claim_no_order(tmp_path: Path) -
 
 
 def test_quick_shrinks_the_table() -> None:
-    quick = RoutesConfig(run=RunOptions(quick=True)).effective()
+    quick = RoutesStudyConfig(run=RunOptions(quick=True)).effective()
     assert quick.trips == 1500 and quick.test_trips == 300 and quick.maps == 1
     assert quick.maxent.iterations == quick.action.iterations == 10
     assert quick.run.quick and quick.effective() == quick
@@ -154,7 +154,7 @@ def test_a_maxent_fit_to_maxent_drawn_routes_of_one_style_matches_the_oracle(
     """Fit correctness: when the drivers choose as the MaxEnt model of one cost does, the
     learned MaxEnt predicts as well as the true cost (within 0.5 points), and the paper's
     ordering of the models appears."""
-    config = RoutesConfig(network="synthetic", synthetic_size=16, trips=1500, min_segments=5,
+    config = RoutesStudyConfig(network="synthetic", synthetic_size=16, trips=1500, min_segments=5,
                           style_shares=(1.0, 0.0), generator="maxent", ceiling_mixtures=0,
                           per_style=False, maps=0,
                           run=RunOptions(out_root=str(tmp_path), progress=False),
@@ -168,10 +168,10 @@ def test_a_maxent_fit_to_maxent_drawn_routes_of_one_style_matches_the_oracle(
 
 
 def test_the_generator_panel_has_four_cells_with_their_oracles(tmp_path: Path) -> None:
-    from mimetic.experiments.routes import RoutesPanelConfig, run_panel
+    from mimetic.experiments.routes import RoutesPanelStudyConfig, run_panel
 
     routes = RouteTableConfig(**_city(6, 24, per_style=False))  # type: ignore[arg-type]
-    path = run_panel(RoutesPanelConfig(routes=routes, run=RunOptions(
+    path = run_panel(RoutesPanelStudyConfig(routes=routes, run=RunOptions(
         out_root=str(tmp_path), progress=False, workers=1)))
     summary = json.loads((path / "summary.json").read_text())
     assert summary["cells"] == {"loaded": 0, "computed": 4}
@@ -179,7 +179,7 @@ def test_the_generator_panel_has_four_cells_with_their_oracles(tmp_path: Path) -
                                       "maxent, one style", "maxent, mixture"]
     assert "| oracle |" in (path / "summary.md").read_text()
     with pytest.raises(TypeError, match="routes: expected the table's settings"):
-        RoutesPanelConfig(routes=_small_city(tmp_path))
+        RoutesPanelStudyConfig(routes=_small_city(tmp_path))
     for cell in summary["panel"].values():
         assert set(MODELS) | {"oracle", "best single vector"} == set(cell)
         assert all(0 <= value <= 100 for value in cell.values())

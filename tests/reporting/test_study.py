@@ -96,9 +96,9 @@ def test_the_command_resumes_with_the_stored_options(tmp_path: Path) -> None:
     first = json.loads((path / "summary.json").read_text())
     (path / "summary.json").unlink()
     (path / "cells" / "seed-1.pkl").unlink()
-    from mimetic.experiments.compounding_errors import CompoundingErrorsConfig
+    from mimetic.experiments.compounding_errors import CompoundingErrorsStudyConfig
 
-    assert stored_config(CompoundingErrorsConfig, path).labels == 20
+    assert stored_config(CompoundingErrorsStudyConfig, path).labels == 20
     assert main(["run", "compounding-errors", "--resume", str(path), "--workers", "2"]) == 0
     resumed = json.loads((path / "summary.json").read_text())
     assert resumed["cells"] == {"loaded": 2, "computed": 1}  # the expert check and seed 0

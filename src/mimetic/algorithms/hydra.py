@@ -145,8 +145,8 @@ def relabel_windows(windows: Any, controller: WaypointControllerConfig | None = 
     for key in ("waypoints", "modes"):
         if key not in windows.labels:
             raise KeyError(f"{windows.path}: the episodes have no {key!r} label (labels: "
-                           f"{sorted(windows.labels)}); record them with `mimetic run "
-                           "hydra-demos`, or pass --no-relabel")
+                           f"{sorted(windows.labels)}); record them with `mimetic record "
+                           "robosuite`, or pass --no-relabel")
     if pose_key not in windows.vectors:
         raise KeyError(f"{windows.path}: no vector observation {pose_key!r} with the "
                        "end-effector pose")

@@ -152,8 +152,8 @@ def _lane(config: EvalBenchConfig, horizon: int) -> Setup:
 
 def _lift(config: EvalBenchConfig, horizon: int) -> Setup:
     from mimetic.algorithms.hydra import HydraLearnerConfig, relabel, train_hydra
+    from mimetic.envs.robosuite import RobosuiteEnv
     from mimetic.envs.robosuite_experts import scripted_demonstration
-    from mimetic.envs.robosuite_tasks import RobosuiteEnv
     from mimetic.training.config import TrainerConfig
 
     make = partial(RobosuiteEnv, "Lift", "state", max_episode_steps=horizon)

@@ -3,7 +3,7 @@
 Convention: quaternions are ``(..., 4)`` arrays ``(w, x, y, z)`` (scalar first). A rotation
 vector ``r = theta * axis`` (the ``drx, dry, drz`` of the delta-pose action
 ``a = (dx, dy, dz, drx, dry, drz, gripper)`` of robosuite's ``OSC_POSE`` controller, see
-:mod:`mimetic.envs.robosuite_tasks`) relates to a quaternion by
+:mod:`mimetic.envs.robosuite`) relates to a quaternion by
 ``q = exp(r / 2)`` and ``r = 2 log(q)``, with the maps of Ude, Nemec, Petric & Morimoto (2014)::
 
     log(q) = arccos(w) * u / ||u||        for q = (w, u), ||q|| = 1   (log(1) = 0)

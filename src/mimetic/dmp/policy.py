@@ -5,7 +5,7 @@ clock; Ijspeert et al. 2013).
 restarts the phase; ``act(observation)`` advances the DMP by one control step and returns the
 desired displacement ``dx`` (the position part of the delta-pose action
 ``a = (dx, dy, dz, drx, dry, drz, gripper)`` of robosuite's ``OSC_POSE`` controller, see
-:mod:`mimetic.envs.robosuite_tasks`). With ``closed_loop=True`` the observation (the measured
+:mod:`mimetic.envs.robosuite`). With ``closed_loop=True`` the observation (the measured
 position) replaces the DMP's own state before each step, so perturbations are absorbed by the
 attractor.
 """

@@ -23,7 +23,7 @@ no environment module; ``gymnasium.make("mimetic/ObjectWorld-v0", size=8)`` does
 * ``mimetic/PushT-v0`` -- :class:`mimetic.envs.push_t.PushTEnv` (extra ``pusht``), Push-T on
   pymunk 7; keyword arguments ``config``, ``obs_type`` (``state`` or ``pixels_agent_pos``),
   ``max_episode_steps``, ``render_mode``, ``render_size``.
-* ``mimetic/Robosuite-v0`` -- :class:`mimetic.envs.robosuite_tasks.RobosuiteEnv` (extra
+* ``mimetic/Robosuite-v0`` -- :class:`mimetic.envs.robosuite.RobosuiteEnv` (extra
   ``robosuite``): Lift, Stack or PickPlaceCan with the OSC_POSE delta-pose action; keyword
   arguments ``task``, ``observation`` (``state`` or ``pixels``), ``image_size``,
   ``max_episode_steps``, ``render_mode``.
@@ -43,7 +43,7 @@ ENTRY_POINTS = {
     "mimetic/PointMass-v0": "mimetic.envs.point_mass:PointMassEnv",
     "mimetic/CostMap-v0": "mimetic.envs.cost_map:CostMapEnv",
     "mimetic/PushT-v0": "mimetic.envs.push_t:PushTEnv",
-    "mimetic/Robosuite-v0": "mimetic.envs.robosuite_tasks:RobosuiteEnv",
+    "mimetic/Robosuite-v0": "mimetic.envs.robosuite:RobosuiteEnv",
 }
 
 

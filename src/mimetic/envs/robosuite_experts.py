@@ -32,7 +32,7 @@ from mimetic.control.waypoints import (
 )
 from mimetic.core.rotations import quaternion_multiply, rotvec_to_quaternion
 from mimetic.core.types import Trajectory
-from mimetic.envs.robosuite_tasks import RobosuiteEnv, xyzw_to_wxyz
+from mimetic.envs.robosuite import RobosuiteEnv, xyzw_to_wxyz
 
 HORIZONS = {"Lift": 150, "Stack": 300, "PickPlaceCan": 400}
 """Steps per episode (20 Hz) that leave each task's expert room to finish."""

@@ -33,7 +33,7 @@ import numpy as np
 from mimetic.control.waypoints import segment_waypoints
 from mimetic.core.types import Trajectory
 from mimetic.envs.keyboard import KeyboardExpert, _pygame
-from mimetic.envs.robosuite_tasks import RobosuiteEnv
+from mimetic.envs.robosuite import RobosuiteEnv
 
 MOTION_KEYS = {"w": (0, 1.0), "s": (0, -1.0), "a": (1, 1.0), "d": (1, -1.0), "r": (2, 1.0),
                "f": (2, -1.0), "i": (3, 1.0), "k": (3, -1.0), "j": (4, 1.0), "l": (4, -1.0),

@@ -52,7 +52,7 @@ state, 0.9 s with cameras; the expert and the state learner share theirs)."""
 
 
 @dataclass(frozen=True)
-class BcMetaWorldConfig:
+class BcMetaWorldStudyConfig:
     """BC success rates on Meta-World tasks, from state and from images."""
 
     tasks: tuple[str, ...] = ("reach-v3", "drawer-open-v3")
@@ -92,7 +92,7 @@ class BcMetaWorldConfig:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
 
-    def effective(self) -> BcMetaWorldConfig:
+    def effective(self) -> BcMetaWorldStudyConfig:
         """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
         if not self.run.quick:
             return self
@@ -136,7 +136,7 @@ def _envs(env_kwargs: dict[str, Any], observation: str, count: int,
             for _ in range(count)]
 
 
-def run(config: BcMetaWorldConfig) -> Path:
+def run(config: BcMetaWorldStudyConfig) -> Path:
     """Run the study; returns the run directory."""
     config = config.effective()
     require("metaworld", *(["video"] if config.videos else []), what=NAME)
@@ -168,7 +168,7 @@ def run(config: BcMetaWorldConfig) -> Path:
     return study.finish(summary, lines, console)
 
 
-def _task_outcome(job: tuple[BcMetaWorldConfig, int, str, str]) -> TaskOutcome:
+def _task_outcome(job: tuple[BcMetaWorldStudyConfig, int, str, str]) -> TaskOutcome:
     """Demonstrations, both learners, their evaluation and videos for one task (a cell)."""
     config, task_index, task, run_path = job
     files = CellRunDirectory(run_path)

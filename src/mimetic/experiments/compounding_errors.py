@@ -69,7 +69,7 @@ METHODS = ("bc", "dagger")
 
 
 @dataclass(frozen=True)
-class CompoundingErrorsConfig:
+class CompoundingErrorsStudyConfig:
     """BC vs DAgger regret as a function of the horizon, at a fixed label budget."""
 
     env: Literal["lane-keeping", "reacher", "carracing"] = "lane-keeping"
@@ -129,7 +129,7 @@ class CompoundingErrorsConfig:
         if self.mistake_tolerance < 0:
             raise ValueError(f"mistake_tolerance: expected >= 0, got {self.mistake_tolerance}")
 
-    def effective(self) -> CompoundingErrorsConfig:
+    def effective(self) -> CompoundingErrorsStudyConfig:
         """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
         if not self.run.quick:
             return self
@@ -155,7 +155,7 @@ class SeedOutcome:
     """Seeds the learners met in training (the test seeds must avoid them)."""
 
 
-def _training_seeds(config: CompoundingErrorsConfig, index: int) -> tuple[list[int], Any]:
+def _training_seeds(config: CompoundingErrorsStudyConfig, index: int) -> tuple[list[int], Any]:
     cell = stream(seed_sequence(config.run.seed), LEARNERS, index)
     episodes = config.labels // config.episode_steps
     demo_seeds = env_seeds(stream(cell, DEMOS), episodes)
@@ -167,7 +167,7 @@ def _training_seeds(config: CompoundingErrorsConfig, index: int) -> tuple[list[i
     return seen, cell
 
 
-def _seed_outcome(arguments: tuple[CompoundingErrorsConfig, ImitationTask, int, list[int]]
+def _seed_outcome(arguments: tuple[CompoundingErrorsStudyConfig, ImitationTask, int, list[int]]
                   ) -> SeedOutcome:
     """Train BC and DAgger for training seed ``index`` and score them on ``test_seeds``."""
     config, task, index, test_seeds = arguments
@@ -218,7 +218,7 @@ def _seed_outcome(arguments: tuple[CompoundingErrorsConfig, ImitationTask, int, 
                        epsilon_own=epsilon_own, excluded=seen)
 
 
-def task_of(config: CompoundingErrorsConfig) -> ImitationTask:
+def task_of(config: CompoundingErrorsStudyConfig) -> ImitationTask:
     """The configured task (lane keeping with ``config.lane``'s physics)."""
     task = imitation_task(config.env)
     if config.env == "lane-keeping":
@@ -251,7 +251,7 @@ def fitted_exponent(horizons: np.ndarray, regrets: np.ndarray, epsilon: float
             f"fitted on T = {', '.join(str(int(t)) for t in chosen)}")
 
 
-def run(config: CompoundingErrorsConfig) -> Path:
+def run(config: CompoundingErrorsStudyConfig) -> Path:
     """Run the study; returns the run directory."""
     config = config.effective()
     require(*ENV_EXTRAS.get(config.env, ()), what=f"compounding-errors --env {config.env}")
@@ -278,7 +278,7 @@ def run(config: CompoundingErrorsConfig) -> Path:
                         _console(task, report, summary))
 
 
-def _expert_check(job: tuple[CompoundingErrorsConfig, ImitationTask, Any]) -> Any:
+def _expert_check(job: tuple[CompoundingErrorsStudyConfig, ImitationTask, Any]) -> Any:
     config, task, seed = job
     return check_expert(task, ExpertCheckConfig(
         env=config.env, episodes=config.check_episodes, horizon=max(config.horizons),
@@ -286,7 +286,7 @@ def _expert_check(job: tuple[CompoundingErrorsConfig, ImitationTask, Any]) -> An
         seed=seed)
 
 
-def summarise(config: CompoundingErrorsConfig, task: ImitationTask, report: Any,
+def summarise(config: CompoundingErrorsStudyConfig, task: ImitationTask, report: Any,
               outcomes: list[SeedOutcome], test_seeds: list[int]) -> dict[str, Any]:
     """Rows per horizon (seed intervals), epsilons, bounds, exponents and the paired
     comparisons (Holm over the horizons)."""

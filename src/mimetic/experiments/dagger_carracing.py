@@ -89,7 +89,7 @@ def _default_dagger() -> DAggerConfig:
 
 
 @dataclass(frozen=True)
-class DaggerCarRacingConfig:
+class DaggerCarRacingStudyConfig:
     """BC vs DAgger on CarRacing-v3 at equal expert labels, with statistical power."""
 
     dagger: DAggerConfig = field(default_factory=_default_dagger)
@@ -137,7 +137,7 @@ class DaggerCarRacingConfig:
             raise ValueError("schedule: round 1 is the expert demonstrations BC also gets, so "
                              f"beta_1 must be 1; 'constant' with beta={self.dagger.beta} is not")
 
-    def effective(self) -> DaggerCarRacingConfig:
+    def effective(self) -> DaggerCarRacingStudyConfig:
         """The settings actually run (``quick`` and a person at the keys applied; applying
         it twice changes nothing)."""
         config = self
@@ -153,7 +153,7 @@ class DaggerCarRacingConfig:
         return config
 
 
-def _task(config: DaggerCarRacingConfig) -> ImitationTask:
+def _task(config: DaggerCarRacingStudyConfig) -> ImitationTask:
     task = carracing_task()
     if config.expert == "pursuit-v0.2":
         task = replace(task, expert=CarRacingExpert.v0_2())
@@ -168,7 +168,7 @@ def _pixel_env(horizon: int, **kwargs: Any) -> Any:
     return make_carracing(max_episode_steps=horizon, **kwargs)
 
 
-def _runs(config: DaggerCarRacingConfig) -> list[DAggerSeeds]:
+def _runs(config: DaggerCarRacingStudyConfig) -> list[DAggerSeeds]:
     """Every training seed's DAgger seeds (what the test tracks must avoid)."""
     root = seed_sequence(config.run.seed)
     return [DAggerSeeds(derive(stream(root, TRAINING_SEEDS, r), config.dagger.seed))
@@ -179,7 +179,7 @@ def _runs(config: DaggerCarRacingConfig) -> list[DAggerSeeds]:
 class _SeedJob:
     """One training seed: DAgger, BC at the compared rounds, both scored on the test tracks."""
 
-    config: DaggerCarRacingConfig
+    config: DaggerCarRacingStudyConfig
     task: ImitationTask
     index: int
     test_seeds: list[int]
@@ -262,7 +262,7 @@ def _seed_outcome(job: _SeedJob) -> SeedOutcome:
                        logged=recorder.rows if recorder is not None else [])
 
 
-def _expert_check(job: tuple[DaggerCarRacingConfig, ImitationTask, Any]) -> Any:
+def _expert_check(job: tuple[DaggerCarRacingStudyConfig, ImitationTask, Any]) -> Any:
     config, task, seed = job
     return check_expert(task, ExpertCheckConfig(
         env="carracing", episodes=config.check_episodes, horizon=config.dagger.horizon,
@@ -271,7 +271,7 @@ def _expert_check(job: tuple[DaggerCarRacingConfig, ImitationTask, Any]) -> Any:
         seed=seed)
 
 
-def run(config: DaggerCarRacingConfig) -> Path:
+def run(config: DaggerCarRacingStudyConfig) -> Path:
     """Run the comparison; returns the run directory."""
     config = config.effective()
     person = config.expert == "keyboard"
@@ -323,7 +323,7 @@ def run(config: DaggerCarRacingConfig) -> Path:
                         [*_console(summary, report), f"  run directory: {study.path}"])
 
 
-def summarise(config: DaggerCarRacingConfig, rounds: list[int], outcomes: list[SeedOutcome],
+def summarise(config: DaggerCarRacingStudyConfig, rounds: list[int], outcomes: list[SeedOutcome],
               test_seeds: list[int], expert_scores: Any, random_scores: Any,
               report: Any) -> dict[str, Any]:
     """Rows per compared round (seed intervals) and the paired comparisons DAgger - BC (Holm

@@ -177,7 +177,7 @@ class PushTStudy:
 
 
 @dataclass(frozen=True)
-class DiffusionMultimodalConfig:
+class DiffusionMultimodalStudyConfig:
     """BC (MSE, GMM) vs Diffusion Policy (DDPM, DDIM, DPM-Solver++) on multimodal tasks."""
 
     tasks: tuple[Task, ...] = ("point-mass", "push-t")
@@ -212,7 +212,7 @@ class DiffusionMultimodalConfig:
         if self.videos < 0:
             raise ValueError(f"videos: expected >= 0, got {self.videos}")
 
-    def effective(self) -> DiffusionMultimodalConfig:
+    def effective(self) -> DiffusionMultimodalStudyConfig:
         """The settings actually run (``quick`` shrinks them; applying it twice changes
         nothing)."""
         if not self.run.quick:
@@ -282,7 +282,7 @@ class Scores:
     seconds_per_chunk: float = 0.0
 
 
-def make_env(config: DiffusionMultimodalConfig, task: str, render_mode: str | None = None
+def make_env(config: DiffusionMultimodalStudyConfig, task: str, render_mode: str | None = None
              ) -> Any:
     study = config.study(task)
     if task == "point-mass":
@@ -293,7 +293,7 @@ def make_env(config: DiffusionMultimodalConfig, task: str, render_mode: str | No
                     render_mode=render_mode, render_size=192)
 
 
-def make_expert(config: DiffusionMultimodalConfig, task: str, seed: int | None) -> Any:
+def make_expert(config: DiffusionMultimodalStudyConfig, task: str, seed: int | None) -> Any:
     study = config.study(task)
     if task == "point-mass":
         return TwoWayExpert(study.world, noise=study.expert_noise, seed=seed)
@@ -303,7 +303,7 @@ def make_expert(config: DiffusionMultimodalConfig, task: str, seed: int | None) 
                        seed=seed)
 
 
-def _expert_actor(config: DiffusionMultimodalConfig, task: str, env: Any, seed: int
+def _expert_actor(config: DiffusionMultimodalStudyConfig, task: str, env: Any, seed: int
                   ) -> Callable[[Any], Any]:
     """One test episode's expert, seeded by the episode's seed (for :class:`EachEpisode`)."""
     del env
@@ -314,7 +314,7 @@ def _contacts(env: Any) -> float:
     return float(env.contacts)
 
 
-def evaluate(config: DiffusionMultimodalConfig, task: str, policy: Any, seeds: list[int],
+def evaluate(config: DiffusionMultimodalStudyConfig, task: str, policy: Any, seeds: list[int],
              render: int = 0) -> Evaluation:
     """``policy``'s episodes on ``seeds``, in lockstep, with their trajectories (and Push-T's
     pusher-block contacts after every step, for the mode)."""
@@ -324,7 +324,7 @@ def evaluate(config: DiffusionMultimodalConfig, task: str, policy: Any, seeds: l
         probes={"contacts": _contacts} if task == "push-t" else None)
 
 
-def scores(config: DiffusionMultimodalConfig, task: str, evaluation: Evaluation) -> Scores:
+def scores(config: DiffusionMultimodalStudyConfig, task: str, evaluation: Evaluation) -> Scores:
     """Success, mode, path and the task's own figures of each episode."""
     horizon = config.study(task).horizon
     success, side, paths, collision, final, best = [], [], [], [], [], []
@@ -349,7 +349,7 @@ def scores(config: DiffusionMultimodalConfig, task: str, evaluation: Evaluation)
                   max_coverage=np.array(best))
 
 
-def demonstrations(config: DiffusionMultimodalConfig, task: str, index: int
+def demonstrations(config: DiffusionMultimodalStudyConfig, task: str, index: int
                    ) -> tuple[list[Trajectory], list[int], int]:
     """Training seed ``index``'s successful expert episodes, the seeds of every episode it
     ran, and how many failed (discarded)."""
@@ -378,14 +378,14 @@ def demonstrations(config: DiffusionMultimodalConfig, task: str, index: int
     return episodes, seeds, failed
 
 
-def _expert_scores(job: tuple[DiffusionMultimodalConfig, str, list[int]]) -> Scores:
+def _expert_scores(job: tuple[DiffusionMultimodalStudyConfig, str, list[int]]) -> Scores:
     """The expert on the test seeds, each episode's expert seeded by its seed."""
     config, task, test_seeds = job
     return scores(config, task, evaluate(config, task, EachEpisode(
         partial(_expert_actor, config, task)), test_seeds))
 
 
-def _seed_outcome(job: tuple[DiffusionMultimodalConfig, str, int, list[int], str | None]
+def _seed_outcome(job: tuple[DiffusionMultimodalStudyConfig, str, int, list[int], str | None]
                   ) -> dict[str, Any]:
     """Train every method on training seed ``index``'s demonstrations; score each on the
     test seeds (a cell of the study). Given the run directory (the first training seed), also
@@ -423,7 +423,7 @@ def _bc_actor(name: str, policy: Any) -> Any:
     return policy if name == "bc-mse" else Sampled(policy)
 
 
-def run(config: DiffusionMultimodalConfig) -> Path:
+def run(config: DiffusionMultimodalStudyConfig) -> Path:
     """Run the comparison on every task; returns the run directory."""
     config = config.effective()
     require(*(["pusht"] if "push-t" in config.tasks else []),
@@ -442,7 +442,7 @@ def run(config: DiffusionMultimodalConfig) -> Path:
     return study.finish(summary, [f"# {NAME}", "", *lines], console)
 
 
-def _run_task(study: Study, config: DiffusionMultimodalConfig, task: str) -> dict[str, Any]:
+def _run_task(study: Study, config: DiffusionMultimodalStudyConfig, task: str) -> dict[str, Any]:
     root = study.stream(TASKS.index(task))
     seen = [s for index in range(config.training_seeds)
             for s in demonstrations(config, task, index)[1]]
@@ -464,7 +464,7 @@ def _run_task(study: Study, config: DiffusionMultimodalConfig, task: str) -> dic
     return result
 
 
-def summarise(config: DiffusionMultimodalConfig, task: str, expert: Scores,
+def summarise(config: DiffusionMultimodalStudyConfig, task: str, expert: Scores,
               outcomes: list[dict[str, Any]], generator: np.random.Generator
               ) -> dict[str, Any]:
     """Rows per method with seed intervals (and the bootstrap beside them), and the paired
@@ -512,7 +512,7 @@ def summarise(config: DiffusionMultimodalConfig, task: str, expert: Scores,
             "differences": differences}
 
 
-def _report(task: str, result: dict[str, Any], config: DiffusionMultimodalConfig,
+def _report(task: str, result: dict[str, Any], config: DiffusionMultimodalStudyConfig,
             markdown: bool = True) -> list[str]:
     """The task's section of summary.md (``markdown``), or the same as plain console text."""
     def text(value: str) -> str:
@@ -562,7 +562,7 @@ def _report(task: str, result: dict[str, Any], config: DiffusionMultimodalConfig
 
 
 # ------------------------------------------------------------------------ pictures
-def _scene(axis: Any, config: DiffusionMultimodalConfig, task: str,
+def _scene(axis: Any, config: DiffusionMultimodalStudyConfig, task: str,
            start: Any = None) -> None:
     import matplotlib.patches as patches
 
@@ -587,7 +587,7 @@ def _scene(axis: Any, config: DiffusionMultimodalConfig, task: str,
     axis.set_yticks([])
 
 
-def _plot_rollouts(study: Study, config: DiffusionMultimodalConfig, task: str,
+def _plot_rollouts(study: Study, config: DiffusionMultimodalStudyConfig, task: str,
                    expert: Scores, outcome: dict[str, Any]) -> Path:
     import matplotlib
 
@@ -626,7 +626,7 @@ class SampledChunks:
     prediction_horizon: int
 
 
-def sampled_chunks(config: DiffusionMultimodalConfig, task: str, demos: list[Trajectory],
+def sampled_chunks(config: DiffusionMultimodalStudyConfig, task: str, demos: list[Trajectory],
                    diffusion: Any, count: int = 64) -> SampledChunks:
     """``count`` chunks per sampler from one start (the point mass's mean start, Push-T's
     first demonstration's), each sampler from the same generator seed."""
@@ -654,7 +654,7 @@ def sampled_chunks(config: DiffusionMultimodalConfig, task: str, demos: list[Tra
     return SampledChunks(panels, shown, diffusion.config.prediction_horizon)
 
 
-def _plot_chunks(study: Study, config: DiffusionMultimodalConfig, task: str,
+def _plot_chunks(study: Study, config: DiffusionMultimodalStudyConfig, task: str,
                  sampled: SampledChunks) -> Path:
     import matplotlib
 
@@ -680,7 +680,7 @@ def _plot_chunks(study: Study, config: DiffusionMultimodalConfig, task: str,
     return output
 
 
-def _videos(run_path: str, config: DiffusionMultimodalConfig, task: str,
+def _videos(run_path: str, config: DiffusionMultimodalStudyConfig, task: str,
             policies: dict[str, Any], test_seeds: list[int]) -> list[str]:
     """The first ``videos`` test episodes of BC (MSE), BC (GMM) and Diffusion (DDIM)."""
     from mimetic.evaluation.video import write_video

@@ -37,7 +37,7 @@ QUICK_SHAPES = ("Angle", "Line", "Sshape")
 
 
 @dataclass(frozen=True)
-class DmpLasaConfig:
+class DmpLasaStudyConfig:
     """DMPs on the LASA handwriting shapes."""
 
     dmp: DMPConfig = field(default_factory=lambda: DMPConfig(formulation="hoffmann2009"))
@@ -65,7 +65,7 @@ class DmpLasaConfig:
         if self.dtw_points < 2:
             raise ValueError(f"dtw_points: expected >= 2, got {self.dtw_points}")
 
-    def effective(self) -> DmpLasaConfig:
+    def effective(self) -> DmpLasaStudyConfig:
         """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
         if not self.run.quick:
             return self
@@ -77,7 +77,7 @@ def _resample(path: np.ndarray, points: int) -> np.ndarray:
     return path[index]
 
 
-def fit_shape(shape: LasaShape, config: DmpLasaConfig) -> tuple[list[DMP], list[np.ndarray],
+def fit_shape(shape: LasaShape, config: DmpLasaStudyConfig) -> tuple[list[DMP], list[np.ndarray],
                                                                  dict[str, float]]:
     """Fit and reproduce every demonstration of a shape; ``(dmps, reproductions, metrics)``."""
     dmps, reproductions, errors, warps = [], [], [], []
@@ -101,7 +101,7 @@ CHI2_2D_95 = 5.991464547107979
 """The 95% quantile of the chi-squared distribution with 2 degrees of freedom."""
 
 
-def promp_shape(shape: LasaShape, config: DmpLasaConfig) -> tuple[ProMP, dict[str, float]]:
+def promp_shape(shape: LasaShape, config: DmpLasaStudyConfig) -> tuple[ProMP, dict[str, float]]:
     """One ProMP from a shape's 7 demonstrations: its mean path against the demonstrations'
     mean; the share of a held-out demonstration's samples inside the 95% region of the ProMP
     learned from the other 6 (leave-one-out: in-sample, 7 points can never leave a fitted
@@ -156,7 +156,7 @@ class ShapeOutcome:
     """Fitting and reproducing with the metrics, the ProMP's included."""
 
 
-def _shape_outcome(job: tuple[DmpLasaConfig, LasaShape]) -> ShapeOutcome:
+def _shape_outcome(job: tuple[DmpLasaStudyConfig, LasaShape]) -> ShapeOutcome:
     config, shape = job
     start = time.perf_counter()
     _, reproductions, metrics = fit_shape(shape, config)
@@ -169,7 +169,7 @@ def _cell_key(name: str) -> str:
     return "shape-" + name.replace("_", "-")
 
 
-def run(config: DmpLasaConfig) -> Path:
+def run(config: DmpLasaStudyConfig) -> Path:
     """Run the experiment; returns the run directory."""
     config = config.effective()
     if config.arm and importlib.util.find_spec("mujoco") is None:
@@ -230,7 +230,7 @@ def run(config: DmpLasaConfig) -> Path:
                         _console(config, gallery, summary))
 
 
-def _markdown(config: DmpLasaConfig, summary: dict[str, Any]) -> list[str]:
+def _markdown(config: DmpLasaStudyConfig, summary: dict[str, Any]) -> list[str]:
     promp = summary["promp"]
     rows = [[name, f"{m['rmse']:.4f}", f"{m['dtw']:.4f}", f"{m['promp_mean_error']:.4f}",
              f"{m['promp_coverage_95']:.1%}"] for name, m in summary["shapes"].items()]
@@ -253,7 +253,7 @@ def _markdown(config: DmpLasaConfig, summary: dict[str, Any]) -> list[str]:
         "", *[f"![{Path(p).stem}]({p})" for p in summary["plots"]]]
 
 
-def _console(config: DmpLasaConfig, gallery: LasaShape, summary: dict[str, Any]) -> list[str]:
+def _console(config: DmpLasaStudyConfig, gallery: LasaShape, summary: dict[str, Any]) -> list[str]:
     promp, arm = summary["promp"], summary["arm_tracking"]
     lines = [f"dmp-lasa: {summary['demonstrations']} demonstrations, mean RMSE "
              f"{summary['mean_rmse']:.4f}, mean DTW {summary['mean_dtw']:.4f} "
@@ -296,12 +296,12 @@ def _reproduction_grid(path: Path, data: dict[str, LasaShape],
     return path
 
 
-def _gallery_dmp(shape: LasaShape, config: DmpLasaConfig) -> tuple[DMP, np.ndarray]:
+def _gallery_dmp(shape: LasaShape, config: DmpLasaStudyConfig) -> tuple[DMP, np.ndarray]:
     positions, times = shape.positions[0], shape.times[0]
     return fit(positions, times, config.dmp), positions
 
 
-def _goal_fan(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
+def _goal_fan(path: Path, shape: LasaShape, config: DmpLasaStudyConfig) -> Path:
     dmp, demo = _gallery_dmp(shape, config)
     radius = 0.3 * float(np.linalg.norm(dmp.start - dmp.goal))
     angles = np.linspace(0, 2 * np.pi, 12, endpoint=False)
@@ -330,7 +330,7 @@ def _goal_fan(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
     return path
 
 
-def _temporal_scaling(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
+def _temporal_scaling(path: Path, shape: LasaShape, config: DmpLasaStudyConfig) -> Path:
     dmp, _ = _gallery_dmp(shape, config)
     figure = Figure(figsize=(6, 3.6), layout="constrained")
     axis = figure.subplots()
@@ -345,7 +345,7 @@ def _temporal_scaling(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Pa
     return path
 
 
-def _perturbation(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
+def _perturbation(path: Path, shape: LasaShape, config: DmpLasaStudyConfig) -> Path:
     dmp, demo = _gallery_dmp(shape, config)
     steps = 600
     hold = range(steps // 5, steps // 5 + steps // 6)
@@ -380,7 +380,7 @@ def _perturbation(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
     return path
 
 
-def _obstacles(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
+def _obstacles(path: Path, shape: LasaShape, config: DmpLasaStudyConfig) -> Path:
     dmp, demo = _gallery_dmp(shape, config)
     obstacle = demo[demo.shape[0] // 2] + 0.5  # right next to the demonstrated path
     coupling = obstacle_avoidance(obstacle, gain=1000.0, beta=3.0)
@@ -420,7 +420,7 @@ def _obstacles(path: Path, shape: LasaShape, config: DmpLasaConfig) -> Path:
     return path
 
 
-def _arm(path: Path, shape: LasaShape, config: DmpLasaConfig) -> tuple[Path, dict[str, Any]]:
+def _arm(path: Path, shape: LasaShape, config: DmpLasaStudyConfig) -> tuple[Path, dict[str, Any]]:
     """The shape drawn by the MuJoCo arm in a vertical plane: DMP -> IK -> computed torque."""
     from mimetic.dmp.execution import HOME, SimulatedArm, execute
 
@@ -456,7 +456,7 @@ def _arm(path: Path, shape: LasaShape, config: DmpLasaConfig) -> tuple[Path, dic
                   "steps": int(result.times.size)}
 
 
-def _promp_figure(path: Path, shape: LasaShape, config: DmpLasaConfig,
+def _promp_figure(path: Path, shape: LasaShape, config: DmpLasaStudyConfig,
                   seed: np.random.SeedSequence) -> Path:
     """The gallery shape's ProMP: the distribution with samples (15 per panel, each panel's
     drawn from the same stream ``seed``, so the panels differ by their conditioning only),

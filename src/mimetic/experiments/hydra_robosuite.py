@@ -37,9 +37,15 @@ import numpy as np
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.algorithms.hydra import HydraLearnerConfig, relabel, train_hydra
+from mimetic.collection.robosuite_demos import (
+    Observation,
+    Task,
+    make_env,
+    record_demonstrations,
+)
 from mimetic.core.configs import check_choices
 from mimetic.core.extras import require
-from mimetic.core.seeding import env_seeds, numpy_generator, seed_sequence, stream
+from mimetic.core.seeding import env_seeds, numpy_generator, stream
 from mimetic.core.statistics import compare, interval_summary
 from mimetic.core.types import Trajectory
 from mimetic.envs.robosuite_experts import HORIZONS, ExpertConfig
@@ -49,8 +55,6 @@ from mimetic.reporting.study import RunField, RunOptions, Study
 from mimetic.reporting.tables import escape, interval, markdown_table
 from mimetic.training.config import TrainerConfig
 
-Task = Literal["Lift", "Stack", "PickPlaceCan"]
-Observation = Literal["state", "pixels"]
 METHODS = ("bc-gaussian", "bc-gmm", "bc-gmm-relabelled", "hydra-raw", "hydra")
 LABELS = {"bc-gaussian": "BC (Gaussian)", "bc-gmm": "BC (GMM)",
           "bc-gmm-relabelled": "BC (GMM), relabelled", "hydra-raw": "HYDRA, no relabelling",
@@ -68,7 +72,7 @@ def _trainer(steps: int, batch_size: int) -> TrainerConfig:
 
 
 @dataclass(frozen=True)
-class HydraRobosuiteConfig:
+class HydraRobosuiteStudyConfig:
     """The HYDRA vs BC comparison on robosuite (module docstring)."""
 
     tasks: tuple[Task, ...] = ("Lift", "Stack", "PickPlaceCan")
@@ -118,7 +122,7 @@ class HydraRobosuiteConfig:
         if not self.tasks:
             raise ValueError("tasks: expected at least one task")
 
-    def effective(self) -> HydraRobosuiteConfig:
+    def effective(self) -> HydraRobosuiteStudyConfig:
         """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
         if not self.run.quick:
             return self
@@ -127,40 +131,7 @@ class HydraRobosuiteConfig:
 
 
 # ------------------------------------------------------------------------------ helpers
-def _make_env(task: str, observation: str, render: bool = False) -> Any:
-    from mimetic.envs.robosuite_tasks import RobosuiteEnv
-
-    return RobosuiteEnv(task, observation, max_episode_steps=HORIZONS[task],
-                        render_mode="rgb_array" if render else None)
-
-
-def record_demonstrations(task: str, observation: str, count: int, seeds: list[int],
-                          expert: ExpertConfig) -> tuple[list[Trajectory], int]:
-    """The first ``count`` successful demonstrations over ``seeds``, and how many episodes
-    were attempted."""
-    from mimetic.envs.robosuite_experts import scripted_demonstration
-
-    env = _make_env(task, observation)
-    demos: list[Trajectory] = []
-    attempted = 0
-    try:
-        for seed in seeds:
-            if len(demos) == count:
-                break
-            trajectory, success = scripted_demonstration(env, seed, expert)
-            attempted += 1
-            if success:
-                demos.append(trajectory)
-    finally:
-        env.close()
-    if len(demos) < count:
-        raise RuntimeError(f"{task}: the demonstrator succeeded in {len(demos)} of "
-                           f"{attempted} episodes, fewer than the {count} demonstrations "
-                           "asked for")
-    return demos, attempted
-
-
-def _learner(config: HydraRobosuiteConfig, method: str, seed_index: int) -> Any:
+def _learner(config: HydraRobosuiteStudyConfig, method: str, seed_index: int) -> Any:
     trainer = replace(_trainer(config.steps, config.batch_size), seed=seed_index)
     if method.startswith("bc"):
         head: Literal["gaussian", "gmm"] = "gaussian" if method == "bc-gaussian" else "gmm"
@@ -202,7 +173,7 @@ def evaluate(policy: Any, task: str, observation: str, seeds: list[int],
     """Success, episode length and (HYDRA) the share of dense steps on each test seed; the
     first episode's mode sequence; an mp4 of the first episode when ``video`` is given."""
     actor = _ModeLogged(policy) if hasattr(policy, "mode_logs") else policy
-    evaluation = evaluate_policy(partial(_make_env, task, observation, video is not None),
+    evaluation = evaluate_policy(partial(make_env, task, observation, video is not None),
                                  actor, seeds, horizon=HORIZONS[task],
                                  batch_size=EPISODE_BATCH, render=int(video is not None))
     logs = actor.episode_logs() if isinstance(actor, _ModeLogged) else [[] for _ in seeds]
@@ -237,9 +208,9 @@ def _demos_job(job: tuple[Any, ...]) -> tuple[list[Trajectory], int]:
 
 
 # --------------------------------------------------------------------------------- run
-def run(config: HydraRobosuiteConfig) -> Path:
+def run(config: HydraRobosuiteStudyConfig) -> Path:
     """The comparison on every task; returns the run directory."""
-    from mimetic.envs.robosuite_tasks import require_robosuite
+    from mimetic.envs.robosuite import require_robosuite
 
     require_robosuite()
     config = config.effective()
@@ -259,7 +230,7 @@ def run(config: HydraRobosuiteConfig) -> Path:
     return study.finish(summary, ["# hydra-robosuite", "", *lines], console)
 
 
-def _run_task(study: Study, config: HydraRobosuiteConfig, task: str) -> dict[str, Any]:
+def _run_task(study: Study, config: HydraRobosuiteStudyConfig, task: str) -> dict[str, Any]:
     root = study.stream(("Lift", "Stack", "PickPlaceCan").index(task))
     most = max(config.demonstrations)
     demo_seeds = [env_seeds(stream(root, DEMOS, r), 3 * most + 10)
@@ -336,7 +307,7 @@ def _run_task(study: Study, config: HydraRobosuiteConfig, task: str) -> dict[str
     return result
 
 
-def _plots(study: Study, config: HydraRobosuiteConfig, task: str,
+def _plots(study: Study, config: HydraRobosuiteStudyConfig, task: str,
            cells: dict[str, Any]) -> list[Path]:
     from matplotlib.figure import Figure
 
@@ -374,7 +345,7 @@ def _plots(study: Study, config: HydraRobosuiteConfig, task: str,
     return paths
 
 
-def report(task: str, result: dict[str, Any], config: HydraRobosuiteConfig,
+def report(task: str, result: dict[str, Any], config: HydraRobosuiteStudyConfig,
            markdown: bool = True) -> list[str]:
     """The markdown lines of one task (``markdown=False``: the same as console text)."""
     def text(value: str) -> str:
@@ -401,75 +372,3 @@ def report(task: str, result: dict[str, Any], config: HydraRobosuiteConfig,
         lines += [f"- [{escape(Path(v).stem)}]({v})" for v in result["videos"]]
     lines.append("")
     return lines
-
-
-# --------------------------------------------------------------- mimetic run hydra-demos
-@dataclass(frozen=True)
-class HydraDemosConfig:
-    """Record HYDRA demonstrations (s, a, w, m) of a robosuite task into a store."""
-
-    out: str = "hydra-demos.hdf5"
-    """The demonstration store to create or extend (HDF5, robomimic layout, with the labels
-    waypoints and modes beside the actions)."""
-    task: Task = "Lift"
-    """The robosuite task."""
-    observation: Observation = "state"
-    """What is recorded: state, or pixels (two 84 x 84 cameras + proprio)."""
-    demonstrator: Literal["scripted", "keyboard"] = "scripted"
-    """The noisy scripted waypoint demonstrator, or a person at the keyboard (a pygame
-    window; `m` toggles the mode label, see docs/hydra.md)."""
-    episodes: int = 10
-    """Episodes to record (scripted: successful ones)."""
-    seed: int = 0
-    """Root of the episodes' environment seeds."""
-    expert: ExpertConfig = field(default_factory=ExpertConfig)
-    """The scripted demonstrator's settings."""
-    max_steps: int = 0
-    """Keyboard: the longest episode in steps (0: the task's horizon)."""
-
-    def __post_init__(self) -> None:
-        check_choices(self)
-        if self.episodes < 1 or self.max_steps < 0:
-            raise ValueError(f"episodes, max_steps: expected >= 1 and >= 0, got "
-                             f"{self.episodes} and {self.max_steps}")
-        if not self.out:
-            raise ValueError("out: expected a file name, e.g. --out demos.hdf5")
-
-
-def run_demos(config: HydraDemosConfig) -> Path:
-    """Record the episodes and append them to ``config.out`` (atomically); returns it."""
-    from mimetic.data.store import DemonstrationStore
-    from mimetic.envs.robosuite_tasks import require_robosuite
-
-    require_robosuite()
-    path = Path(config.out)
-    store = (DemonstrationStore(path) if path.exists() else None)
-    seeds = env_seeds(stream(seed_sequence(config.seed), DEMOS), 3 * config.episodes + 10)
-    if config.demonstrator == "scripted":
-        demos, attempted = record_demonstrations(config.task, config.observation,
-                                                 config.episodes, seeds, config.expert)
-        print(f"{config.task}: {len(demos)} successful demonstrations in {attempted} episodes")
-    else:
-        from mimetic.envs.robosuite_tasks import RobosuiteEnv
-        from mimetic.envs.robosuite_teleop import KeyboardTeleop
-
-        env = RobosuiteEnv(config.task, config.observation,
-                           max_episode_steps=HORIZONS[config.task], render_mode="rgb_array")
-        teleop = KeyboardTeleop(env)
-        demos = []
-        try:
-            for seed in seeds[:config.episodes]:
-                trajectory, success = teleop.record(seed, config.max_steps or None)
-                demos.append(trajectory)
-                print(f"episode {len(demos)}: {len(trajectory)} steps, success {success}, "
-                      f"{float(np.mean(trajectory.labels['modes'])):.2f} of them dense")  # type: ignore[index]
-        finally:
-            teleop.close()
-            env.close()
-    if store is None:
-        store = DemonstrationStore.create(path, f"robosuite/{config.task}", {
-            "task": config.task, "observation": config.observation,
-            "controller": "OSC_POSE", "demonstrator": config.demonstrator})
-    indices = store.append(demos)
-    print(f"{path}: episodes {indices[0]}..{indices[-1]} written ({len(store)} in all)")
-    return path

@@ -97,7 +97,7 @@ _TEST, _POOL, _DEMOS, _LEARN, _REOPT, _TRUE = range(6)
 
 
 @dataclass(frozen=True)
-class IrlContinuousConfig:
+class IrlContinuousStudyConfig:
     """GCL, GAIL, AIRL and BC at equal demonstrations on continuous-control tasks."""
 
     tasks: tuple[Task, ...] = TASKS
@@ -158,7 +158,7 @@ class IrlContinuousConfig:
                              "create the venv described in the docstring of "
                              "mimetic/peers/irl_reference.py (python -m mimetic.peers irl)")
 
-    def effective(self) -> IrlContinuousConfig:
+    def effective(self) -> IrlContinuousStudyConfig:
         """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
         if not self.run.quick:
             return self
@@ -184,7 +184,7 @@ TASK_BUDGETS: dict[str, TaskBudget] = {
 }
 
 
-def _learner(config: IrlContinuousConfig, method: str, steps: int, seed: int
+def _learner(config: IrlContinuousStudyConfig, method: str, steps: int, seed: int
              ) -> IrlLearnerConfig:
     return IrlLearnerConfig(method=method, steps=steps, ppo=config.ppo,  # type: ignore[arg-type]
                             adversarial=config.adversarial, gcl=config.gcl, seed=seed)
@@ -195,7 +195,7 @@ def _kit(task: str) -> ContinuousIrlTask:
     return continuous_irl_task(task, TASK_BUDGETS[task].horizon)
 
 
-def _training_make(config: IrlContinuousConfig, kit: ContinuousIrlTask
+def _training_make(config: IrlContinuousStudyConfig, kit: ContinuousIrlTask
                    ) -> Callable[..., Any]:
     """The env factory learners train on (absorbing after termination when asked)."""
     if not (config.absorbing and kit.terminates):
@@ -294,7 +294,7 @@ def _bc_learner(steps: int) -> LearnerConfig:
 class _SeedJob:
     """One training seed of one task (picklable: workers rebuild the task)."""
 
-    config: IrlContinuousConfig
+    config: IrlContinuousStudyConfig
     task: str
     index: int
     test_seeds: list[int]
@@ -313,7 +313,7 @@ def _seed_job(job: _SeedJob) -> dict[str, Any]:
                      job.test_seeds, job.pool, job.grid, job.folder)
 
 
-def _seed_run(config: IrlContinuousConfig, kit: ContinuousIrlTask, budget: TaskBudget,
+def _seed_run(config: IrlContinuousStudyConfig, kit: ContinuousIrlTask, budget: TaskBudget,
               task_stream: Any, index: int, test_seeds: list[int],
               pool: tuple[Transitions, np.ndarray], grid: np.ndarray | None,
               folder: Path) -> dict[str, Any]:
@@ -409,7 +409,7 @@ def _video(kit: ContinuousIrlTask, policy: Any, seed: int, folder: Path, name: s
     write_video(episode.frames, folder / "videos" / f"{name}.mp4")
 
 
-def run(config: IrlContinuousConfig) -> Path:
+def run(config: IrlContinuousStudyConfig) -> Path:
     """Run the study; returns the run directory (summary.json, summary.md, plots, videos)."""
     config = config.effective()
     require(*(["mujoco"] if set(config.tasks) & {"reacher", "double-pendulum"} else []),

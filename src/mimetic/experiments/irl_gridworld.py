@@ -59,7 +59,7 @@ POOLS = 0
 
 
 @dataclass(frozen=True)
-class IrlGridworldConfig:
+class IrlGridworldStudyConfig:
     """Apprenticeship learning and MaxEnt IRL on a gridworld."""
 
     world: Annotated[GridWorldConfig, Flat] = field(default_factory=GridWorldConfig)
@@ -99,7 +99,7 @@ class IrlGridworldConfig:
         if not self.maxent_variants:
             raise ValueError("maxent_variants: expected at least one variant")
 
-    def effective(self) -> IrlGridworldConfig:
+    def effective(self) -> IrlGridworldStudyConfig:
         """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
         if not self.run.quick:
             return self
@@ -111,21 +111,21 @@ class IrlGridworldConfig:
                 self.apprenticeship.max_iterations, 20)))
 
 
-def quickstart_config() -> IrlGridworldConfig:
+def quickstart_config() -> IrlGridworldStudyConfig:
     """The one-minute tour: an 8 x 8 world, a short sweep."""
-    return IrlGridworldConfig(
+    return IrlGridworldStudyConfig(
         world=GridWorldConfig(size=8, macrocells=4, slip=0.3, horizon=16),
         num_demos=20, demo_counts=(1, 2, 5, 10, 20, 50), repetitions=3,
         maxent=MaxEntConfig(max_iterations=1000, l2=REGULARISATION))
 
 
 # ---------------------------------------------------------------------------- experiment
-def run_quickstart(config: IrlGridworldConfig) -> Path:
+def run_quickstart(config: IrlGridworldStudyConfig) -> Path:
     """``mimetic run quickstart``: :func:`run` under the quickstart's name."""
     return run(config, name="quickstart")
 
 
-def _evaluate_all(mdp: TabularMDP, demos: TrajectorySet, config: IrlGridworldConfig,
+def _evaluate_all(mdp: TabularMDP, demos: TrajectorySet, config: IrlGridworldStudyConfig,
                   progress: bool) -> dict[str, tuple[dict[str, Any], Any]]:
     """Every method of the comparison: ``name -> (metrics, result)``."""
     results = {f"maxent-{variant}": evaluate_maxent(
@@ -136,7 +136,7 @@ def _evaluate_all(mdp: TabularMDP, demos: TrajectorySet, config: IrlGridworldCon
     return results
 
 
-def demonstration_pool(mdp: TabularMDP, config: IrlGridworldConfig,
+def demonstration_pool(mdp: TabularMDP, config: IrlGridworldStudyConfig,
                        repetition: int) -> TrajectorySet:
     """Pool ``repetition`` of the study: pool 0 (the main comparison's demonstrations and the
     sweep's first pool) from the run seed, pool ``r >= 1`` from ``stream(seed, POOLS, r)``."""
@@ -148,7 +148,7 @@ def demonstration_pool(mdp: TabularMDP, config: IrlGridworldConfig,
                           config.demonstrator)
 
 
-def _methods_cell(job: tuple[IrlGridworldConfig, int, int | None]
+def _methods_cell(job: tuple[IrlGridworldStudyConfig, int, int | None]
                   ) -> dict[str, tuple[dict[str, Any], Any]]:
     """One cell: every method on the first ``count`` demonstrations of pool ``repetition``
     (``count`` None: the main comparison on ``num_demos``, with the methods' results; a sweep
@@ -161,7 +161,7 @@ def _methods_cell(job: tuple[IrlGridworldConfig, int, int | None]
     return found if count is None else {m: (metrics, None) for m, (metrics, _) in found.items()}
 
 
-def run(config: IrlGridworldConfig, name: str = "irl-gridworld") -> Path:
+def run(config: IrlGridworldStudyConfig, name: str = "irl-gridworld") -> Path:
     """Run the experiment; returns the run directory."""
     config = config.effective()
     study = Study.start(name, config)
@@ -238,7 +238,7 @@ def _pools(count: int) -> str:
 
 
 def _plots(study: Study, mdp: TabularMDP, results: dict[str, Any], summary: dict[str, Any],
-           config: IrlGridworldConfig) -> list[str]:
+           config: IrlGridworldStudyConfig) -> list[str]:
     assert mdp.layout is not None and mdp.reward is not None
     maxent = {m: r for m, r in results.items() if m.startswith("maxent")}
     app = results["apprenticeship"]

@@ -80,7 +80,7 @@ class StudyWorldConfig(ObjectWorldConfig):
 
 
 @dataclass(frozen=True)
-class IrlObjectWorldConfig:
+class IrlObjectWorldStudyConfig:
     """Linear MaxEnt, deep MaxEnt and apprenticeship learning on ObjectWorld."""
 
     world: Annotated[StudyWorldConfig, Flat] = field(default_factory=lambda: StudyWorldConfig(
@@ -131,7 +131,7 @@ class IrlObjectWorldConfig:
                              f"so that only the reward model differs, got "
                              f"{self.maxent.variant!r} and {self.deep.variant!r}")
 
-    def effective(self) -> IrlObjectWorldConfig:
+    def effective(self) -> IrlObjectWorldStudyConfig:
         """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
         if not self.run.quick:
             return self
@@ -147,19 +147,19 @@ class IrlObjectWorldConfig:
 
 
 # ------------------------------------------------------------------------- one seed's world
-def seed_world_config(config: IrlObjectWorldConfig, seed: int) -> ObjectWorldConfig:
+def seed_world_config(config: IrlObjectWorldStudyConfig, seed: int) -> ObjectWorldConfig:
     """The settings of the ObjectWorld of experiment seed ``seed`` (its object placement)."""
     if config.worlds == "fixed":
         return replace(config.world, seed=config.run.seed)
     return replace(config.world, seed=env_seed(stream(seed, WORLD, config.run.seed)))
 
 
-def seed_world(config: IrlObjectWorldConfig, seed: int) -> TabularMDP:
+def seed_world(config: IrlObjectWorldStudyConfig, seed: int) -> TabularMDP:
     """The ObjectWorld of experiment seed ``seed``."""
     return objectworld(seed_world_config(config, seed))
 
 
-def seed_demonstrations(config: IrlObjectWorldConfig, mdp: TabularMDP,
+def seed_demonstrations(config: IrlObjectWorldStudyConfig, mdp: TabularMDP,
                         seed: int) -> TrajectorySet:
     """Experiment seed ``seed``'s pool of ``max(demo_counts)`` demonstrations."""
     return demonstrations(mdp, max(config.demo_counts), env_seed(stream(seed, DEMOS)),
@@ -167,7 +167,8 @@ def seed_demonstrations(config: IrlObjectWorldConfig, mdp: TabularMDP,
 
 
 def evaluate(method: Method, mdp: TabularMDP, demos: TrajectorySet,
-             config: IrlObjectWorldConfig, seed: int) -> tuple[dict[str, float], Any, np.ndarray]:
+             config: IrlObjectWorldStudyConfig, seed: int
+             ) -> tuple[dict[str, float], Any, np.ndarray]:
     """Run ``method`` on ``demos``: ``(metrics, result, learned state reward)``."""
     assert mdp.reward is not None
     start = time.perf_counter()
@@ -205,7 +206,7 @@ class MethodOutcome:
     apprenticeship learning)."""
 
 
-def _method_cell(job: tuple[IrlObjectWorldConfig, int, int, Method]) -> MethodOutcome:
+def _method_cell(job: tuple[IrlObjectWorldStudyConfig, int, int, Method]) -> MethodOutcome:
     config, seed, count, method = job
     mdp = seed_world(config, seed)
     pool = seed_demonstrations(config, mdp, seed)
@@ -217,7 +218,7 @@ def _method_cell(job: tuple[IrlObjectWorldConfig, int, int, Method]) -> MethodOu
 
 
 # ---------------------------------------------------------------------------- experiment
-def run(config: IrlObjectWorldConfig) -> Path:
+def run(config: IrlObjectWorldStudyConfig) -> Path:
     """Run the experiment; returns the run directory."""
     name = "irl-objectworld"
     started = time.perf_counter()

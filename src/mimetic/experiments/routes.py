@@ -116,7 +116,7 @@ class RouteTableConfig:
 
 
 @dataclass(frozen=True)
-class RoutesConfig(RouteTableConfig):
+class RoutesStudyConfig(RouteTableConfig):
     """The route table: network, trips and the five models."""
 
     run: RunField = field(default_factory=lambda: RunOptions(workers=0))
@@ -124,12 +124,12 @@ class RoutesConfig(RouteTableConfig):
     score the test trips; 0: one per CPU core), --quick (at most 1,500 trips, 300 scored
     test trips, 10 iterations per fit, one map), output, resume."""
 
-    def effective(self) -> RoutesConfig:
+    def effective(self) -> RoutesStudyConfig:
         """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
         if not self.run.quick:
             return self
-        shrunk = self.shrunk()  # a replace() of self: still a RoutesConfig
-        assert isinstance(shrunk, RoutesConfig)
+        shrunk = self.shrunk()  # a replace() of self: still a RoutesStudyConfig
+        assert isinstance(shrunk, RoutesStudyConfig)
         return shrunk
 
 
@@ -512,7 +512,7 @@ def _paired(seed_shares: dict[int, dict[str, dict[str, np.ndarray]]]) -> dict[st
     return out
 
 
-def run(config: RoutesConfig) -> Path:
+def run(config: RoutesStudyConfig) -> Path:
     """Build the tables; returns the run directory."""
     from mimetic.routes.network import FEATURE_NAMES
 
@@ -708,7 +708,7 @@ GENERATORS: tuple[Literal["perturbed", "maxent"], ...] = ("perturbed", "maxent")
 
 
 @dataclass(frozen=True)
-class RoutesPanelConfig:
+class RoutesPanelStudyConfig:
     """The generator panel: how each model fares when the trips come from perturbed
     shortest paths or from the MaxEnt model, with one driver style or the mixture."""
 
@@ -724,11 +724,11 @@ class RoutesPanelConfig:
     trips, 300 scored test trips, 10 iterations per fit), output, resume."""
 
     def __post_init__(self) -> None:
-        if isinstance(self.routes, RoutesConfig):
+        if isinstance(self.routes, RoutesStudyConfig):
             raise TypeError("routes: expected the table's settings (RouteTableConfig), got a "
-                            "RoutesConfig; the panel's run options are its own `run`")
+                            "RoutesStudyConfig; the panel's run options are its own `run`")
 
-    def effective(self) -> RoutesPanelConfig:
+    def effective(self) -> RoutesPanelStudyConfig:
         """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
         return replace(self, routes=self.routes.shrunk()) if self.run.quick else self
 
@@ -740,7 +740,7 @@ def _panel_cell(job: _TableJob) -> dict[str, float]:
             for row in result.pooled_rows + result.ceiling_rows}
 
 
-def run_panel(config: RoutesPanelConfig) -> Path:
+def run_panel(config: RoutesPanelStudyConfig) -> Path:
     """``mimetic run routes-panel``: four cells, one table of % matching with the oracle and
     the best single vector per cell."""
     config = config.effective()
