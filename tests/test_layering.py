@@ -21,7 +21,7 @@ LAYERS: list[set[str]] = [
     {"cli"},                                                    # the command,
     {"__main__"},                                               # python -m mimetic
 ]
-ALLOWED = {("policies", "registry")}  # checkpoint loading looks the policy class up by name
+ALLOWED: set[tuple[str, str]] = set()  # no import points up
 
 
 def _layer(package: str) -> int:
@@ -69,7 +69,7 @@ def test_imports_point_downward() -> None:
 
 def test_the_check_sees_lazy_imports() -> None:
     imports = _imports()
-    assert ("policies", "registry") in imports  # imported inside a function
+    assert ("cli", "reporting") in imports  # imported inside a function
     assert ("bench", "experiments") not in imports
     assert ("bench", "peers") in imports  # from mimetic import peers
 

@@ -12,6 +12,8 @@ import importlib
 from dataclasses import dataclass
 from typing import Any
 
+from mimetic.policies.table import POLICIES as POLICIES  # shown here; lives there
+
 
 @dataclass(frozen=True)
 class Entry:
@@ -125,15 +127,15 @@ EXPERTS: dict[str, Entry] = {
 """Experts ``mimetic check-expert`` measures: return, recovery from perturbations, and how
 predictable their labels are from what a learner sees."""
 
+_STORE_JOB = "mimetic.algorithms.store_job:run"  # every neural policy's store job
 TRAINERS: dict[str, Entry] = {
-    "bc": Entry("mimetic.algorithms.bc:TrainBCConfig", "mimetic.algorithms.bc:run",
+    "bc": Entry("mimetic.algorithms.bc:TrainBCConfig", _STORE_JOB,
                 "Behaviour cloning from a demonstration store (--data FILE.hdf5), on one "
                 "process or under torchrun."),
-    "diffusion": Entry("mimetic.algorithms.diffusion:TrainDiffusionConfig",
-                       "mimetic.algorithms.diffusion:run",
+    "diffusion": Entry("mimetic.algorithms.diffusion:TrainDiffusionConfig", _STORE_JOB,
                        "Diffusion Policy (Chi et al. 2023) from a demonstration store "
                        "(--data FILE.hdf5), on one process or under torchrun."),
-    "hydra": Entry("mimetic.algorithms.hydra:TrainHydraConfig", "mimetic.algorithms.hydra:run",
+    "hydra": Entry("mimetic.algorithms.hydra:TrainHydraConfig", _STORE_JOB,
                    "HYDRA (Belkhale et al. 2023) from a store with waypoint and mode labels "
                    "(--data FILE.hdf5), on one process or under torchrun."),
     "maxent-irl": Entry(f"{_TABULAR}:TrainMaxEntConfig", f"{_TABULAR}:train",
@@ -175,10 +177,3 @@ BENCHMARKS: dict[str, Entry] = {
         "update, policy update), beside imitation 1.0.1's GAIL and AIRL "
         "(--reference-python)."),
 }
-
-POLICIES: dict[str, str] = {
-    "bc": "mimetic.policies.bc:BCPolicy",
-    "diffusion": "mimetic.policies.diffusion:DiffusionPolicy",
-    "hydra": "mimetic.policies.hydra:HydraPolicy",
-}
-"""Registered neural policies: the ``policy`` name a checkpoint records -> its class."""

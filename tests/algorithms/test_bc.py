@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 import torch
 
-from mimetic.algorithms.bc import LearnerConfig, build_bc_policy, train_bc, windows_of
+from mimetic.algorithms.bc import LearnerConfig, train_bc
 from mimetic.core.types import Trajectory
-from mimetic.policies.bc import BCConfig
+from mimetic.policies.bc import BCConfig, BCPolicy
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import TrainerConfig
+from mimetic.training.policy import build_policy
 
 
 def _learner(steps: int, batch_size: int = 256, log_every: int = 50, eval_every: int = 0,
@@ -25,7 +26,7 @@ def _learner(steps: int, batch_size: int = 256, log_every: int = 50, eval_every:
 
 
 def make_policy(demos: list[Trajectory], config: BCConfig) -> object:
-    return build_bc_policy(windows_of(demos), config)
+    return build_policy("bc", demos, config)[0]
 
 
 def _linear_demos(count: int = 20, length: int = 15, seed: int = 0) -> list[Trajectory]:
@@ -73,7 +74,7 @@ def test_time_input_lets_a_policy_follow_a_time_indexed_expert() -> None:
     policy.reset()
     actions = [float(policy.act({"proprio": np.zeros(1)})[0]) for _ in range(10)]
     assert actions[-1] - actions[0] > 1.5
-    batch = windows_of(demos).batch(np.arange(2)).to_torch()
+    batch = BCPolicy.windows_of(demos, BCConfig()).batch(np.arange(2)).to_torch()
     with pytest.raises(ValueError, match="needs the step"):
         policy.loss(batch._replace(steps=None))
 
@@ -150,9 +151,9 @@ def test_config_and_observations_are_checked() -> None:
     with pytest.raises(ValueError, match="NaN"):
         policy.act({"proprio": np.array([0.0, np.nan, 1.0])})  # type: ignore[attr-defined]
     with pytest.raises(ValueError, match="action ids"):
-        build_bc_policy(windows_of([Trajectory(observations=np.zeros((3, 2)),
-                                               actions=np.array([0.5, 1.0]))]),
-                        BCConfig(head="categorical"))
+        build_policy("bc", [Trajectory(observations=np.zeros((3, 2)),
+                                       actions=np.array([0.5, 1.0]))],
+                     BCConfig(head="categorical"))
 
 
 def test_periodic_evaluation_and_tensorboard_logs(tmp_path: Path) -> None:

@@ -4,21 +4,28 @@ evaluated, mimetic 0.1.0's BC checkpoints still load, and damaged files are name
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 import torch
 
-from mimetic.algorithms.bc import LearnerConfig, train_bc_result
+from mimetic.algorithms.bc import LearnerConfig
 from mimetic.core.types import Trajectory
 from mimetic.policies.bc import BCConfig, BCPolicy
 from mimetic.policies.checkpoint import load_policy, read_checkpoint
 from mimetic.registry import POLICIES, load_entry
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import OptimizerConfig, TrainerConfig
+from mimetic.training.policy import train_policy
+from mimetic.training.trainer import TrainingResult
 
 DATA = Path(__file__).parent / "data"
 
+
+def _train(data: Any, learner: LearnerConfig, **options: Any) -> TrainingResult:
+    """BC through the one training entry point, with the result's details."""
+    return train_policy("bc", data, learner.policy, learner.trainer, **options)
 
 def _demos(count: int = 6, length: int = 9, seed: int = 0) -> list[Trajectory]:
     rng = np.random.default_rng(seed)
@@ -56,7 +63,7 @@ def test_every_registered_policy_class_has_what_loading_needs() -> None:
 def test_round_trip_gives_identical_actions(tmp_path: Path) -> None:
     demos = _demos()
     run = RunDirectory(tmp_path, tensorboard=False)
-    policy = train_bc_result(demos, _learner(), run_dir=run, progress=False).policy
+    policy = _train(demos, _learner(), run_dir=run, progress=False).policy
     loaded = load_policy(tmp_path / "checkpoints" / "final.safetensors")
     assert isinstance(loaded, BCPolicy) and not loaded.training
     policy.reset()
@@ -69,7 +76,7 @@ def test_round_trip_gives_identical_actions(tmp_path: Path) -> None:
 
 def test_ema_weights_are_saved_and_evaluated(tmp_path: Path) -> None:
     demos = _demos()
-    result = train_bc_result(demos, _learner(steps=20, ema=0.9),
+    result = _train(demos, _learner(steps=20, ema=0.9),
                              run_dir=RunDirectory(tmp_path, tensorboard=False), progress=False)
     averaged, raw = result.policy, result.raw_policy
     differs = [not torch.equal(a, b) for a, b in zip(averaged.parameters(), raw.parameters(),
@@ -95,7 +102,7 @@ def test_checkpoints_of_mimetic_0_1_0_still_load() -> None:
 
 def test_damaged_or_foreign_files_are_named(tmp_path: Path) -> None:
     run = RunDirectory(tmp_path, tensorboard=False)
-    train_bc_result(_demos(), _learner(steps=2), run_dir=run, progress=False)
+    _train(_demos(), _learner(steps=2), run_dir=run, progress=False)
     good = (tmp_path / "checkpoints" / "final.safetensors").read_bytes()
     truncated = tmp_path / "truncated.safetensors"
     truncated.write_bytes(good[: len(good) // 2])

@@ -13,17 +13,13 @@ import pytest
 import torch
 
 from mimetic.algorithms.bc import LearnerConfig, train_bc
-from mimetic.algorithms.diffusion import (
-    DiffusionLearnerConfig,
-    build_diffusion_policy,
-    train_diffusion,
-    windows_of,
-)
+from mimetic.algorithms.diffusion import DiffusionLearnerConfig, train_diffusion
 from mimetic.core.types import Trajectory
 from mimetic.policies.bc import BCConfig
 from mimetic.policies.checkpoint import load_policy, save_checkpoint
 from mimetic.policies.diffusion import DiffusionConfig, DiffusionPolicy
 from mimetic.training.config import OptimizerConfig, TrainerConfig
+from mimetic.training.policy import build_policy
 
 SMALL = DiffusionConfig(observation_horizon=1, prediction_horizon=4, action_horizon=2,
                         denoiser="mlp", mlp_hidden=(128, 128), step_embedding=32)
@@ -82,11 +78,10 @@ def test_ema_is_the_exponential_recursion_of_the_raw_weights() -> None:
 
 
 def test_trained_policy_is_the_ema_one_and_differs_from_the_raw_weights() -> None:
-    from mimetic.algorithms.diffusion import train_diffusion_result
+    from mimetic.training.policy import train_policy
 
-    result = train_diffusion_result(_two_mode_demos(count=10),
-                                    DiffusionLearnerConfig(SMALL, _trainer(20, ema=0.9)),
-                                    progress=False)
+    result = train_policy("diffusion", _two_mode_demos(count=10), SMALL, _trainer(20, ema=0.9),
+                          progress=False)
     assert result.policy is not result.raw_policy
     trained = dict(result.policy.named_parameters())
     raw = dict(result.raw_policy.named_parameters())
@@ -94,7 +89,7 @@ def test_trained_policy_is_the_ema_one_and_differs_from_the_raw_weights() -> Non
 
 
 def _untrained(config: DiffusionConfig = SMALL) -> DiffusionPolicy:
-    return build_diffusion_policy(windows_of(_two_mode_demos(count=4), config), config)
+    return build_policy("diffusion", _two_mode_demos(count=4), config)[0]  # type: ignore[no-any-return]
 
 
 def test_the_action_queue_replans_every_action_horizon_and_reset_clears_it() -> None:
@@ -192,10 +187,10 @@ def test_config_spec_and_observations_are_checked() -> None:
         policy.act(np.zeros(3))
     with pytest.raises(ValueError, match=r"steps: expected 1 \.\. 100"):
         policy.set_sampler("ddim", 101)
-    with pytest.raises(ValueError, match="this policy trains on windows"):
+    with pytest.raises(ValueError, match="trains on windows"):
         from mimetic.data.windows import SequenceWindows
 
-        windows_of(SequenceWindows(_two_mode_demos(count=2)), SMALL)
+        DiffusionPolicy.windows_of(SequenceWindows(_two_mode_demos(count=2)), SMALL)
 
 
 def test_mimetic_train_diffusion_trains_from_a_store_and_its_checkpoint_loads(

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from mimetic.algorithms.hydra import HydraLearnerConfig, build_hydra_policy, train_hydra
+from mimetic.algorithms.hydra import HydraLearnerConfig, train_hydra
 from mimetic.control.waypoints import WaypointControllerConfig, pose_to_waypoint
 from mimetic.core.rotations import quaternion_multiply, rotvec_to_quaternion
 from mimetic.core.types import Trajectory
@@ -21,6 +21,7 @@ from mimetic.policies.checkpoint import load_policy, save_checkpoint
 from mimetic.policies.hydra import HydraConfig, HydraPolicy
 from mimetic.policies.hydra.modeling import absolute_waypoint, relative_waypoints
 from mimetic.training.config import TrainerConfig
+from mimetic.training.policy import build_policy
 
 DOWN = np.array([0.0, 1.0, 0.0, 0.0])
 
@@ -60,7 +61,7 @@ def gaussian_nll(head: torch.nn.Module, features: torch.Tensor, target: torch.Te
 
 def test_the_losses_match_hand_computed_values() -> None:
     data = SequenceWindows(episodes(), HydraPolicy.window)
-    policy = build_hydra_policy(data, small(alpha=0.3), seed=1)
+    policy = build_policy("hydra", data, small(alpha=0.3), 1)[0]
     batch = data.batch(np.arange(len(data))).to_torch()
     loss, metrics = policy.loss(batch)
     observations = {k: v[:, -1] for k, v in batch.observations.items()}
@@ -104,7 +105,7 @@ def test_relative_waypoints_are_translation_and_rotation_errors_in_scaled_units(
 
 def test_the_mode_head_switches_between_dense_actions_and_waypoint_chasing() -> None:
     data = SequenceWindows(episodes(), HydraPolicy.window)
-    policy = build_hydra_policy(data, small(timeout=3), seed=0).eval()
+    policy = build_policy("hydra", data, small(timeout=3), 0)[0].eval()
     observation = {"proprio": np.concatenate([[0.0, 0.0, 0.9], DOWN, [0.02, 0.02]]),
                    "object": np.zeros(4)}
     queries: list[int] = []
@@ -156,7 +157,7 @@ def test_training_lowers_the_loss_and_the_checkpoint_round_trips(tmp_path: Path)
     config = HydraLearnerConfig(small(head="gmm"), TrainerConfig(steps=60, batch_size=32,
                                                                  checkpoint_every=0))
     data = SequenceWindows(demos, HydraPolicy.window)
-    fresh = build_hydra_policy(data, config.policy, seed=0)
+    fresh = build_policy("hydra", data, config.policy, 0)[0]
     batch = data.batch(np.arange(len(data))).to_torch()
     before = float(fresh.loss(batch)[0].detach())
     policy = train_hydra(demos, config, progress=False)
@@ -173,7 +174,7 @@ def test_training_lowers_the_loss_and_the_checkpoint_round_trips(tmp_path: Path)
 
 def test_bad_specs_and_batches_are_named() -> None:
     data = SequenceWindows(episodes(), HydraPolicy.window)
-    policy = build_hydra_policy(data, small(), seed=0)
+    policy = build_policy("hydra", data, small(), 0)[0]
     with pytest.raises(ValueError, match="pose_key"):
         HydraPolicy(HydraConfig(network=BCConfig(head="gmm"), pose_key="object"),
                     policy.spec, policy.stats)
@@ -191,7 +192,7 @@ def test_a_time_input_policy_sees_the_step() -> None:
     data = SequenceWindows(episodes(), HydraPolicy.window)
     config = HydraConfig(network=BCConfig(head="gaussian", hidden=(16,), features=8,
                                           time_input=True))
-    policy = build_hydra_policy(data, config, seed=0).eval()
+    policy = build_policy("hydra", data, config, 0)[0].eval()
     observation = {"proprio": np.concatenate([[0.0, 0.0, 0.9], DOWN, [0.02, 0.02]]),
                    "object": np.zeros(4)}
     early, late = policy.query(observation, step=0), policy.query(observation, step=15)

@@ -4,19 +4,25 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 import torch
 
-from mimetic.algorithms.bc import LearnerConfig, build_bc_policy, train_bc_result, windows_of
+from mimetic.algorithms.bc import LearnerConfig
 from mimetic.core.types import Trajectory
 from mimetic.data.windows import SequenceWindows, WindowSpec
-from mimetic.policies.bc import BCConfig
+from mimetic.policies.bc import BCConfig, BCPolicy
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import OptimizerConfig, TrainerConfig
-from mimetic.training.trainer import learning_rate_factor, train
+from mimetic.training.policy import build_policy, train_policy
+from mimetic.training.trainer import TrainingResult, learning_rate_factor, train
 
+
+def _train(data: Any, learner: LearnerConfig, **options: Any) -> TrainingResult:
+    """BC through the one training entry point, with the result's details."""
+    return train_policy("bc", data, learner.policy, learner.trainer, **options)
 
 def _demos(count: int = 8, length: int = 12, seed: int = 0) -> list[Trajectory]:
     rng = np.random.default_rng(seed)
@@ -52,7 +58,7 @@ def test_learning_rate_schedules() -> None:
 
 def test_the_learning_rate_reaching_the_optimiser_follows_the_schedule(tmp_path: Path) -> None:
     run = RunDirectory(tmp_path, tensorboard=False)
-    train_bc_result(_demos(), _learner(steps=20, learning_rate=0.01, warmup_steps=5,
+    _train(_demos(), _learner(steps=20, learning_rate=0.01, warmup_steps=5,
                                        schedule="linear"), run_dir=run, progress=False)
     rows = [line.split(",") for line in (tmp_path / "metrics.csv").read_text().splitlines()]
     column = rows[0].index("learning_rate")
@@ -62,10 +68,10 @@ def test_the_learning_rate_reaching_the_optimiser_follows_the_schedule(tmp_path:
 
 
 def test_gradient_clipping_takes_effect_and_is_logged(tmp_path: Path) -> None:
-    clipped = train_bc_result(_demos(), _learner(steps=5, grad_clip_norm=1e-4),
+    clipped = _train(_demos(), _learner(steps=5, grad_clip_norm=1e-4),
                               run_dir=RunDirectory(tmp_path / "a", tensorboard=False),
                               progress=False)
-    free = train_bc_result(_demos(), _learner(steps=5), progress=False)
+    free = _train(_demos(), _learner(steps=5), progress=False)
     assert "grad_norm" in (tmp_path / "a" / "metrics.csv").read_text()
     moved = [float((a - b).detach().abs().max()) for a, b in zip(clipped.policy.parameters(),
                                                          free.policy.parameters(), strict=True)]
@@ -77,9 +83,9 @@ def test_resume_reproduces_an_uninterrupted_run_exactly(tmp_path: Path) -> None:
     demos = _demos()
     config = _learner(steps=30, ema_decay=0.8, warmup_steps=3, schedule="cosine",
                       grad_clip_norm=1.0, name="adamw", weight_decay=0.01)
-    straight = train_bc_result(demos, config, run_dir=RunDirectory(tmp_path / "a"),
+    straight = _train(demos, config, run_dir=RunDirectory(tmp_path / "a"),
                                progress=False)
-    resumed = train_bc_result(demos, config, run_dir=RunDirectory(tmp_path / "b"),
+    resumed = _train(demos, config, run_dir=RunDirectory(tmp_path / "b"),
                               resume=tmp_path / "a" / "checkpoints" / "step_0000010.safetensors",
                               progress=False)
     for which in ("policy", "raw_policy"):
@@ -90,20 +96,20 @@ def test_resume_reproduces_an_uninterrupted_run_exactly(tmp_path: Path) -> None:
 
 def test_resume_refuses_other_settings_or_data(tmp_path: Path) -> None:
     demos = _demos()
-    train_bc_result(demos, _learner(steps=10), run_dir=RunDirectory(tmp_path, tensorboard=False),
+    _train(demos, _learner(steps=10), run_dir=RunDirectory(tmp_path, tensorboard=False),
                     progress=False)
     checkpoint = tmp_path / "checkpoints" / "step_0000010.safetensors"
     assert not checkpoint.exists()  # the last step writes final, not step_N
     checkpoint = tmp_path / "checkpoints" / "final.safetensors"
     other_policy = replace(_learner(steps=20), policy=BCConfig(hidden=(8,), features=16))
     with pytest.raises(ValueError, match="resume with the same policy settings"):
-        train_bc_result(demos, other_policy, resume=checkpoint, progress=False)
+        _train(demos, other_policy, resume=checkpoint, progress=False)
     with pytest.raises(ValueError, match="dataset of 96 windows"):
-        train_bc_result(demos[:4], _learner(steps=20), resume=checkpoint, progress=False)
+        _train(demos[:4], _learner(steps=20), resume=checkpoint, progress=False)
     with pytest.raises(ValueError, match="only steps and the cadence may change"):
-        train_bc_result(demos, _learner(steps=20, learning_rate=0.5), resume=checkpoint,
+        _train(demos, _learner(steps=20, learning_rate=0.5), resume=checkpoint,
                         progress=False)
-    longer = train_bc_result(demos, _learner(steps=20), resume=checkpoint, progress=False)
+    longer = _train(demos, _learner(steps=20), resume=checkpoint, progress=False)
     assert longer.steps == 20
 
 
@@ -111,14 +117,14 @@ def test_windows_of_other_horizons_train_through_the_same_loop() -> None:
     # a policy that reads only the last observation and first action of longer windows
     demos = _demos()
     windows = SequenceWindows(demos, WindowSpec(1, 1))
-    policy = build_bc_policy(windows, BCConfig(hidden=(8,), features=8))
+    policy, _ = build_policy("bc", windows, BCConfig(hidden=(8,), features=8))
     result = train(policy, windows, TrainerConfig(steps=3, batch_size=8, checkpoint_every=0),
                    progress=False)
     assert result.samples_per_second > 0 and np.isfinite(result.final_metrics["loss"])
-    with pytest.raises(ValueError, match="BC trains on windows"):
-        train_bc_result(SequenceWindows(demos, WindowSpec(2, 4)), _learner(steps=2),
+    with pytest.raises(ValueError, match="trains on windows"):
+        _train(SequenceWindows(demos, WindowSpec(2, 4)), _learner(steps=2),
                         progress=False)
-    assert len(windows_of(demos)) == 8 * 12
+    assert len(BCPolicy.windows_of(demos, BCConfig())) == 8 * 12
 
 
 def test_asking_for_a_missing_gpu_is_a_clear_error() -> None:

@@ -16,24 +16,20 @@ teleoperation, :mod:`mimetic.envs.robosuite_teleop`).
 
 from __future__ import annotations
 
-import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
+from mimetic.algorithms.store_job import StoreJobConfig
 from mimetic.control.waypoints import WaypointControllerConfig, relabel_actions
-from mimetic.core.seeding import SeedLike, derive
 from mimetic.core.types import Trajectory
-from mimetic.data.normalization import NormalizationStats
-from mimetic.data.windows import SequenceWindows, WindowDataset
-from mimetic.policies.base import observation_dtypes, spec_from_data
+from mimetic.data.windows import WindowDataset
 from mimetic.policies.hydra import HydraConfig, HydraPolicy
-from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import TrainerConfig
-from mimetic.training.trainer import TrainingResult, initial_generator, train
+from mimetic.training.policy import train_policy
+from mimetic.training.trainer import TrainingResult
 
 
 def relabel(trajectory: Trajectory, controller: WaypointControllerConfig | None = None,
@@ -66,76 +62,35 @@ class HydraLearnerConfig:
     """Optimisation, steps, batch, seed and cadence."""
 
 
-def build_hydra_policy(data: WindowDataset, config: HydraConfig, seed: SeedLike = 0
-                       ) -> HydraPolicy:
-    """A freshly initialised policy for ``data`` (its spec and statistics from the data)."""
-    shapes = data.observation_shapes()  # type: ignore[attr-defined]
-    spec = spec_from_data(shapes, data.action_array(),  # type: ignore[attr-defined]
-                          data.episode_lengths(),  # type: ignore[attr-defined]
-                          discrete=False, observation_dtypes=observation_dtypes(data))
-    stats = NormalizationStats.from_arrays(
-        data.vector_arrays(skip=spec.image_keys()))  # type: ignore[attr-defined]
-    return HydraPolicy(config, spec, stats).initialize(initial_generator(seed))
-
-
-def windows_of(data: Sequence[Trajectory] | WindowDataset) -> WindowDataset:
-    """Trajectories as HYDRA's windows; datasets pass through (checked)."""
-    if isinstance(data, WindowDataset):
-        if data.spec != HydraPolicy.window:
-            raise ValueError(f"data: HYDRA trains on windows {HydraPolicy.window}, got "
-                             f"{data.spec}")
-        return data
-    if not data:
-        raise ValueError("trajectories: expected at least one demonstration")
-    return SequenceWindows(list(data), HydraPolicy.window)
-
-
-def train_hydra_result(data: Sequence[Trajectory] | WindowDataset,
-                       config: HydraLearnerConfig | None = None, *,
-                       run_dir: RunDirectory | None = None,
-                       resume: str | os.PathLike[str] | None = None,
-                       seed: SeedLike | None = None,
-                       evaluator: Callable[[Any], dict[str, float]] | None = None,
-                       series: str = "hydra", checkpoint_dir: str = "checkpoints",
-                       progress: bool = True, context: Any = None) -> TrainingResult:
-    """:func:`train_hydra` returning the trainer's full :class:`TrainingResult`."""
-    config = config or HydraLearnerConfig()
-    windows = windows_of(data)
-    policy = build_hydra_policy(windows, config.policy, derive(seed, config.trainer.seed))
-    return train(policy, windows, config.trainer, run_dir=run_dir, seed=seed,
-                 evaluator=evaluator, resume=resume, series=series,
-                 checkpoint_dir=checkpoint_dir, progress=progress, context=context)
-
-
 def train_hydra(data: Sequence[Trajectory] | WindowDataset,
                 config: HydraLearnerConfig | None = None, **options: Any) -> HydraPolicy:
     """Train a :class:`HydraPolicy` on labelled demonstrations (relabel them first with
-    :func:`relabel` for full HYDRA); options as :func:`mimetic.algorithms.bc.train_bc`."""
-    return train_hydra_result(data, config, **options).policy  # type: ignore[return-value]
+    :func:`relabel` for full HYDRA); options as
+    :func:`mimetic.training.policy.train_policy`."""
+    config = config or HydraLearnerConfig()
+    return train_policy("hydra", data, config.policy, config.trainer,  # type: ignore[return-value]
+                        **options).policy
 
 
 # ----------------------------------------------------------------- mimetic train hydra
 @dataclass(frozen=True)
-class TrainHydraConfig:
+class TrainHydraConfig(StoreJobConfig):
     """HYDRA from a demonstration store whose episodes carry waypoints and modes."""
 
-    data: str = ""
-    """The demonstration store (see `mimetic data info FILE`)."""
-    keys: tuple[str, ...] = ()
-    """Observation keys the policy sees (default: every key of the store)."""
+    name: ClassVar[str] = "hydra"
     policy: HydraConfig = field(default_factory=HydraConfig)
     """The network, alpha and the controller."""
     relabel: bool = True
     """Relabel the waypoint segments' actions first (HYDRA); False trains on the store's
     actions as recorded ("HYDRA without relabelling")."""
-    trainer: TrainerConfig = field(default_factory=TrainerConfig)
-    """Optimisation, steps, batch, seed and cadence."""
-    resume: str | None = None
-    """Continue from a checkpoint of an earlier run."""
-    out_root: str | None = None
-    """Folder that receives the run directory."""
-    progress: bool = True
-    """Show a progress bar."""
+
+    def prepare(self, windows: WindowDataset) -> None:
+        if self.relabel:
+            relabel_windows(windows, self.policy.controller, self.policy.pose_key)
+
+    def report(self, result: TrainingResult, windows: WindowDataset
+               ) -> tuple[dict[str, Any], str]:
+        return open_loop_report(result, windows)
 
 
 def relabel_windows(windows: Any, controller: WaypointControllerConfig | None = None,
@@ -155,22 +110,6 @@ def relabel_windows(windows: Any, controller: WaypointControllerConfig | None = 
     windows.actions = relabel_actions(windows.actions, pose[:, :3], pose[:, 3:7],
                                       windows.labels["waypoints"], windows.labels["modes"],
                                       controller).astype(windows.actions.dtype)
-
-
-def run(config: TrainHydraConfig) -> Path | None:
-    """Train on the store (relabelled first unless ``relabel`` is off); returns the run
-    directory (on rank 0; None on other ranks)."""
-    from mimetic.algorithms.store_job import train_from_store
-
-    def trainer(windows: WindowDataset, run_dir: RunDirectory | None, context: Any
-                ) -> TrainingResult:
-        if config.relabel:
-            relabel_windows(windows, config.policy.controller, config.policy.pose_key)
-        return train_hydra_result(windows, HydraLearnerConfig(config.policy, config.trainer),
-                                  run_dir=run_dir, resume=config.resume,
-                                  progress=config.progress, context=context)
-
-    return train_from_store("hydra", config, HydraPolicy.window, trainer, open_loop_report)
 
 
 def open_loop_report(result: TrainingResult, windows: Any) -> tuple[dict[str, Any], str]:

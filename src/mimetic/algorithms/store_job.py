@@ -1,59 +1,103 @@
-"""The ``mimetic train <policy> --data FILE.hdf5`` job shared by every neural policy: open
-the store's windows, set up the processes (torchrun), train, and on rank 0 write the run
-directory's summary."""
+"""``mimetic train NAME --data FILE.hdf5``: one job for every registered neural policy.
+
+Open the store's windows (the policy's own, :meth:`~mimetic.policies.base.BuiltFromData.
+window_for`), set up the processes (torchrun), train with
+:func:`mimetic.training.policy.train_policy`, and on rank 0 write the run directory's
+summary. Each policy's job config is a :class:`StoreJobConfig` with its ``policy`` settings
+added (``TrainBCConfig``, ``TrainDiffusionConfig``, ``TrainHydraConfig``); a policy that needs
+more overrides :meth:`StoreJobConfig.prepare` (HYDRA relabels) or
+:meth:`StoreJobConfig.report` (a check of the trained policy for the summary).
+"""
 
 from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
-from mimetic.data.windows import WindowDataset, WindowSpec
+from mimetic.data.windows import WindowDataset
+from mimetic.policies.table import policy_class
 from mimetic.reporting.runs import RunDirectory
-from mimetic.training.trainer import TrainingResult
-
-Trainer = Callable[[WindowDataset, RunDirectory | None, Any], TrainingResult]
-"""``(windows, run_dir, context) -> result``: one policy's training on the windows."""
-Report = Callable[[TrainingResult, WindowDataset], tuple[dict[str, Any], str]]
-"""``(result, windows) -> (extra summary fields, extra sentence for summary.md)``."""
+from mimetic.training.config import TrainerConfig
+from mimetic.training.policy import train_policy
+from mimetic.training.trainer import TrainingResult, checkpoint_path
 
 
-def train_from_store(algorithm: str, config: Any, window: WindowSpec, trainer: Trainer,
-                     report: Report | None = None, loaded: str = "") -> Path | None:
-    """Run the job for ``config`` (fields ``data``, ``keys``, ``trainer``, ``out_root``);
-    returns the run directory on rank 0, None on other ranks."""
+@dataclass(frozen=True)
+class StoreJobConfig:
+    """What every ``mimetic train NAME --data FILE`` job shares (a subclass adds ``policy``:
+    the policy's model settings, and names the policy in ``name``)."""
+
+    name: ClassVar[str] = ""
+    """The registered policy (:data:`mimetic.policies.table.POLICIES`)."""
+    loaded: ClassVar[str] = ""
+    """How summary.md describes the saved weights (e.g. ' (EMA weights)')."""
+
+    data: str = ""
+    """The demonstration store to train on (see `mimetic data info FILE`)."""
+    keys: tuple[str, ...] = ()
+    """Observation keys the policy sees (default: every key of the store)."""
+    trainer: TrainerConfig = field(default_factory=TrainerConfig)
+    """Optimisation, steps, batch, seed and cadence."""
+    resume: str | None = None
+    """Continue from a checkpoint of an earlier run (same data and settings; under torchrun
+    too); the new run directory holds the rest of the run."""
+    out_root: str | None = None
+    """Folder that receives the run directory."""
+    progress: bool = True
+    """Show a progress bar."""
+
+    def prepare(self, windows: WindowDataset) -> None:
+        """Change the windows in memory before training (the file is not touched)."""
+        del windows
+
+    def report(self, result: TrainingResult, windows: WindowDataset
+               ) -> tuple[dict[str, Any], str]:
+        """Extra summary fields and an extra sentence for summary.md."""
+        del result, windows
+        return {}, ""
+
+
+def run(config: StoreJobConfig) -> Path | None:
+    """Train ``config.name`` on the store; returns the run directory on rank 0, None on
+    other ranks."""
     from mimetic.data.store import StoreWindows
     from mimetic.training import distributed
 
     if not config.data:
         raise ValueError("data: expected a demonstration store, e.g. --data demos.hdf5")
+    policy_config = config.policy  # type: ignore[attr-defined]
+    window = policy_class(config.name).window_for(policy_config)
     windows = StoreWindows(config.data, window, config.keys or None)
     context = distributed.setup(config.trainer.device)
     try:
         run_dir = None
         if context.is_main:
-            run_dir = RunDirectory.create(f"train-{algorithm}", config.out_root)
+            run_dir = RunDirectory.create(f"train-{config.name}", config.out_root)
             run_dir.write_config(config)
-        result = trainer(windows, run_dir, context)
+        config.prepare(windows)
+        result = train_policy(config.name, windows, policy_config, config.trainer,
+                              run_dir=run_dir, resume=config.resume, progress=config.progress,
+                              context=context)
         if run_dir is None:
             return None
-        extra, sentence = report(result, windows) if report is not None else ({}, "")
-        summary = {"algorithm": algorithm, "data": config.data, "windows": len(windows),
+        extra, sentence = config.report(result, windows)
+        final = checkpoint_path()
+        summary = {"algorithm": config.name, "data": config.data, "windows": len(windows),
                    "world_size": context.world_size, "backend": context.backend,
                    "steps": result.steps, "seconds": result.seconds,
                    "samples_per_second": result.samples_per_second,
                    "final_loss": result.final_metrics.get("loss"), **extra,
-                   "checkpoint": "checkpoints/final.safetensors",
-                   "command": " ".join(sys.argv)}
+                   "checkpoint": final, "command": " ".join(sys.argv)}
         run_dir.write_summary(summary)
         run_dir.write_markdown(
-            f"# train {algorithm}\n\n{len(windows)} windows from `{config.data}`, "
+            f"# train {config.name}\n\n{len(windows)} windows from `{config.data}`, "
             f"{result.steps} steps on {context.world_size} process(es): final loss "
             f"{summary['final_loss']:.4f}, {result.samples_per_second:,.0f} samples/s"
-            f"{sentence}.\n\nLoad the policy{loaded} with "
-            "`mimetic.policies.checkpoint.load_policy('checkpoints/final.safetensors')`.\n")
+            f"{sentence}.\n\nLoad the policy{config.loaded} with "
+            f"`mimetic.policies.checkpoint.load_policy('{final}')`.\n")
         run_dir.close()
         print(json.dumps({k: summary[k] for k in ("windows", "world_size", "final_loss",
                                                   "samples_per_second")}))

@@ -29,12 +29,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from mimetic.algorithms.bc import build_bc_policy
 from mimetic.core.types import Trajectory
 from mimetic.data.windows import SequenceWindows, window_indices
 from mimetic.policies.bc import BCConfig, BCPolicy
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import TrainerConfig
+from mimetic.training.policy import build_policy
 from mimetic.training.trainer import make_optimizer, train
 
 
@@ -114,7 +114,7 @@ def _compare(config: TrainBenchConfig, image: bool) -> dict[str, Any]:
     windows = SequenceWindows(_data(config, image), BCPolicy.window)
     steps = max(config.steps // (10 if image else 1), 5)
     trainer = replace(config.trainer, steps=steps)
-    reference = build_bc_policy(windows, config.policy, trainer.seed)
+    reference, _ = build_policy("bc", windows, config.policy, trainer.seed)
     bare, ours = [], []
     bare_loop(copy.deepcopy(reference), windows, 3, trainer)  # warm-up
     train(copy.deepcopy(reference), windows, replace(trainer, steps=3), progress=False)

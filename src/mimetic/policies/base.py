@@ -18,11 +18,12 @@ Trainable policies add ``loss(batch) -> (loss, metrics)`` on a
 :class:`~mimetic.data.windows.WindowBatch` of tensors. Optimisation, distributed training and
 logging stay outside the policy, in :mod:`mimetic.training`.
 
-A neural policy class has a registered ``name``, a ``config_type`` (its model settings), a
-``window`` (the observation and action horizons it trains on), and is constructed as
-``cls(config, spec, stats)`` from a :class:`PolicySpec` and the normalisation statistics of
-its training data, so :func:`mimetic.policies.checkpoint.load_policy` can rebuild any of them
-from a checkpoint.
+A neural policy class has a registered ``name`` (:data:`mimetic.policies.table.POLICIES`), a
+``config_type`` (its model settings), a ``window`` (the observation and action horizons it
+trains on), and is constructed as ``cls(config, spec, stats)`` from a :class:`PolicySpec` and
+the normalisation statistics of its training data, so
+:func:`mimetic.policies.checkpoint.load_policy` can rebuild any of them from a checkpoint.
+:class:`BuiltFromData` builds one for a dataset.
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ from dataclasses import dataclass
 from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
+
+from mimetic.data.normalization import NormalizationStats
+from mimetic.data.windows import SequenceWindows, WindowDataset, WindowSpec
 
 
 @runtime_checkable
@@ -217,3 +221,51 @@ def spec_from_data(observation_shapes: dict[str, tuple[int, ...]], actions: np.n
                           int(lengths.max()))
     return PolicySpec(observation_shapes, tuple(actions.shape[1:]), "continuous", 0,
                       int(lengths.max()))
+
+
+class BuiltFromData:
+    """What a neural policy class says about its training data (mixed into each of them):
+    the windows a config trains on (:meth:`window_for`) and a freshly initialised policy for
+    a dataset (:meth:`from_data`: its :class:`PolicySpec` and normalisation statistics come
+    from the data). :func:`mimetic.training.policy.train_policy` needs nothing else."""
+
+    @classmethod
+    def window_for(cls, config: Any) -> WindowSpec:
+        """The windows a policy with ``config`` trains on."""
+        window = getattr(cls, "window", None)  # a class attribute WindowSpec, or a property
+        if not isinstance(window, WindowSpec):
+            raise TypeError(f"{cls.__name__}: a window that depends on the config needs its "
+                            "own window_for")
+        return window
+
+    @classmethod
+    def discrete_actions(cls, config: Any) -> bool:
+        """Whether ``config`` learns action ids (a categorical head) rather than vectors."""
+        del config
+        return False
+
+    @classmethod
+    def windows_of(cls, data: Any, config: Any) -> WindowDataset:
+        """Trajectories as this policy's windows; window datasets pass through, checked."""
+        spec = cls.window_for(config)
+        if isinstance(data, WindowDataset):
+            if data.spec != spec:
+                raise ValueError(f"data: {cls.__name__} with these settings trains on windows "
+                                 f"{spec}, got {data.spec}")
+            return data
+        if not data:
+            raise ValueError("trajectories: expected at least one demonstration")
+        return SequenceWindows(list(data), spec)
+
+    @classmethod
+    def from_data(cls, data: WindowDataset, config: Any, generator: Any) -> Any:
+        """``cls(config, spec, stats)`` for ``data`` (``SequenceWindows`` or
+        ``StoreWindows``), its weights drawn from the torch ``generator``."""
+        shapes = data.observation_shapes()  # type: ignore[attr-defined]
+        spec = spec_from_data(shapes, data.action_array(),  # type: ignore[attr-defined]
+                              data.episode_lengths(),  # type: ignore[attr-defined]
+                              discrete=cls.discrete_actions(config),
+                              observation_dtypes=observation_dtypes(data))
+        stats = NormalizationStats.from_arrays(
+            data.vector_arrays(skip=spec.image_keys()))  # type: ignore[attr-defined]
+        return cls(config, spec, stats).initialize(generator)  # type: ignore[call-arg, attr-defined]

@@ -1,7 +1,7 @@
 """Policy checkpoints: one safetensors file opens as any registered policy.
 
 Format ``mimetic.policy`` version 2. Metadata (JSON strings): ``policy`` (the registered
-name, see :data:`mimetic.registry.POLICIES`), ``config`` (its model settings), ``spec``
+name, see :data:`mimetic.policies.table.POLICIES`), ``config`` (its model settings), ``spec``
 (:class:`~mimetic.policies.base.PolicySpec`), ``mimetic_version``; with training state also
 ``step``, ``trainer`` (the :class:`~mimetic.training.config.TrainerConfig`), ``windows`` and
 ``world_size``, ``param_groups`` and ``numpy_rng`` (one per rank). Tensors::
@@ -33,6 +33,7 @@ from mimetic.core.configs import from_dict
 from mimetic.core.fileio import atomic_write_bytes
 from mimetic.data.normalization import NormalizationStats
 from mimetic.policies.base import PolicySpec
+from mimetic.policies.table import policy_class
 from mimetic.reporting.runs import to_jsonable
 
 FORMAT = "mimetic.policy"
@@ -51,14 +52,6 @@ class TrainingState:
     ema: dict[str, torch.Tensor] | None = None
     torch_rng: list[torch.Tensor] = field(default_factory=list)
     numpy_rng: list[dict[str, Any]] = field(default_factory=list)
-
-
-def _policy_class(name: str) -> Any:
-    from mimetic.registry import POLICIES, load_entry
-
-    if name not in POLICIES:
-        raise ValueError(f"policy {name!r} is not registered; known: {sorted(POLICIES)}")
-    return load_entry(POLICIES[name])
 
 
 def save_checkpoint(path: str | os.PathLike[str], policy: Any,
@@ -123,7 +116,7 @@ def read_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, str],
 def build_policy(metadata: dict[str, str], tensors: dict[str, torch.Tensor]) -> nn.Module:
     """A policy of the recorded class, config, spec and statistics, with the ``model/``
     weights (not yet the EMA ones)."""
-    cls = _policy_class(metadata["policy"])
+    cls = policy_class(metadata["policy"])
     config = from_dict(cls.config_type, json.loads(metadata["config"]))
     spec = PolicySpec.from_json(json.loads(metadata["spec"]))
     stats = NormalizationStats.from_tensors({k: v.numpy() for k, v in tensors.items()})

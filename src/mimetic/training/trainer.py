@@ -75,6 +75,16 @@ def learning_rate_factor(step: int, config: OptimizerConfig, total_steps: int) -
     return 1.0 - progress
 
 
+FINAL = "final"
+"""Name of the checkpoint written when training ends (:func:`checkpoint_path`)."""
+
+
+def checkpoint_path(name: str = FINAL, checkpoint_dir: str = "checkpoints") -> str:
+    """Where in a run directory :func:`train` writes checkpoint ``name`` (``final`` or
+    ``step_0000100``): ``<checkpoint_dir>/<name>.safetensors``."""
+    return f"{checkpoint_dir}/{name}.safetensors"
+
+
 def initial_generator(seed: SeedLike) -> torch.Generator:
     """The generator a policy's initial weights are drawn from (``stream(seed, INIT)``)."""
     return torch.Generator().manual_seed(torch_seed(stream(seed, INIT)))
@@ -173,7 +183,7 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
             torch_rng=gather_objects(torch_noise.get_state(), context),
             numpy_rng=gather_objects(numpy_noise.bit_generator.state, context))
         if writer is not None:
-            save_checkpoint(writer.file(f"{checkpoint_dir}/{name}.safetensors"), policy, state)
+            save_checkpoint(writer.file(checkpoint_path(name, checkpoint_dir)), policy, state)
             writer.flush_metrics()  # a run killed later keeps its rows up to here
 
     def evaluate(step: int) -> dict[str, float]:
@@ -221,7 +231,7 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
             checkpoint(f"step_{done:07d}", done)
     seconds = time.perf_counter() - began
     bar.close()
-    checkpoint("final", config.steps)
+    checkpoint(FINAL, config.steps)
     policy.eval()
     trained = policy
     if ema is not None:

@@ -28,7 +28,7 @@ from mimetic.nn.encoders import ObservationEncoder
 from mimetic.nn.heads import CategoricalHead, DeterministicHead, GaussianHead, GMMHead
 from mimetic.nn.init import initialize, untouched_global_generator
 from mimetic.nn.random import episode_generators
-from mimetic.policies.base import EpisodeSeed, PolicySpec, batch_of_one, episode_rows
+from mimetic.policies.base import BuiltFromData, EpisodeSeed, PolicySpec, batch_of_one, episode_rows
 from mimetic.policies.bc.configuration import BCConfig
 
 
@@ -69,7 +69,7 @@ def observation_standardizers(spec: PolicySpec, stats: NormalizationStats
     return image_keys, vector_keys, standardizers
 
 
-class BCPolicy(nn.Module):
+class BCPolicy(BuiltFromData, nn.Module):
     """Encoder + head with its normalisation statistics; the mimetic policy interface.
 
     Args:
@@ -82,6 +82,10 @@ class BCPolicy(nn.Module):
     name: ClassVar[str] = "bc"
     config_type: ClassVar[type] = BCConfig
     window: ClassVar[WindowSpec] = WindowSpec(observation_horizon=1, action_horizon=1)
+
+    @classmethod
+    def discrete_actions(cls, config: BCConfig) -> bool:
+        return config.head == "categorical"
 
     def __init__(self, config: BCConfig, spec: PolicySpec, stats: NormalizationStats) -> None:
         super().__init__()

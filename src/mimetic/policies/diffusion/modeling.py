@@ -42,7 +42,7 @@ from mimetic.data.windows import WindowBatch, WindowSpec
 from mimetic.nn.encoders import KeypointEncoder
 from mimetic.nn.init import initialize, untouched_global_generator
 from mimetic.nn.random import Generators, episode_generators, normal
-from mimetic.policies.base import EpisodeSeed, PolicySpec, batch_of_one, episode_rows
+from mimetic.policies.base import BuiltFromData, EpisodeSeed, PolicySpec, batch_of_one, episode_rows
 from mimetic.policies.diffusion.configuration import DiffusionConfig
 from mimetic.policies.diffusion.networks import ConditionalUnet1D, MLPDenoiser
 from mimetic.policies.diffusion.schedulers import (
@@ -98,7 +98,7 @@ def diffusion_loss(denoiser: nn.Module, actions: torch.Tensor, condition: torch.
     return nn.functional.mse_loss(denoiser(noisy, steps, condition), noise)
 
 
-class DiffusionPolicy(nn.Module):
+class DiffusionPolicy(BuiltFromData, nn.Module):
     """Observation encoder + noise-prediction network + schedule; the policy interface.
 
     Args:
@@ -154,7 +154,12 @@ class DiffusionPolicy(nn.Module):
     @property
     def window(self) -> WindowSpec:
         """The windows it trains on: ``T_o`` observations, ``T_p`` actions."""
-        return WindowSpec(self.config.observation_horizon, self.config.prediction_horizon)
+        return self.window_for(self.config)
+
+    @classmethod
+    def window_for(cls, config: DiffusionConfig) -> WindowSpec:
+        """``T_o`` observations and ``T_p`` actions per window."""
+        return WindowSpec(config.observation_horizon, config.prediction_horizon)
 
     @property
     def action_shape(self) -> tuple[int, ...]:

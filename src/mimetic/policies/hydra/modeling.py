@@ -50,7 +50,7 @@ from mimetic.nn.encoders import ObservationEncoder
 from mimetic.nn.heads import GaussianHead, GMMHead
 from mimetic.nn.init import initialize, untouched_global_generator
 from mimetic.nn.random import Generators, episode_generators
-from mimetic.policies.base import EpisodeSeed, PolicySpec, batch_of_one, episode_rows
+from mimetic.policies.base import BuiltFromData, EpisodeSeed, PolicySpec, batch_of_one, episode_rows
 from mimetic.policies.bc.modeling import Standardizer, observation_standardizers
 from mimetic.policies.hydra.configuration import HydraConfig
 
@@ -105,7 +105,7 @@ def absolute_waypoint(pose: np.ndarray, relative: np.ndarray) -> np.ndarray:
                                        1.0 if relative[6] > 0 else -1.0))
 
 
-class HydraPolicy(nn.Module):
+class HydraPolicy(BuiltFromData, nn.Module):
     """Encoder + mode, waypoint and dense-action heads; the mimetic policy interface.
 
     Args:
