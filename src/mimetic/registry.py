@@ -70,7 +70,8 @@ EXPERIMENTS: dict[str, Entry] = {
         "BC (MSE, GMM) vs Diffusion Policy (DDPM, DDIM, DPM-Solver++) where demonstrators "
         "succeed two ways: a point mass past an obstacle and Push-T (extra 'pusht'): "
         "success, coverage, mode coverage, sampled chunks, videos; 3 seeds x 50 paired "
-        "episodes (point mass 12 minutes, Push-T about an hour on 2 cores; --quick)."),
+        "episodes (point mass 12 minutes, Push-T about an hour on 2 cores, most of it training; "
+        "--quick)."),
     "hydra-robosuite": Entry(
         "mimetic.experiments.hydra_robosuite:HydraRobosuiteStudyConfig",
         "mimetic.experiments.hydra_robosuite:run",
@@ -128,7 +129,7 @@ EXPERTS: dict[str, Entry] = {
 predictable their labels are from what a learner sees."""
 
 _STORE_JOB = "mimetic.algorithms.store_job:run"  # every neural policy's store job
-TRAINERS: dict[str, Entry] = {
+_EXPLICIT_TRAINERS: dict[str, Entry] = {
     "bc": Entry("mimetic.algorithms.bc:TrainBCConfig", _STORE_JOB,
                 "Behaviour cloning from a demonstration store (--data FILE.hdf5), on one "
                 "process or under torchrun."),
@@ -143,6 +144,21 @@ TRAINERS: dict[str, Entry] = {
     "apprenticeship": Entry(f"{_TABULAR}:TrainApprenticeshipConfig", f"{_TABULAR}:train",
                             "Apprenticeship learning (Abbeel & Ng 2004) on a tabular world."),
 }
+
+
+def with_policy_jobs(explicit: dict[str, Entry], policies: dict[str, str]) -> dict[str, Entry]:
+    """``explicit`` plus, for each registered policy without a job of its own, the generic
+    store job (:func:`mimetic.algorithms.store_job.job_config`): a new policy in
+    :data:`mimetic.policies.table.POLICIES` is trainable as ``mimetic train NAME``."""
+    jobs = dict(explicit)
+    for name, target in policies.items():
+        jobs.setdefault(name, Entry(f"mimetic.algorithms.store_job:default_config_{name}",
+                                    _STORE_JOB, f"{target.rpartition(':')[2]} from a "
+                                    "demonstration store (--data FILE.hdf5)."))
+    return jobs
+
+
+TRAINERS = with_policy_jobs(_EXPLICIT_TRAINERS, POLICIES)
 
 BENCHMARKS: dict[str, Entry] = {
     "irl": Entry("mimetic.bench.irl:IrlBenchConfig", "mimetic.bench.irl:run",

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, make_dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -105,3 +105,28 @@ def run(config: StoreJobConfig) -> Path | None:
     finally:
         windows.close()
         distributed.teardown(context)
+
+
+def job_config(name: str) -> type[StoreJobConfig]:
+    """The ``mimetic train NAME`` config of a registered policy that declares none of its
+    own: :class:`StoreJobConfig` plus a ``policy`` field of the class's ``config_type``."""
+    cls = policy_class(name)
+    title = "".join(part.capitalize() for part in name.replace("_", "-").split("-"))
+    made = make_dataclass(
+        f"Train{title}Config",
+        [("policy", cls.config_type, field(default_factory=cls.config_type))],
+        bases=(StoreJobConfig,), frozen=True,
+        namespace={"name": name, "__doc__": f"{cls.__name__} from a demonstration store "
+                                            "(HDF5, robomimic layout)."})
+    made.__module__ = __name__
+    return made
+
+
+def __getattr__(attribute: str) -> Any:
+    """``default_config_NAME``: the default job config of policy NAME (what the registry
+    names for a policy with no job config of its own)."""
+    prefix = "default_config_"
+    if attribute.startswith(prefix):
+        config_type = job_config(attribute[len(prefix):])
+        return lambda: config_type()
+    raise AttributeError(f"module {__name__!r} has no attribute {attribute!r}")

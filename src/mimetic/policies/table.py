@@ -2,8 +2,9 @@
 
 A new policy is a folder under ``policies/`` (its configuration and model, the model class
 mixing in :class:`~mimetic.policies.base.BuiltFromData`) and a line here; it then trains
-through :func:`mimetic.training.policy.train_policy` and loads from a checkpoint with
-:func:`mimetic.policies.checkpoint.load_policy`. Classes are imported on first use, so the
+through :func:`mimetic.training.policy.train_policy`, as ``mimetic train NAME --data FILE``
+(the generic store job of :mod:`mimetic.algorithms.store_job`), and loads from a checkpoint
+with :func:`mimetic.policies.checkpoint.load_policy`. Classes are imported on first use, so the
 table costs no torch import.
 """
 
