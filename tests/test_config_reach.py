@@ -329,7 +329,8 @@ def test_every_config_field_reaches_the_code(command: str, name: str, tmp_path: 
     if name == "dmp-lasa":
         pytest.importorskip("mujoco")
     monkeypatch.setenv("MIMETIC_RUNS", str(tmp_path / "runs"))
-    entry = {"run": EXPERIMENTS, "train": TRAINERS, "check-expert": EXPERTS}[command][name]
+    entry = {"run": EXPERIMENTS, "train": TRAINERS, "check-expert": EXPERTS,
+             "record": RECORDERS}[command][name]
     default = entry.load_config()
     reads: set[str] = set()
     for index, build in enumerate(RUNS[(command, name)]):

@@ -14,6 +14,7 @@ import pytest
 from mimetic.bench import pusht
 from mimetic.bench.diffusion import DiffusionBenchConfig
 from mimetic.bench.diffusion import run as run_diffusion
+from mimetic.peers import PeerUnavailable
 
 
 def test_bench_diffusion_reports_every_sampler_for_every_size(
@@ -29,7 +30,7 @@ def test_bench_diffusion_reports_every_sampler_for_every_size(
     assert summary["lerobot"] is None
     out = capsys.readouterr().out
     assert "load average" in out and "No reference run" in out
-    with pytest.raises(FileNotFoundError, match="no such interpreter"):
+    with pytest.raises(PeerUnavailable, match="no such interpreter"):
         run_diffusion(DiffusionBenchConfig(sizes=((8, 16),), reference_python="/nope/python",
                                            out_root=str(tmp_path)))
     with pytest.raises(ValueError, match="sizes"):
@@ -57,5 +58,5 @@ def test_pusht_comparison_is_zero_against_itself_and_sees_a_difference() -> None
 def test_pusht_bench_names_a_missing_reference(tmp_path: Path) -> None:
     config = pusht.PushTBenchConfig(episodes=1, steps=5, one_step_states=2,
                                     reference_python=sys.executable, out_root=str(tmp_path))
-    with pytest.raises(RuntimeError, match=r"is gym-pusht 0\.1\.8 installed there"):
+    with pytest.raises(PeerUnavailable, match=r"cannot import gym_pusht"):
         pusht.run(config)

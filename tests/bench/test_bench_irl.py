@@ -11,6 +11,7 @@ import pytest
 from mimetic.bench.dense_reference import dense_maxent_gradient, dense_transitions
 from mimetic.bench.irl import IrlBenchConfig, run
 from mimetic.irl.maxent import demonstration_statistics, maxent_step
+from mimetic.peers import PeerUnavailable
 from mimetic.tabular.gridworld import gridworld
 from mimetic.tabular.sampling import demonstrations
 
@@ -78,6 +79,7 @@ def test_the_imitation_reference_runs_on_the_same_mdps_and_is_compared(
 
     fake = tmp_path / "fake-python"
     fake.write_text(f"""#!/bin/sh
+if [ "$1" = "-c" ]; then exit 0; fi  # mimetic.peers asks which modules are missing: none
 exec {sys.executable} - "$@" <<'PY'
 import json, sys
 import numpy as np
@@ -102,8 +104,17 @@ PY
     causal = next(r for r in summary["rows"] if r["states"] == 36 and r["variant"] == "causal")
     assert case["speedup_train_causal"] == pytest.approx(3.0 / causal["sparse_seconds"])
     assert "beside imitation fake's MCE IRL" in capsys.readouterr().out
+    with pytest.raises(PeerUnavailable, match="cannot import imitation"):  # not here
+        run(IrlBenchConfig(sizes=(4,), slips=(0.0,), horizon=5, repeats=1, num_demos=2,
+                           reference_python=sys.executable, reference_sizes=(4,),
+                           out_root=str(tmp_path / "b")))
+    assert not (tmp_path / "b").exists()  # refused before anything was timed or written
+    crashing = tmp_path / "crashing-python"  # passes the check, then fails mid-run
+    crashing.write_text('#!/bin/sh\nif [ "$1" = "-c" ]; then exit 0; fi\n'
+                        'echo "imitation blew up" >&2; exit 3\n')
+    crashing.chmod(crashing.stat().st_mode | stat.S_IEXEC)
     broken = run(IrlBenchConfig(sizes=(4,), slips=(0.0,), horizon=5, repeats=1, num_demos=2,
-                                reference_python=sys.executable, reference_sizes=(4,),
-                                out_root=str(tmp_path / "b")))
+                                reference_python=str(crashing), reference_sizes=(4,),
+                                out_root=str(tmp_path / "c")))
     error = json.loads((broken / "summary.json").read_text())["imitation"]["error"]
-    assert "imitation" in error  # no module named imitation (or seals) here
+    assert "exit 3" in error and "imitation blew up" in error

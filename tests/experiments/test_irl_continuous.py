@@ -97,6 +97,8 @@ def _fake_peer(tmp_path: Path) -> Path:
     fake = tmp_path / "python"
     fake.write_text(f"""#!{sys.executable}
 import json, pathlib, shutil, sys
+if sys.argv[1:2] == ["-c"]:  # mimetic.peers asks which modules are missing: none
+    sys.exit(0)
 payload = json.loads(sys.stdin.read())
 folder = pathlib.Path({str(tmp_path)!r})
 (folder / "payload.json").write_text(json.dumps(payload))
