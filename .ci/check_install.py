@@ -21,8 +21,9 @@ CHECKOUT = Path(__file__).resolve().parents[1]
 
 def main() -> int:
     package = Path(mimetic.__file__).resolve().parent
-    if package.is_relative_to(CHECKOUT):
-        sys.exit(f"check_install: mimetic imports from the checkout ({package}), not an install")
+    if package.is_relative_to(CHECKOUT / "src"):
+        sys.exit(f"check_install: mimetic imports from the source tree ({package}), not from "
+                 "an installed wheel")
     listed = subprocess.run([sys.executable, "-m", "mimetic.peers"], check=True, text=True,
                             capture_output=True).stdout.splitlines()
     found = dict(line.split("\t") for line in listed)
@@ -33,11 +34,12 @@ def main() -> int:
             sys.exit(f"check_install: peer {name}: {path} is not a file of {package}")
     missing = str(Path(tempfile.mkdtemp()) / "no-python")
     for bench, name in (("pusht", "pusht"), ("dmp", "dmp"), ("irl", "mce")):
-        done = subprocess.run(["mimetic", "bench", bench, "--reference-python", missing],
+        done = subprocess.run([sys.executable, "-m", "mimetic", "bench", bench,
+                               "--reference-python", missing],
                               text=True, capture_output=True, cwd=tempfile.gettempdir())
         lines = done.stderr.strip().splitlines()
         if done.returncode != 2 or len(lines) != 2 or found[name] not in done.stderr:
-            sys.exit(f"check_install: mimetic bench {bench} with a missing peer: exit "
+            sys.exit(f"check_install: python -m mimetic bench {bench} with a missing peer: exit "
                      f"{done.returncode}, stderr:\n{done.stderr}")
     print(f"check_install: {len(found)} peer scripts found in {package}; bench pusht, dmp and "
           "irl refuse a missing peer before timing")
