@@ -157,7 +157,8 @@ def test_debug_shows_the_traceback(tmp_path: Path, monkeypatch: pytest.MonkeyPat
 
 
 @pytest.mark.parametrize("args, problem, fix", [
-    (["--algorithm.max-iterations", "0"], "max_iterations: expected >= 1, got 0", None),
+    (["--algorithm.max-iterations", "0"], "--algorithm.max-iterations: expected >= 1, got 0",
+     None),
     (["--iterations", "3"], "unrecognized options: --iterations, 3",
      "did you mean --algorithm.max-iterations INT?"),
     (["--algorithm.max-iterations", "abc"], "invalid literal for int()",

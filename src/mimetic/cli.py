@@ -12,6 +12,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mimetic import __version__
+from mimetic.core.fileio import NoSpaceError
+from mimetic.core.locks import LockTimeout
 from mimetic.peers import PeerFailed
 from mimetic.registry import BENCHMARKS, EXPERIMENTS, EXPERTS, RECORDERS, TRAINERS, Entry
 
@@ -94,23 +96,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(_listing(command))
         return 0 if rest else 2
     name = rest[0]
-    if name not in table:
-        print(f"mimetic {command}: unknown name {name!r}; expected one of "
-              f"{', '.join(table)}", file=sys.stderr)
-        return 2
+    config, code = parse_command(command, name, rest[1:], debug)
+    if config is None:
+        return code
 
     from mimetic.reporting.runs import created_count, mark_failed
 
-    entry = table[name]
     before = created_count()
     try:
-        default = _resumed_default(entry.load_config(), rest[1:])
-        config = _parse_options(type(default), default, rest[1:], f"mimetic {command} {name}",
-                                entry.summary)
-        if config is None:
-            return 2
-        result = entry.load_run()(config)
-    except (ValueError, FileNotFoundError, KeyError, ImportError, PeerFailed) as error:
+        result = table[name].load_run()(config)
+    except (ValueError, FileNotFoundError, KeyError, ImportError, PeerFailed, NoSpaceError,
+            LockTimeout) as error:
         return _failed(f"mimetic {command} {name}", error, before, debug,
                        "--debug shows the traceback")
     except BaseException as error:  # a bug or an interrupt: mark the run, keep the traceback
@@ -124,6 +120,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     for report in reports:
         print(f"report: {report}")
     return 0
+
+
+def parse_command(command: str, name: str, args: Sequence[str],
+                  debug: bool = False) -> tuple[object | None, int]:
+    """What ``mimetic COMMAND NAME ARGS...`` would run, and nothing more: NAME's default
+    config (or the one ``--resume RUN_DIR`` stored) with ARGS applied by tyro and checked by
+    the configs' ``__post_init__``, with exit status 0; or, for a bad name, option, value or
+    combination, ``(None, 2)`` after saying what is wrong (and the fix) in two lines on
+    stderr. Nothing runs and nothing is written; ``-h``/``--help`` prints NAME's options and
+    exits (SystemExit 0). :func:`main` runs the config this returns."""
+    _, table = TABLES[command]
+    if name not in table:
+        print(f"mimetic {command}: unknown name {name!r}; expected one of "
+              f"{', '.join(table)}", file=sys.stderr)
+        return None, 2
+    from mimetic.reporting.runs import created_count
+
+    entry, prog = table[name], f"mimetic {command} {name}"
+    try:
+        default = _resumed_default(entry.load_config(), args)
+        config = _parse_options(type(default), default, list(args), prog, entry.summary)
+    except (ValueError, FileNotFoundError, KeyError, ImportError) as error:
+        return None, _failed(prog, error, created_count(), debug, "--debug shows the traceback")
+    return config, 0 if config is not None else 2
 
 
 def _failed(prefix: str, error: BaseException, before: int, debug: bool, hint: str) -> int:
@@ -162,7 +182,13 @@ def _resumed_default(default: object, args: Sequence[str]) -> object:
     options = getattr(default, "run", None)
     if folder is None or not isinstance(options, RunOptions):
         return default
-    stored = stored_config(type(default), folder)
+    try:
+        stored = stored_config(type(default), folder)
+    except FileNotFoundError:
+        raise
+    except OSError as error:  # a path the system refuses outright (too long, a loop, ...)
+        raise ValueError(f"--resume {folder[:80]}: cannot be read ({error.strerror}); pass "
+                         "a run directory that `mimetic run` created") from None
     return dataclasses.replace(stored, run=dataclasses.replace(stored.run, resume=folder))
 
 
@@ -259,7 +285,8 @@ def _sweep(rest: list[str], debug: bool) -> int:
             raise ValueError("--random and --sweep-seed: expected integers") from None
         folder = run_sweep(name, entry.load_run(), base, parse_grid(grid_specs), random,
                            seed, values.get("--resume"))
-    except (ValueError, FileNotFoundError, KeyError, ImportError, PeerFailed) as error:
+    except (ValueError, FileNotFoundError, KeyError, ImportError, PeerFailed, NoSpaceError,
+            LockTimeout) as error:
         return _failed(f"mimetic sweep {name}", error, before, debug,
                        "mimetic sweep --help shows the grammar; --debug the traceback")
     except BaseException as error:
@@ -330,18 +357,45 @@ def _parse_options(kind: type, default: object, args: list[str], prog: str,
 
     if any(a in ("-h", "--help") for a in args):
         return tyro.cli(kind, default=default, args=args, prog=prog, description=summary)
+    from mimetic.core.configs import cli_flags, nan_fields
+
     captured = io.StringIO()
+    hint = f"{prog} --help lists every option"
     try:
         with contextlib.redirect_stderr(captured):
-            return tyro.cli(kind, default=default, args=args, prog=prog, description=summary)
+            config = tyro.cli(kind, default=default, args=args, prog=prog, description=summary)
     except SystemExit as exit_:
         if exit_.code in (0, None):
             print(captured.getvalue(), end="")
             raise
         problem, fix = condense_parse_error(captured.getvalue())
-        hint = f"{prog} --help lists every option"
+        problem = _naming_the_flag(problem, kind)
         print(f"{prog}: {problem}\n{f'{fix} ({hint})' if fix else hint}", file=sys.stderr)
         return None
+    # configs that do not call check_choices (which refuses nan) in __post_init__ are
+    # checked here, so no option takes nan from the command line
+    nan = nan_fields(config)
+    if nan:
+        flag = cli_flags(kind).get(nan[0], nan[0])
+        print(f"{prog}: {flag}: expected a number, got nan\n{hint}", file=sys.stderr)
+        return None
+    return config
+
+
+def _naming_the_flag(problem: str, kind: type) -> str:
+    """tyro's ``error parsing PREFIX: FIELD: ...`` for a ValueError from a config's
+    ``__post_init__`` (PREFIX: the nested config's dotted name, or the class name at the top)
+    as ``--FLAG: ...``, the option to change; other problems unchanged."""
+    import re
+
+    from mimetic.core.configs import cli_flags
+
+    match = re.fullmatch(r"error parsing ([\w.]+): ([\w.]+): (.*)", problem, re.DOTALL)
+    if match is None:
+        return problem
+    prefix, field, rest = match.groups()
+    flag = cli_flags(kind).get(field if prefix == kind.__name__ else f"{prefix}.{field}")
+    return f"{flag}: {rest}" if flag else problem
 
 
 _BOX = "\u2502\u256d\u2570\u256e\u256f\u2500 "
@@ -450,7 +504,8 @@ def _data(rest: list[str]) -> int:
             exporter(path, rest[2], overwrite=overwrite)
             print(f"{rest[2]}: {fmt} {'file' if fmt == 'robomimic' else 'dataset'} written "
                   f"from {path}")
-    except (ValueError, FileNotFoundError, FileExistsError, ModuleNotFoundError) as error:
+    except (ValueError, FileNotFoundError, FileExistsError, ModuleNotFoundError, NoSpaceError,
+            LockTimeout) as error:
         print(f"mimetic data {action}: {error}", file=sys.stderr)
         return 1
     return 0

@@ -186,6 +186,10 @@ BENCHMARKS: dict[str, Entry] = {
         "mimetic.bench.evaluation:EvalBenchConfig", "mimetic.bench.evaluation:run",
         "Evaluation episodes per second, one at a time against one lockstep batch, for "
         "Diffusion Policy (point mass, Push-T), BC (lane keeping) and HYDRA (Lift)."),
+    "store": Entry(
+        "mimetic.bench.store:StoreBenchConfig", "mimetic.bench.store:run",
+        "Seconds per append to a 1 GB camera store, in place (journaled) vs copy and "
+        "rename, and 4 concurrent writers x 10 appends that must all land."),
     "irl-continuous": Entry(
         "mimetic.bench.irl_continuous:IrlContinuousBenchConfig",
         "mimetic.bench.irl_continuous:run",

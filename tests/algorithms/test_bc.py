@@ -94,7 +94,8 @@ def test_images_and_vectors_are_fused() -> None:
         policy.act({"proprio": np.zeros(4)})
 
 
-def test_float_images_are_refused_instead_of_divided_by_255(tmp_path: Path) -> None:
+def test_float_images_are_refused_instead_of_divided_by_255(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from mimetic.data.store import DemonstrationStore, StoreWindows
     from mimetic.policies.bc import BCPolicy
 
@@ -106,8 +107,15 @@ def test_float_images_are_refused_instead_of_divided_by_255(tmp_path: Path) -> N
                                          r"\(16, 16, 3\) is a camera image .* must be uint8 "
                                          r"\(0-255\), got float"):
         train_bc(demos, LearnerConfig(trainer=TrainerConfig(steps=1)), progress=False)
-    # a store holds the same images as float 3-D vectors: refused the same way
+    # a store refuses them when they are appended, and a file that holds them (written by
+    # another tool) is refused when training opens it
     store = DemonstrationStore.create(tmp_path / "d.hdf5", "x")
+    with pytest.raises(ValueError, match=r"new episode 0, key obs/wrist_image: .* must be "
+                                         r"uint8"):
+        store.append(demos)
+    import mimetic.data.store as module
+
+    monkeypatch.setattr(module.DemonstrationStore, "_check_compatible", lambda *args: None)
     store.append(demos)
     with pytest.raises(ValueError, match="must be uint8"):
         train_bc(StoreWindows(store.path, BCPolicy.window),

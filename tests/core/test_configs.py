@@ -34,3 +34,31 @@ def test_leaf_fields_walk_nested_configs() -> None:
     assert "learner.trainer.optim.learning_rate" in names
     assert "learner.policy.head" in names and "iterations" in names
     assert "learner" not in names
+
+
+def test_check_ranges_names_the_first_field_out_of_range() -> None:
+    from dataclasses import dataclass
+
+    from mimetic.core.configs import check_ranges
+
+    @dataclass(frozen=True)
+    class Settings:
+        repeats: int = 3
+        sizes: tuple[int, ...] = (4, 8)
+        noise: float = 0.0
+        scale: float | None = 1.0
+        share: float = 0.5
+
+    def check(**values: object) -> None:
+        check_ranges(Settings(**values), counts=("repeats", "sizes"), non_negative=("noise",),
+                     positive=("scale",), fractions=("share",))  # type: ignore[arg-type]
+
+    check()
+    check(scale=None)  # unset options pass
+    for values, message in [({"repeats": 0}, r"repeats: expected >= 1, got 0"),
+                            ({"sizes": (4, -1)}, r"sizes: expected each entry >= 1"),
+                            ({"noise": -0.1}, r"noise: expected >= 0"),
+                            ({"scale": float("inf")}, r"scale: expected a finite value > 0"),
+                            ({"share": 1.5}, r"share: expected a value in \[0, 1\]")]:
+        with pytest.raises(ValueError, match=message):
+            check(**values)

@@ -18,7 +18,7 @@ import pytest
 
 from mimetic.cli import main
 from mimetic.core.types import Trajectory
-from mimetic.data.store import DemonstrationStore, check_store
+from mimetic.data.store import DemonstrationStore, check_store, reading
 
 
 def _episode(length: int, seed: int, terminated: bool = False) -> Trajectory:
@@ -233,8 +233,8 @@ def test_append_checks_dtypes_and_shapes_and_leaves_the_file_unchanged(tmp_path:
     good = _episode(3, 1)
     observations = dict(good.observations)  # type: ignore[arg-type]
     floats = {**observations, "agentview_image": observations["agentview_image"] / 255.0}
-    with pytest.raises(ValueError, match=r"new episode 1, key obs/agentview_image: dtype "
-                                         r"float64, the store has uint8"):
+    with pytest.raises(ValueError, match=r"new episode 1, key obs/agentview_image: 3-D "
+                                         r"samples of float64; .* must be uint8"):
         store.append([good, Trajectory(floats, good.actions)])
     wide = {**observations, "agentview_image": np.zeros((4, 9, 8, 3), np.uint8)}
     with pytest.raises(ValueError, match=r"key obs/agentview_image: per-sample shape "
@@ -265,11 +265,8 @@ def _append_and_hang(path: str, marker: str) -> None:
     DemonstrationStore(path).append([_episode(5, 3)])
 
 
-def test_a_killed_writer_leaves_no_stray_copy_after_the_next_open(tmp_path: Path) -> None:
-    path = tmp_path / "demos.hdf5"
-    DemonstrationStore.create(path, "Lift").append([_episode(5, 0)])
-    before = _sha256(path)
-    marker = tmp_path / "writing"
+def _kill_mid_append(path: Path, marker: Path) -> int:
+    """Start a writer appending to ``path``, SIGKILL it in the middle; returns its pid."""
     writer = multiprocessing.get_context("fork").Process(
         target=_append_and_hang, args=(str(path), str(marker)))
     writer.start()
@@ -279,8 +276,33 @@ def test_a_killed_writer_leaves_no_stray_copy_after_the_next_open(tmp_path: Path
     assert marker.exists(), "the writer never reached the middle of its append"
     os.kill(writer.pid, signal.SIGKILL)  # type: ignore[arg-type]
     writer.join()
+    return int(writer.pid)  # type: ignore[arg-type]
+
+
+def test_a_writer_killed_mid_append_in_place_is_rolled_back_byte_for_byte(
+        tmp_path: Path) -> None:
+    path = tmp_path / "demos.hdf5"
+    DemonstrationStore.create(path, "Lift").append([_episode(5, 0)])
+    before = _sha256(path)
+    _kill_mid_append(path, tmp_path / "writing")
+    journal = tmp_path / ".demos.hdf5.journal"
+    assert journal.exists()  # it wrote in place (no reader had the file open)
+    assert not list(tmp_path.glob(".demos.hdf5*.tmp"))
+    store = DemonstrationStore(path)  # the first reader rolls the append back
+    assert not journal.exists() and _sha256(path) == before
+    assert check_store(path) == [] and len(store) == 1
+    assert store.append([_episode(4, 1)]) == [1] and check_store(path) == []
+
+
+def test_a_killed_writer_leaves_no_stray_copy_after_the_next_open(tmp_path: Path) -> None:
+    path = tmp_path / "demos.hdf5"
+    DemonstrationStore.create(path, "Lift").append([_episode(5, 0)])
+    before = _sha256(path)
+    with reading(path):  # a reader has the file open: the writer appends to a copy
+        pid = _kill_mid_append(path, tmp_path / "writing")
+    assert not (tmp_path / ".demos.hdf5.journal").exists()
     (stray,) = tmp_path.glob(".demos.hdf5*.tmp")
-    assert str(writer.pid) in stray.name and _sha256(path) == before
+    assert str(pid) in stray.name and _sha256(path) == before
     # copies of live writers and recent unnamed ones stay; the dead writer's goes
     live = tmp_path / f".demos.hdf5~{socket.gethostname()}~{os.getpid()}~abc.tmp"
     live.touch()

@@ -206,7 +206,8 @@ def test_a_failed_export_leaves_the_previous_buffer_and_no_temporary(
     for name in ("demos.zarr", "demos.zarr.zip", "new.zarr"):
         with pytest.raises(OSError, match="disk gone"):
             export_zarr(store.path, tmp_path / name, overwrite=True)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["demos.hdf5", "demos.zarr"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".demos.hdf5.lock", "demos.hdf5",
+                                                          "demos.zarr"]  # the writers' lock
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
 
 

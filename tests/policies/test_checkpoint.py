@@ -13,7 +13,13 @@ import torch
 from mimetic.algorithms.bc import LearnerConfig
 from mimetic.core.types import Trajectory
 from mimetic.policies.bc import BCConfig, BCPolicy
-from mimetic.policies.checkpoint import load_policy, read_checkpoint
+from mimetic.policies.checkpoint import (
+    VERSION,
+    load_policy,
+    metadata_sha256,
+    read_checkpoint,
+    tensors_sha256,
+)
 from mimetic.registry import POLICIES, load_entry
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import OptimizerConfig, TrainerConfig
@@ -116,3 +122,115 @@ def test_damaged_or_foreign_files_are_named(tmp_path: Path) -> None:
               metadata={"format": "other"})
     with pytest.raises(ValueError, match="not a mimetic policy checkpoint"):
         load_policy(tmp_path / "foreign.safetensors")
+
+
+def _saved(tmp_path: Path) -> Path:
+    """A small trained BC checkpoint with its checksums."""
+    run = RunDirectory(tmp_path / "run", tensorboard=False)
+    _train(_demos(count=2, length=3), _learner(steps=2, head="deterministic"), run_dir=run,
+           progress=False)
+    return tmp_path / "run" / "checkpoints" / "final.safetensors"
+
+
+def _rewritten(source: Path, target: Path, **changes: str | None) -> Path:
+    """``source`` saved again as ``target`` with metadata keys changed (None: removed), its
+    metadata checksum brought up to date (as a writer of that format would)."""
+    from safetensors import safe_open
+    from safetensors.torch import save_file
+
+    with safe_open(str(source), framework="pt") as handle:
+        metadata = dict(handle.metadata())
+        tensors = {name: handle.get_tensor(name) for name in handle.keys()}
+    for key, value in changes.items():
+        if value is None:
+            metadata.pop(key, None)
+        else:
+            metadata[key] = value
+    if "metadata_sha256" in metadata:
+        metadata["metadata_sha256"] = metadata_sha256(metadata)
+    save_file(tensors, str(target), metadata=metadata)
+    return target
+
+
+def _header_length(data: bytes) -> int:
+    """safetensors: 8 bytes of little-endian header length, then the JSON header."""
+    return int.from_bytes(data[:8], "little")
+
+
+def test_a_checkpoint_of_a_newer_or_unknown_format_is_refused_by_name(tmp_path: Path) -> None:
+    good = _saved(tmp_path)
+    newer = _rewritten(good, tmp_path / "newer.safetensors", version=str(VERSION + 1))
+    with pytest.raises(ValueError, match=rf"newer\.safetensors: checkpoint version {VERSION + 1}"
+                       r" is newer than this mimetic .* upgrade mimetic"):
+        load_policy(newer)
+    unknown = _rewritten(good, tmp_path / "unknown.safetensors", format="mimetic.policy-next")
+    with pytest.raises(ValueError, match=r"unknown\.safetensors: not a mimetic policy "
+                                         r"checkpoint \(format 'mimetic.policy-next'\)"):
+        load_policy(unknown)
+
+
+def test_the_tensors_checksum_covers_names_dtypes_shapes_and_bytes() -> None:
+    base = {"a": torch.arange(6, dtype=torch.float32), "b": torch.ones(2, dtype=torch.int64)}
+    digest = tensors_sha256(base)
+    assert digest == tensors_sha256(dict(reversed(base.items())))  # sorted-name order
+    assert len(digest) == 64
+    changed = [{**base, "a": base["a"].reshape(2, 3)},
+               {**base, "a": base["a"].view(torch.int32)},
+               {"c": base["a"], "b": base["b"]},
+               {**base, "b": torch.tensor([1, 2])},
+               {"a": base["a"]}]
+    assert all(tensors_sha256(other) != digest for other in changed)
+    assert tensors_sha256({"s": torch.tensor(1.5), "e": torch.zeros(0)})  # 0-d and empty
+
+
+def test_a_flipped_bit_in_the_tensor_data_is_refused_as_damage(tmp_path: Path) -> None:
+    good = _saved(tmp_path)
+    data = good.read_bytes()
+    metadata, _ = read_checkpoint(good)
+    assert len(metadata["tensors_sha256"]) == 64 and len(metadata["metadata_sha256"]) == 64
+    start = 8 + _header_length(data)
+    for offset in (start, (start + len(data)) // 2, len(data) - 1):
+        for bit in (0, 7):
+            damaged = bytearray(data)
+            damaged[offset] ^= 1 << bit
+            path = tmp_path / f"flip_{offset}_{bit}.safetensors"
+            path.write_bytes(bytes(damaged))
+            with pytest.raises(ValueError, match=rf"flip_{offset}_{bit}\.safetensors: damaged "
+                               r"checkpoint: the SHA-256 of its tensors .* use an earlier "
+                               r"checkpoint"):
+                load_policy(path)
+
+
+def test_damage_in_the_header_or_a_truncation_is_refused_by_name(tmp_path: Path) -> None:
+    good = _saved(tmp_path)
+    data = good.read_bytes()
+    end = 8 + _header_length(data)
+    path = tmp_path / "damaged.safetensors"
+    named = r"damaged\.safetensors: (damaged checkpoint|not a readable|not a mimetic)"
+    # one flipped bit in each byte of the length prefix and of the checksums' key names (a
+    # damaged key must not switch its check off), and in every 11th byte of the JSON header
+    keys = [range(start, start + len(key)) for key in (b'"tensors_sha256"',
+                                                       b'"metadata_sha256"')
+            if (start := data.find(key, 0, end)) > 0]
+    assert len(keys) == 2
+    for offset in sorted({*range(8), *keys[0], *keys[1], *range(8, end, 11)}):
+        damaged = bytearray(data)
+        damaged[offset] ^= 1 << (offset % 8)
+        path.write_bytes(bytes(damaged))
+        with pytest.raises(ValueError, match=named):
+            read_checkpoint(path)
+    for length in (0, 4, 8, end // 2, end, (end + len(data)) // 2, len(data) - 1):
+        path.write_bytes(data[:length])
+        with pytest.raises(ValueError, match=named):
+            read_checkpoint(path)
+
+
+def test_checkpoints_written_before_the_checksums_still_load(tmp_path: Path) -> None:
+    good = _saved(tmp_path)
+    old = _rewritten(good, tmp_path / "old.safetensors", tensors_sha256=None,
+                     metadata_sha256=None)
+    metadata, _ = read_checkpoint(old)
+    assert "tensors_sha256" not in metadata
+    for a, b in zip(load_policy(old).parameters(), load_policy(good).parameters(),
+                    strict=True):
+        assert torch.equal(a, b)

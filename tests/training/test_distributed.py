@@ -3,6 +3,7 @@ with the whole batch, and a killed run resumes to the uninterrupted run's weight
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -131,3 +132,81 @@ def test_a_killed_two_process_run_resumes_to_the_uninterrupted_weights(
     straight, resumed = _weights(tmp_path / "straight"), _weights(tmp_path / "resumed")
     for name in straight:
         torch.testing.assert_close(resumed[name], straight[name], rtol=0, atol=0, msg=name)
+
+
+def _worker(torchrun: int, rank: int) -> int | None:
+    """The pid of torchrun's worker of ``rank`` (its environment says RANK=rank), if any."""
+    for pid in _descendants(torchrun):
+        try:
+            environment = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if f"RANK={rank}".encode() in environment:
+            return pid
+    return None
+
+
+def _all_tensors(run: Path) -> dict[str, torch.Tensor]:
+    _, tensors = read_checkpoint(run / "checkpoints" / "final.safetensors")
+    return tensors
+
+
+def test_a_killed_rank_is_restarted_by_torchrun_and_resumes_to_the_uninterrupted_weights(
+        store: Path, tmp_path: Path) -> None:
+    steps, every = 200, 5
+
+    common = _arguments(store, tmp_path, steps)
+    common = common[:common.index("--out-root")]  # a fixed --run-dir instead
+
+    def launch(run: Path, restarts: int) -> subprocess.Popen[str]:
+        command = [sys.executable, "-m", "torch.distributed.run", "--standalone",
+                   "--nproc_per_node=2", f"--max-restarts={restarts}",
+                   "--monitor-interval=0.1", "-m", "mimetic", *common,
+                   "--trainer.checkpoint-every", str(every), "--trainer.keep-last", "2",
+                   "--run-dir", str(run), "--resume", "auto"]
+        return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, start_new_session=True,
+                                env={**os.environ, "OMP_NUM_THREADS": "1"})
+
+    began = time.monotonic()
+    straight = launch(tmp_path / "straight", 0)
+    _, err = straight.communicate(timeout=120)
+    assert straight.returncode == 0, err[-3000:]
+    straight_seconds = time.monotonic() - began
+
+    began = time.monotonic()
+    run = tmp_path / "restarted"
+    job = launch(run, 1)
+    victim, seen = None, None
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and job.poll() is None:
+            found = sorted((run / "checkpoints").glob("step_*.safetensors"))
+            if found and int(found[-1].stem.split("_")[1]) >= steps // 4:
+                seen = found[-1].name
+                victim = _worker(job.pid, 0)  # the writer, mid-run
+                if victim is not None:
+                    os.kill(victim, signal.SIGKILL)
+                    break
+            time.sleep(0.005)
+        _, err = job.communicate(timeout=120)
+    finally:
+        _kill_all(job)
+    seconds = time.monotonic() - began
+    assert victim is not None, f"no rank was killed (the run ended first?): {err[-3000:]}"
+    assert job.returncode == 0, err[-3000:]
+    summary = json.loads((run / "summary.json").read_text())
+    print(f"straight {straight_seconds:.1f} s; killed after {seen}, restarted run "
+          f"{seconds:.1f} s, resumed at step {summary['resumed_step']}")
+    assert "status" not in summary  # the first attempt's failure is not what is recorded
+    assert summary["resumed_step"] is not None and 0 < summary["resumed_step"] < steps
+    # two attempts: the first started from scratch, torchrun's restart resumed
+    assert err.count("mimetic: no checkpoint to resume") == 1
+    assert err.count(f"mimetic: resuming from {run / 'checkpoints' / 'step_'}") == 1
+    assert (run / "metrics.csv").read_text() == (tmp_path / "straight" / "metrics.csv"
+                                                 ).read_text()
+    assert len(list((run / "checkpoints").glob("step_*.safetensors"))) <= 2  # keep_last
+    restarted, reference = _all_tensors(run), _all_tensors(tmp_path / "straight")
+    assert restarted.keys() == reference.keys()
+    unequal = [name for name in reference if not torch.equal(restarted[name], reference[name])]
+    assert not unequal, f"tensors differ after the restart: {unequal}"

@@ -14,10 +14,16 @@ from mimetic.algorithms.bc import LearnerConfig
 from mimetic.core.types import Trajectory
 from mimetic.data.windows import SequenceWindows, WindowSpec
 from mimetic.policies.bc import BCConfig, BCPolicy
-from mimetic.reporting.runs import RunDirectory
+from mimetic.reporting.runs import RunDirectory, created_count, created_since
 from mimetic.training.config import OptimizerConfig, TrainerConfig
 from mimetic.training.policy import build_policy, train_policy
-from mimetic.training.trainer import TrainingResult, learning_rate_factor, train
+from mimetic.training.trainer import (
+    TrainingResult,
+    learning_rate_factor,
+    newest_resumable,
+    prune_checkpoints,
+    train,
+)
 
 
 def _train(data: Any, learner: LearnerConfig, **options: Any) -> TrainingResult:
@@ -136,3 +142,82 @@ def test_asking_for_a_missing_gpu_is_a_clear_error() -> None:
     assert resolve_device("auto", DistributedContext()).type == "cpu"
     with pytest.raises(ValueError, match="torch sees no GPU"):
         resolve_device("cuda", DistributedContext())
+
+
+def _step_names(folder: Path) -> list[str]:
+    return sorted(path.name for path in folder.glob("*.safetensors"))
+
+
+def test_keep_last_keeps_the_newest_step_checkpoints_and_the_final(tmp_path: Path) -> None:
+    learner = _learner(steps=12)
+    for keep, expected in ((2, ["final", "step_0000006", "step_0000009"]),
+                           (0, ["final", "step_0000003", "step_0000006", "step_0000009"])):
+        trainer = replace(learner.trainer, checkpoint_every=3, keep_last=keep)
+        folder = tmp_path / f"keep{keep}"
+        _train(_demos(), replace(learner, trainer=trainer),
+               run_dir=RunDirectory(folder, tensorboard=False), progress=False)
+        assert _step_names(folder / "checkpoints") == [f"{n}.safetensors" for n in expected]
+    with pytest.raises(ValueError, match="keep_last: expected >= 0, got -1"):
+        TrainerConfig(keep_last=-1)
+
+
+def test_pruning_touches_only_older_step_checkpoints(tmp_path: Path) -> None:
+    names = ["step_0000010.safetensors", "step_0000002.safetensors", "step_0000030.safetensors",
+             "final.safetensors", ".step_0000040.safetensors.abc.tmp", "step_x.safetensors",
+             "notes.txt"]
+    for name in names:
+        (tmp_path / name).write_bytes(b"")
+    assert prune_checkpoints(tmp_path, 0) == []
+    deleted = prune_checkpoints(tmp_path, 2)
+    assert [p.name for p in deleted] == ["step_0000002.safetensors"]  # by step, not by name
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(set(names) - {
+        "step_0000002.safetensors"})
+    assert prune_checkpoints(tmp_path / "missing", 1) == []
+
+
+def test_the_newest_resumable_checkpoint_skips_damaged_ones(tmp_path: Path) -> None:
+    assert newest_resumable(tmp_path / "none") == (None, [])
+    _train(_demos(), _learner(steps=30), run_dir=RunDirectory(tmp_path, tensorboard=False),
+           progress=False)
+    folder = tmp_path / "checkpoints"
+    assert newest_resumable(folder) == (folder / "final.safetensors", [])
+    data = bytearray((folder / "final.safetensors").read_bytes())
+    data[-1] ^= 1
+    (folder / "final.safetensors").write_bytes(bytes(data))
+    (folder / "step_0000020.safetensors").write_bytes(b"\0" * 12)  # truncated
+    found, skipped = newest_resumable(folder)
+    assert found == folder / "step_0000010.safetensors"
+    assert len(skipped) == 2 and "final.safetensors: damaged checkpoint" in skipped[0]
+    assert "step_0000020.safetensors: not a readable" in skipped[1]
+
+
+def test_a_resumed_run_in_a_reopened_directory_keeps_its_earlier_metric_rows(
+        tmp_path: Path) -> None:
+    demos = _demos()
+    config = _learner(steps=30, ema_decay=0.8)
+    straight = _train(demos, config, run_dir=RunDirectory(tmp_path / "a", tensorboard=False),
+                      progress=False)
+    _train(demos, config, run_dir=RunDirectory(tmp_path / "b", tensorboard=False),
+           progress=False)
+    # as if killed just after the step-20 checkpoint was written: the final checkpoint and
+    # the last rows are missing, and rows past the checkpoint were flushed already
+    (tmp_path / "b" / "checkpoints" / "final.safetensors").unlink()
+    lines = (tmp_path / "b" / "metrics.csv").read_text().splitlines()
+    (tmp_path / "b" / "metrics.csv").write_text("\n".join(lines[:-1]) + "\n")
+    (tmp_path / "b" / "summary.json").write_text('{"status": "failed"}')
+    reopened = RunDirectory.reopen(tmp_path / "b")
+    assert not (tmp_path / "b" / "summary.json").exists()
+    assert tmp_path / "b" in created_since(created_count() - 1)  # failure marking reaches it
+    found, _ = newest_resumable(tmp_path / "b" / "checkpoints")
+    assert found is not None and found.name == "step_0000020.safetensors"
+    resumed = _train(demos, config, run_dir=reopened, resume=found, progress=False)
+    reopened.close()
+    assert resumed.first_step == 20 and straight.first_step == 0
+    assert (tmp_path / "b" / "metrics.csv").read_text().splitlines()[0] == \
+        (tmp_path / "a" / "metrics.csv").read_text().splitlines()[0]
+    steps = [int(line.split(",")[1]) for line in
+             (tmp_path / "b" / "metrics.csv").read_text().splitlines()[1:]]
+    assert steps == [0, 5, 10, 15, 20, 25, 29]  # each row once, in order
+    for (name, a), (_, b) in zip(straight.policy.state_dict().items(),
+                                 resumed.policy.state_dict().items(), strict=True):
+        assert torch.equal(a, b), name

@@ -7,11 +7,18 @@ summary. Each policy's job config is a :class:`StoreJobConfig` with its ``policy
 added (``TrainBCConfig``, ``TrainDiffusionConfig``, ``TrainHydraConfig``); a policy that needs
 more overrides :meth:`StoreJobConfig.prepare` (HYDRA relabels) or
 :meth:`StoreJobConfig.report` (a check of the trained policy for the summary).
+
+A job that must survive lost processes runs in a fixed folder and resumes itself:
+``torchrun --max-restarts 1 ... -m mimetic train NAME --data FILE --run-dir DIR --resume auto``
+continues, after a restart, from the newest checkpoint of ``DIR/checkpoints/`` whose checksums
+hold (:func:`mimetic.training.trainer.newest_resumable`), with the same final weights as an
+uninterrupted run.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sys
 from dataclasses import dataclass, field, make_dataclass
 from pathlib import Path
@@ -22,7 +29,10 @@ from mimetic.policies.table import policy_class
 from mimetic.reporting.runs import RunDirectory
 from mimetic.training.config import TrainerConfig
 from mimetic.training.policy import train_policy
-from mimetic.training.trainer import TrainingResult, checkpoint_path
+from mimetic.training.trainer import TrainingResult, checkpoint_path, newest_resumable
+
+AUTO = "auto"
+"""``--resume auto``: the newest loadable checkpoint of ``--run-dir``, if any."""
 
 
 @dataclass(frozen=True)
@@ -43,11 +53,26 @@ class StoreJobConfig:
     """Optimisation, steps, batch, seed and cadence."""
     resume: str | None = None
     """Continue from a checkpoint of an earlier run (same data and settings; under torchrun
-    too); the new run directory holds the rest of the run."""
+    too), or `auto`: from the newest loadable checkpoint in --run-dir's checkpoints/, or from
+    scratch when there is none (what a job restarted by torchrun --max-restarts wants)."""
     out_root: str | None = None
-    """Folder that receives the run directory."""
+    """Folder that receives the run directory (a new one per run)."""
+    run_dir: str | None = None
+    """A fixed run directory (instead of a new one under --out-root): made if missing,
+    continued if it exists (its metrics and checkpoints kept), so a restarted job writes into
+    the same folder."""
     progress: bool = True
     """Show a progress bar."""
+
+    def __post_init__(self) -> None:
+        if self.resume == AUTO and self.run_dir is None:
+            raise ValueError("resume: 'auto' looks for checkpoints in a fixed run directory, "
+                             "but none is set; add --run-dir DIR (or give --resume a "
+                             "checkpoint file)")
+        if self.run_dir is not None and self.out_root is not None:
+            raise ValueError(f"run_dir {self.run_dir!r} and out_root {self.out_root!r}: "
+                             "expected one of them; --run-dir names the run's own folder, "
+                             "--out-root the folder that receives a new one")
 
     def prepare(self, windows: WindowDataset) -> None:
         """Change the windows in memory before training (the file is not touched)."""
@@ -74,12 +99,20 @@ def run(config: StoreJobConfig) -> Path | None:
     context = distributed.setup(config.trainer.device)
     try:
         run_dir = None
+        resume = config.resume
         if context.is_main:
-            run_dir = RunDirectory.create(f"train-{config.name}", config.out_root)
+            if config.run_dir is not None:
+                run_dir = RunDirectory.reopen(config.run_dir)
+            else:
+                run_dir = RunDirectory.create(f"train-{config.name}", config.out_root)
+            if resume == AUTO:
+                resume = _newest_checkpoint(run_dir)
             run_dir.write_config(config)
+        if config.resume == AUTO:  # every rank resumes from rank 0's choice
+            resume = distributed.broadcast_object(resume, context)
         config.prepare(windows)
         result = train_policy(config.name, windows, policy_config, config.trainer,
-                              run_dir=run_dir, resume=config.resume, progress=config.progress,
+                              run_dir=run_dir, resume=resume, progress=config.progress,
                               context=context)
         if run_dir is None:
             return None
@@ -90,12 +123,16 @@ def run(config: StoreJobConfig) -> Path | None:
                    "steps": result.steps, "seconds": result.seconds,
                    "samples_per_second": result.samples_per_second,
                    "final_loss": result.final_metrics.get("loss"), **extra,
-                   "checkpoint": final, "command": " ".join(sys.argv)}
+                   "checkpoint": final, "resumed_from": resume,
+                   "resumed_step": None if resume is None else result.first_step,
+                   "command": " ".join(sys.argv)}
+        loss = summary["final_loss"]
         run_dir.write_summary(summary)
         run_dir.write_markdown(
             f"# train {config.name}\n\n{len(windows)} windows from `{config.data}`, "
             f"{result.steps} steps on {context.world_size} process(es): final loss "
-            f"{summary['final_loss']:.4f}, {result.samples_per_second:,.0f} samples/s"
+            f"{'n/a' if loss is None else f'{loss:.4f}'}, "
+            f"{result.samples_per_second:,.0f} samples/s"
             f"{sentence}.\n\nLoad the policy{config.loaded} with "
             f"`mimetic.policies.checkpoint.load_policy('{final}')`.\n")
         run_dir.close()
@@ -105,6 +142,20 @@ def run(config: StoreJobConfig) -> Path | None:
     finally:
         windows.close()
         distributed.teardown(context)
+
+
+def _newest_checkpoint(run_dir: RunDirectory) -> str | None:
+    """``--resume auto``: the newest loadable checkpoint of the run (damaged ones skipped with
+    a warning on stderr), or None to start from scratch."""
+    found, skipped = newest_resumable(run_dir.path / "checkpoints")
+    for line in skipped:
+        print(f"mimetic: {line}", file=sys.stderr)
+    if found is None:
+        print(f"mimetic: no checkpoint to resume in {run_dir.path / 'checkpoints'}; "
+              "starting from scratch", file=sys.stderr)
+        return None
+    print(f"mimetic: resuming from {found}", file=sys.stderr)
+    return os.fspath(found)
 
 
 def job_config(name: str) -> type[StoreJobConfig]:

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from mimetic import peers
+from mimetic.core.configs import check_ranges
 from mimetic.data.lasa import load_lasa
 from mimetic.dmp.discrete import DMPConfig, RegressionCache, fit, integrate, rollout_many
 from mimetic.reporting.runs import RunDirectory
@@ -52,6 +53,10 @@ class DmpBenchConfig:
     """Python of a venv with movement_primitives and pydmps; None: this interpreter."""
     out_root: str | None = None
     """Folder that receives the run directory."""
+
+    def __post_init__(self) -> None:
+        check_ranges(self, counts=("num_basis", "goals", "reference_goals", "repeats",
+                                   "substeps"))
 
 
 def _errors(paths: np.ndarray, demos: list[tuple[np.ndarray, np.ndarray]]) -> dict[str, float]:

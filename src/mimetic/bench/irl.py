@@ -38,6 +38,7 @@ from threadpoolctl import threadpool_limits
 
 from mimetic import peers
 from mimetic.bench.dense_reference import dense_maxent_gradient, dense_transitions
+from mimetic.core.configs import check_choices, check_ranges
 from mimetic.irl.maxent import (
     MaxEntStatistics,
     Variant,
@@ -81,6 +82,12 @@ class IrlBenchConfig:
     """Side lengths the reference runs on (its dense model needs 8 S^2 A bytes)."""
     out_root: str | None = None
     """Folder that receives the run directory."""
+
+    def __post_init__(self) -> None:
+        check_choices(self)
+        check_ranges(self, counts=("sizes", "horizon", "repeats", "num_demos",
+                                   "reference_sizes"), non_negative=("dense_max_gb", "seed"),
+                     fractions=("slips",))
 
 
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}

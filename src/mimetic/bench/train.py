@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from mimetic.core.configs import check_ranges
 from mimetic.core.types import Trajectory
 from mimetic.data.windows import SequenceWindows, window_indices
 from mimetic.policies.bc import BCConfig, BCPolicy
@@ -68,6 +69,10 @@ class TrainBenchConfig:
     """Steps of each torchrun run (vector case; the camera case runs a tenth)."""
     out_root: str | None = None
     """Folder that receives the run directory."""
+
+    def __post_init__(self) -> None:
+        check_ranges(self, counts=("episodes", "length", "state_dim", "action_dim", "image",
+                                   "steps", "repeats", "processes", "distributed_steps"))
 
 
 def _data(config: TrainBenchConfig, image: bool, seed: int = 0) -> list[Trajectory]:

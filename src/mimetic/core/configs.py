@@ -2,12 +2,15 @@
 
 Every config calls :func:`check_choices` in ``__post_init__``, so a typo in a ``Literal``
 field (``method="maxmargin"``) fails at construction with the allowed values, instead of
-quietly selecting another code path.
+quietly selecting another code path, and a float field holding nan fails there too: nan
+compares False with everything, so it slips through a range check written as
+``if x <= 0: raise`` (only ``if not x > 0`` catches it).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from typing import Any, Literal, get_args, get_origin
 
@@ -31,13 +34,35 @@ def _allowed(annotation: Any) -> tuple[Any, ...] | None:
     return None
 
 
+def holds_nan(value: Any) -> bool:
+    """Whether ``value`` is a float nan or a (nested) tuple with one among its entries."""
+    if isinstance(value, tuple):
+        return any(holds_nan(item) for item in value)
+    return isinstance(value, float) and math.isnan(value)
+
+
+def nan_fields(config: Any, prefix: str = "") -> list[str]:
+    """Dotted names of the fields of a (nested) config instance that hold nan."""
+    names = []
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            names += nan_fields(value, f"{prefix}{field.name}.")
+        elif holds_nan(value):
+            names.append(prefix + field.name)
+    return names
+
+
 def check_choices(config: Any) -> None:
     """Raise a ValueError naming the first ``Literal`` field (or element of a
-    ``tuple[Literal, ...]`` field) whose value is not one of the allowed choices."""
+    ``tuple[Literal, ...]`` field) whose value is not one of the allowed choices, or the
+    first field (or entry of a tuple field) that is a float nan."""
     hints = typing.get_type_hints(type(config))
     for field in dataclasses.fields(config):
         annotation = hints[field.name]
         value = getattr(config, field.name)
+        if holds_nan(value):
+            raise ValueError(f"{field.name}: expected a number, got {value!r}")
         if get_origin(annotation) is tuple:
             element = get_args(annotation)[0]
             allowed = _allowed(element)
@@ -50,6 +75,24 @@ def check_choices(config: Any) -> None:
         allowed = _allowed(annotation)
         if allowed is not None and value not in allowed:
             raise ValueError(f"{field.name}: expected one of {list(allowed)}, got {value!r}")
+
+
+def check_ranges(config: Any, *, counts: tuple[str, ...] = (), non_negative: tuple[str, ...] = (),
+                 positive: tuple[str, ...] = (), fractions: tuple[str, ...] = ()) -> None:
+    """Raise a ValueError naming the first field out of its range: ``counts`` are integers
+    (or tuples of them) >= 1, ``non_negative`` numbers >= 0, ``positive`` finite numbers > 0,
+    ``fractions`` numbers (or tuples of them) in [0, 1]; None passes (an unset option)."""
+    rules = [(counts, lambda v: v >= 1, ">= 1"), (non_negative, lambda v: v >= 0, ">= 0"),
+             (positive, lambda v: 0 < v < float("inf"), "a finite value > 0"),
+             (fractions, lambda v: 0 <= v <= 1, "a value in [0, 1]")]
+    for names, valid, wanted in rules:
+        for name in names:
+            value = getattr(config, name)
+            items = value if isinstance(value, tuple) else () if value is None else (value,)
+            each = "each entry " if isinstance(value, tuple) else ""
+            for item in items:
+                if not valid(item):
+                    raise ValueError(f"{name}: expected {each}{wanted}, got {value!r}")
 
 
 def from_dict(cls: type[Any], data: Any) -> Any:
@@ -98,3 +141,39 @@ def leaf_fields(config: Any, prefix: str = "") -> list[str]:
         else:
             names.append(prefix + field.name)
     return names
+
+
+def cli_flags(cls: type[Any]) -> dict[str, str]:
+    """The command-line flag tyro gives each leaf field of a (nested) config dataclass, by
+    dotted field name: ``learner.trainer.optim.learning_rate`` ->
+    ``--learner.trainer.optim.learning-rate``. A field annotated
+    ``tyro.conf.OmitArgPrefixes`` drops the prefixes of everything under it (``world.size``
+    -> ``--size``); ``tyro.conf.Suppress`` fields have no flag and are left out. A ``bool``
+    field's flag is its ``--name`` form (tyro adds ``--no-name``)."""
+    import tyro
+
+    flags: dict[str, str] = {}
+
+    def walk(kind: type[Any], dotted: str, shown: str | None) -> None:
+        """``shown``: the flag prefix of ``kind``'s fields, None once prefixes are omitted."""
+        hints = typing.get_type_hints(kind, include_extras=True)
+        for field in dataclasses.fields(kind):
+            if not field.init:
+                continue
+            annotation = hints[field.name]
+            markers: tuple[Any, ...] = ()
+            while get_origin(annotation) is typing.Annotated:
+                annotation, *extra = get_args(annotation)
+                markers += tuple(extra)
+            if tyro.conf.Suppress in markers:
+                continue
+            name = field.name.replace("_", "-")
+            if dataclasses.is_dataclass(annotation) and isinstance(annotation, type):
+                inner = None if shown is None or tyro.conf.OmitArgPrefixes in markers \
+                    else f"{shown}{name}."
+                walk(annotation, f"{dotted}{field.name}.", inner)
+            else:
+                flags[dotted + field.name] = f"--{shown or ''}{name}"
+
+    walk(cls, "", "")
+    return flags

@@ -76,6 +76,9 @@ class Trajectory:
         terminated: whether the last observation is a terminal state.
         labels: optional per-step annotations, name -> array (T, ...) aligned with the
             actions (HYDRA's waypoints w and modes m).
+        source: where the episode was read from (``FILE: episode i``, set by
+            :meth:`mimetic.data.store.DemonstrationStore.episode`), named by the errors
+            about it; not part of its data.
     """
 
     observations: Observations
@@ -84,6 +87,11 @@ class Trajectory:
     infos: tuple[dict[str, Any], ...] | None = None
     terminated: bool = False
     labels: Mapping[str, np.ndarray] | None = None
+    source: str | None = None
+
+    def name(self, index: int) -> str:
+        """How errors name the episode: its :attr:`source`, else ``trajectories[index]``."""
+        return self.source or f"trajectories[{index}]"
 
     def __post_init__(self) -> None:
         actions = _frozen_array(self.actions, "actions")
@@ -166,7 +174,7 @@ class Trajectory:
                            f"observation keys {list(self.observations)}")
         return Trajectory(observations={key: self.observations[key] for key in keys},
                           actions=self.actions, rewards=self.rewards, infos=self.infos,
-                          terminated=self.terminated, labels=self.labels)
+                          terminated=self.terminated, labels=self.labels, source=self.source)
 
 
 @dataclass(frozen=True, eq=False)
@@ -190,12 +198,14 @@ class TrajectorySet(Sequence[Trajectory]):
             for index, trajectory in enumerate(trajectories[1:], start=1):
                 if trajectory.observation_keys != first.observation_keys:
                     raise ValueError(
-                        f"trajectories[{index}]: observation keys {trajectory.observation_keys} "
-                        f"differ from trajectories[0]'s {first.observation_keys}")
+                        f"{trajectory.name(index)}: observation keys "
+                        f"{trajectory.observation_keys} differ from {first.name(0)}'s "
+                        f"{first.observation_keys}")
                 if trajectory.actions.shape[1:] != first.actions.shape[1:]:
                     raise ValueError(
-                        f"trajectories[{index}]: action shape {trajectory.actions.shape[1:]} "
-                        f"differs from trajectories[0]'s {first.actions.shape[1:]}")
+                        f"{trajectory.name(index)}: action shape "
+                        f"{trajectory.actions.shape[1:]} differs from {first.name(0)}'s "
+                        f"{first.actions.shape[1:]}")
         object.__setattr__(self, "trajectories", trajectories)
 
     def __len__(self) -> int:
@@ -259,9 +269,11 @@ class TrajectorySet(Sequence[Trajectory]):
         label_keys = sorted(self.trajectories[0].labels or {})
         for index, trajectory in enumerate(self.trajectories):
             if sorted(trajectory.labels or {}) != label_keys:
-                raise ValueError(f"trajectories[{index}]: labels {sorted(trajectory.labels or {})}"
-                                 f" differ from trajectories[0]'s {label_keys}; every episode "
-                                 "of a saved set needs the same labels")
+                first = self.trajectories[0]
+                raise ValueError(f"{trajectory.name(index)}: labels "
+                                 f"{sorted(trajectory.labels or {})} differ from "
+                                 f"{first.name(0)}'s {label_keys}; every episode of a saved "
+                                 "set needs the same labels")
         for key in label_keys:
             arrays[f"labels/{key}"] = np.concatenate(
                 [t.labels[key] for t in self.trajectories])  # type: ignore[index]

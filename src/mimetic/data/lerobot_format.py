@@ -64,6 +64,7 @@ from mimetic.data.store import (
     _is_image,
     _temporary,
     _temporary_directory,
+    reading,
 )
 
 CODEBASE_VERSION = "v2.1"
@@ -456,7 +457,6 @@ def export_lerobot(store_path: str | os.PathLike[str], target: str | os.PathLike
     the single task every episode gets (default: the env name), ``crf`` the H.264 quality
     (0 lossless-ish luma, 18 about visually lossless, 23 ffmpeg's default)."""
     pa, pq, _ = _require()
-    import h5py
 
     store = DemonstrationStore(store_path)
     target = Path(target)
@@ -482,7 +482,7 @@ def export_lerobot(store_path: str | os.PathLike[str], target: str | os.PathLike
     tmp = Path(_temporary_directory(target))
     with published_directory(tmp, target, replace=overwrite):
         (tmp / "meta").mkdir()
-        with h5py.File(store.path, "r") as handle:
+        with reading(store.path) as handle:
             with_rewards = any(bool(handle["data"][f"demo_{i}"].attrs.get("has_rewards", True))
                                for i in range(len(store)))
         lines, stats_lines, extra_episodes = [], [], []

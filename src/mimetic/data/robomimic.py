@@ -24,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from mimetic.core.fileio import published
+from mimetic.core.fileio import check_space, published
+from mimetic.core.journal import GuardedFile
 from mimetic.core.types import Trajectory
-from mimetic.data.store import DemonstrationStore, _temporary, _write_dataset
+from mimetic.data.store import DemonstrationStore, _temporary, _write_dataset, reading
 
 
 class RobomimicFileError(ValueError):
@@ -105,7 +106,7 @@ def import_robomimic(source: str | os.PathLike[str], target: str | os.PathLike[s
         if episodes:
             store.append(episodes)
         renumber = {name: f"demo_{index}" for index, name in enumerate(names)}
-        with h5py.File(tmp, "r+") as handle:
+        with GuardedFile(tmp) as raw, h5py.File(raw, "r+") as handle:
             for key, members in masks.items():
                 kept = [renumber[m] for m in members if m in renumber]
                 group = handle.require_group("mask")
@@ -116,6 +117,8 @@ def import_robomimic(source: str | os.PathLike[str], target: str | os.PathLike[s
                 stored = json.loads(handle["data"].attrs["env_args"])
                 handle["data"].attrs["env_args"] = json.dumps({**stored,
                                                                "type": env_args["type"]})
+        if raw.failure is not None:
+            raise raw.failure
     return DemonstrationStore(target)
 
 
@@ -131,9 +134,11 @@ def export_robomimic(store_path: str | os.PathLike[str], target: str | os.PathLi
         raise FileExistsError(f"{target}: exists; pass overwrite=True (--overwrite) to "
                               "replace it")
     target.parent.mkdir(parents=True, exist_ok=True)
+    check_space(target, store.path.stat().st_size)  # at least what the store holds
     tmp = _temporary(target)
     with published(tmp, target):
-        with h5py.File(store.path, "r") as source, h5py.File(tmp, "w") as out:
+        with reading(store.path) as source, GuardedFile(tmp) as raw, \
+                h5py.File(raw, "w") as out:
             data = out.create_group("data")
             total = int(source["data"].attrs["total"])
             data.attrs["total"] = sum(int(source["data"][f"demo_{i}"].attrs["num_samples"])
@@ -157,4 +162,6 @@ def export_robomimic(store_path: str | os.PathLike[str], target: str | os.PathLi
                 masks = out.create_group("mask")
                 for key in source["mask"]:
                     masks.create_dataset(key, data=source["mask"][key][()])
+        if raw.failure is not None:  # HDF5 wrote past a limit (latched, not raised)
+            raise raw.failure
     return target

@@ -33,13 +33,25 @@ Every dataset carries HDF5's fletcher32 checksum per chunk (files written since 
 :func:`check_store` reads every chunk. Array (non-dict) observations are stored under the
 key ``state``.
 
-Appending is typed and atomic: new episodes must have the file's observation keys, and each
-array the file's per-sample shape and kind of dtype (uint8 images stay uint8; floats are
-written in the file's float type), checked before anything is written; they are then
-written to a copy of the file, which is flushed and renamed over the original, so a process
-killed mid-append leaves the file as it was. The copy is named after the writer's host and
-process (``.<name>~<host>~<pid>~<random>.tmp``); opening the store removes copies whose
-writer on this host is gone.
+Appending is typed, atomic and safe between processes (docs/reliability.md):
+
+* new episodes must have the file's observation keys, and each array the file's per-sample
+  shape and kind of dtype (uint8 images stay uint8; floats are written in the file's float
+  type), checked before anything is written, as is the space they need (free disk space and
+  the process's file-size limit; :func:`mimetic.core.fileio.check_space`);
+* writers take the exclusive lock ``.<name>.lock`` beside the store (``flock``, waiting up to
+  ``lock_timeout`` seconds, then an error naming the holder's host and pid), so concurrent
+  appends all land; the kernel releases a killed writer's lock;
+* with no reader holding the file open, episodes are written in place, each overwritten
+  page of the file first saved to a rollback journal (``.<name>.journal``,
+  :mod:`mimetic.core.journal`): an append costs the size of the new episodes, and a writer
+  killed mid-way leaves a journal that the next writer or reader rolls back, restoring the
+  file byte for byte. Readers hold a shared lock on the file while it is open (HDF5 takes
+  the same lock for h5py and robomimic readers), so they see it before or after an append;
+* while a reader holds the file open, the writer instead writes a copy of the file and
+  renames it over the original (readers keep the old one). The copy is named after the
+  writer's host and process (``.<name>~<host>~<pid>~<random>.tmp``); opening the store
+  removes copies whose writer on this host is gone.
 """
 
 from __future__ import annotations
@@ -51,12 +63,21 @@ import socket
 import tempfile
 import time
 from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mimetic.core.fileio import published
+from mimetic.core.fileio import check_space, explained_write_errors, published
+from mimetic.core.journal import GuardedFile, changed_in_place, journal_path, roll_back
+from mimetic.core.locks import (
+    DEFAULT_TIMEOUT,
+    LockTimeout,
+    acquire,
+    file_lock,
+    writer_lock,
+)
 from mimetic.core.types import Trajectory
 from mimetic.data.windows import WindowBatch, WindowSpec, compact, window_indices
 
@@ -163,19 +184,97 @@ def remove_stray_temporaries(path: str | os.PathLike[str]) -> list[Path]:
     return removed
 
 
+def recover(path: str | os.PathLike[str], timeout: float = DEFAULT_TIMEOUT) -> bool:
+    """Roll back the append a killed writer left half done (its journal), under the
+    writers' lock and with no reader; returns whether there was one to roll back."""
+    path = Path(path)
+    if not journal_path(path).exists():
+        return False
+    with writer_lock(path, timeout), file_lock(path, exclusive=True, timeout=timeout):
+        return roll_back(path)
+
+
+def _open_shared(path: Path, timeout: float) -> tuple[int, Any]:
+    """A shared lock on ``path`` (a descriptor) and an h5py handle for reading it, after
+    rolling back a dead writer's journal; an unreadable file raises OSError naming it.
+
+    A writer may rename a copy over ``path`` between the lock and the open (and a second
+    writer start on the copy in place, so that HDF5's own lock refuses the open): the lock
+    is taken again on the file ``path`` names then."""
+    deadline = time.monotonic() + timeout
+    while True:
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            if not acquire(fd, exclusive=False, timeout=max(deadline - time.monotonic(), 0)):
+                raise LockTimeout(f"{path}: a writer changing it in place kept it locked for "
+                                  f"over {timeout:g} s")
+            if not journal_path(path).exists():
+                locked, named = os.fstat(fd), os.stat(path)
+                if (locked.st_ino, locked.st_dev) == (named.st_ino, named.st_dev):
+                    try:
+                        return fd, _h5py().File(path, "r")
+                    except BlockingIOError:  # replaced meanwhile and being appended to
+                        if time.monotonic() > deadline:
+                            raise
+                    except OSError as error:
+                        raise OSError(f"{path}: not a readable HDF5 file (truncated or "
+                                      f"damaged? run `mimetic data check {path}`): "
+                                      f"{error}") from error
+                os.close(fd)
+                continue
+        except BaseException:
+            os.close(fd)
+            raise
+        os.close(fd)  # a killed writer's journal: roll it back (needs no reader), then retry
+        recover(path, timeout)
+
+
+@contextmanager
+def reading(path: str | os.PathLike[str], timeout: float = DEFAULT_TIMEOUT
+            ) -> Iterator[Any]:
+    """An h5py handle on the store at ``path`` for reading, under a shared lock: an append
+    in place waits until no reader has the file open, and a reader waits for it to end."""
+    fd, handle = _open_shared(Path(path), timeout)
+    try:
+        yield handle
+    finally:
+        handle.close()
+        os.close(fd)
+
+
+def _estimated_bytes(episodes: list[Trajectory]) -> int:
+    """An upper bound on what appending ``episodes`` adds to a file (arrays uncompressed,
+    rewards and dones as 8-byte numbers, and room for HDF5's metadata)."""
+    total = 64 << 10
+    for trajectory in episodes:
+        arrays = _episode_arrays(trajectory)
+        total += sum(int(v.nbytes) for v in arrays["obs"].values())
+        total += int(arrays["actions"].nbytes) + sum(int(v.nbytes)
+                                                      for v in arrays["labels"].values())
+        total += 16 * len(trajectory) + (32 << 10)
+    return total
+
+
 class DemonstrationStore:
     """An HDF5 file of demonstrations; see the module docstring for the layout.
 
     Args:
         path: an existing store (use :meth:`create` for a new one).
+        lock_timeout: seconds to wait for another writer (or, reading, for an append in
+            place) before giving up with an error that names it.
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], *,
+                 lock_timeout: float = DEFAULT_TIMEOUT) -> None:
         self.path = Path(path)
-        problems = header_problems(self.path)
+        self.lock_timeout = float(lock_timeout)
+        problems = header_problems(self.path, self.lock_timeout)
         if problems:
             raise ValueError(problems[0])
         remove_stray_temporaries(self.path)
+
+    def _reading(self) -> Any:
+        return reading(self.path, self.lock_timeout)
 
     # ---------------------------------------------------------------------------- creation
     @classmethod
@@ -188,17 +287,21 @@ class DemonstrationStore:
             raise FileExistsError(f"{path}: exists; pass overwrite=True to replace it")
         h5py = _h5py()
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = _temporary(path)
-        with published(tmp, path):
-            with h5py.File(tmp, "w") as handle:
-                data = handle.create_group("data")
-                data.attrs["total"] = 0
-                env_type = ROBOSUITE_TYPE if env_name.startswith("robosuite") else GYM_TYPE
-                data.attrs["env_args"] = json.dumps({"env_name": env_name, "type": env_type,
-                                                     "env_kwargs": env_kwargs or {}})
-                data.attrs["mimetic_format"] = STORE_FORMAT
-                data.attrs["mimetic_format_version"] = STORE_FORMAT_VERSION
-            _fsync(tmp)
+        check_space(path, 64 << 10)
+        with writer_lock(path):
+            journal_path(path).unlink(missing_ok=True)  # a replaced file's dead writer's
+            tmp = _temporary(path)
+            with published(tmp, path):
+                with h5py.File(tmp, "w") as handle:
+                    data = handle.create_group("data")
+                    data.attrs["total"] = 0
+                    env_type = ROBOSUITE_TYPE if env_name.startswith("robosuite") else GYM_TYPE
+                    data.attrs["env_args"] = json.dumps({"env_name": env_name,
+                                                         "type": env_type,
+                                                         "env_kwargs": env_kwargs or {}})
+                    data.attrs["mimetic_format"] = STORE_FORMAT
+                    data.attrs["mimetic_format_version"] = STORE_FORMAT_VERSION
+                _fsync(tmp)
         return cls(path)
 
     # ------------------------------------------------------------------------------- writing
@@ -210,25 +313,53 @@ class DemonstrationStore:
                 raise TypeError(f"trajectories[{index}]: expected a Trajectory, got "
                                 f"{type(trajectory).__name__}")
         _check_label_names(self.path, episodes)
-        layout = self.layout()
-        self._check_compatible(episodes, layout)
+        with writer_lock(self.path, self.lock_timeout):
+            if journal_path(self.path).exists():  # a killed writer's half-done append
+                with file_lock(self.path, exclusive=True, timeout=self.lock_timeout):
+                    roll_back(self.path)
+            layout = self.layout()
+            self._check_compatible(episodes, layout)
+            return self._append_locked(episodes, layout)
+
+    def _append_locked(self, episodes: list[Trajectory], layout: dict[str, Any]) -> list[int]:
+        """Write ``episodes`` holding the writers' lock: in place (journaled) when no reader
+        has the file open, else into a copy renamed over it."""
         h5py = _h5py()
-        tmp = _temporary(self.path)
-        with published(tmp, self.path):
-            shutil.copyfile(self.path, tmp)
-            with h5py.File(tmp, "r+") as handle:
-                data = handle["data"]
-                first = int(data.attrs["total"])
-                for offset, trajectory in enumerate(episodes):
-                    _write_episode(data, first + offset, trajectory, layout)
-                data.attrs["total"] = first + len(episodes)
-                _write_masks(handle, first + len(episodes))
-            _fsync(tmp)
+        new = _estimated_bytes(episodes)
+        size = self.path.stat().st_size
+        fd = os.open(self.path, os.O_RDONLY)
+        try:
+            if acquire(fd, exclusive=True, timeout=0):
+                check_space(self.path, new, final_size=size + new)
+                with explained_write_errors(self.path), changed_in_place(self.path) as journaled, \
+                        h5py.File(journaled, "r+") as handle:
+                    first = _write_episodes(handle, episodes, layout)
+            else:
+                check_space(self.path, size + new, final_size=size + new)
+                tmp = _temporary(self.path)
+                with published(tmp, self.path):
+                    shutil.copyfile(self.path, tmp)
+                    with GuardedFile(tmp) as raw:
+                        with h5py.File(raw, "r+") as handle:
+                            first = _write_episodes(handle, episodes, layout)
+                        if raw.failure is not None:
+                            raise raw.failure
+                        raw.sync()
+        finally:
+            os.close(fd)
         return list(range(first, first + len(episodes)))
 
     def _check_compatible(self, episodes: list[Trajectory], layout: dict[str, Any]) -> None:
         """Refuse episodes whose keys, per-sample shapes or kinds of dtype differ from the
         file's ``layout`` (its first episode), naming the episode and key."""
+        for index, trajectory in enumerate(episodes):
+            for key, values in _episode_arrays(trajectory)["obs"].items():
+                if values.ndim >= 4 and values.dtype != np.uint8:
+                    raise ValueError(f"{self.path}: new episode {index}, key obs/{key}: "
+                                     f"{values.ndim - 1}-D samples of {values.dtype}; arrays "
+                                     "of 3 or more dimensions per sample are camera images "
+                                     "and must be uint8 (0-255): convert them, or flatten "
+                                     "the samples")
         if layout["actions"] is None:  # an empty store takes any first episode
             return
         expected = _by_dataset(layout)
@@ -256,7 +387,7 @@ class DemonstrationStore:
         """The file's per-sample ``(shape, dtype)`` of each observation key (``obs``), of the
         actions and of each label (``labels``), from its first episode's metadata (nothing
         is read from the datasets); empty mappings for an empty store."""
-        with _h5py().File(self.path, "r") as handle:
+        with self._reading() as handle:
             data = handle["data"]
             if int(data.attrs["total"]) == 0:
                 return {"obs": {}, "labels": {}, "actions": None, "array_observations": False}
@@ -269,7 +400,7 @@ class DemonstrationStore:
 
     # ------------------------------------------------------------------------------- reading
     def __len__(self) -> int:
-        with _h5py().File(self.path, "r") as handle:
+        with self._reading() as handle:
             return int(handle["data"].attrs["total"])
 
     def __iter__(self) -> Iterator[Trajectory]:
@@ -278,18 +409,13 @@ class DemonstrationStore:
 
     @property
     def env_args(self) -> dict[str, Any]:
-        with _h5py().File(self.path, "r") as handle:
+        with self._reading() as handle:
             return dict(json.loads(handle["data"].attrs["env_args"]))
 
     def episode(self, index: int) -> Trajectory:
         """Load episode ``index`` (only its own datasets are read)."""
         where = f"{self.path}: episode {index}"
-        try:
-            handle = _h5py().File(self.path, "r")
-        except OSError as error:
-            raise OSError(f"{self.path}: not a readable HDF5 file (truncated or damaged? run "
-                          f"`mimetic data check {self.path}`): {error}") from error
-        with handle:
+        with self._reading() as handle:
             total = int(handle["data"].attrs["total"])
             if not 0 <= index < total:
                 raise IndexError(f"{self.path}: episode {index} out of range [0, {total})")
@@ -325,14 +451,14 @@ class DemonstrationStore:
                 return Trajectory(observations=obs, actions=read("actions"),
                                   rewards=rewards if has_rewards else None,
                                   terminated=bool(dones[-1]) if dones.size else False,
-                                  labels=labels or None)
+                                  labels=labels or None, source=where)
             except ValueError as error:
                 raise ValueError(f"{where}: {error} (run `mimetic data check "
                                  f"{self.path}`)") from error
 
     def info(self) -> dict[str, Any]:
         """Episodes, transitions, observation keys with shapes and dtypes, env arguments."""
-        with _h5py().File(self.path, "r") as handle:
+        with self._reading() as handle:
             data = handle["data"]
             total = int(data.attrs["total"])
             lengths = [int(data[f"demo_{i}"].attrs["num_samples"]) for i in range(total)]
@@ -429,6 +555,18 @@ def _write_next_obs(group: Any, key: str) -> None:
     group.require_group("next_obs").create_virtual_dataset(key, layout)
 
 
+def _write_episodes(handle: Any, episodes: list[Trajectory], layout: dict[str, Any]) -> int:
+    """Append ``episodes`` to an open store file, then its count and masks; returns the
+    index of the first."""
+    data = handle["data"]
+    first = int(data.attrs["total"])
+    for offset, trajectory in enumerate(episodes):
+        _write_episode(data, first + offset, trajectory, layout)
+    data.attrs["total"] = first + len(episodes)
+    _write_masks(handle, first + len(episodes))
+    return first
+
+
 def _write_masks(handle: Any, total: int) -> None:
     """robomimic's train / valid filter keys over all ``total`` episodes."""
     names = {"train": [f"demo_{i}" for i in range(total) if i % VALID_EVERY != VALID_EVERY - 1],
@@ -441,7 +579,16 @@ def _write_masks(handle: Any, total: int) -> None:
 
 
 def _check_label_names(path: Path, episodes: list[Trajectory]) -> None:
+    """Refuse names HDF5 would read as paths, and episodes with no step."""
     for index, trajectory in enumerate(episodes):
+        if len(trajectory) == 0:
+            raise ValueError(f"{path}: new episode {index} has no actions (T = 0); a store "
+                             "holds episodes of at least one step")
+        for key in trajectory.observation_keys or ():
+            if not key or "/" in key or key in (".", ".."):
+                raise ValueError(f"{path}: new episode {index}: observation key {key!r} is "
+                                 "not a valid dataset name (empty, '.', '..' or containing "
+                                 "'/'); rename it")
         for key in trajectory.labels or {}:
             if key in RESERVED or "/" in key:
                 raise ValueError(f"{path}: new episode {index}: label name {key!r} clashes "
@@ -455,13 +602,12 @@ def _fsync(path: str) -> None:
 
 
 # ------------------------------------------------------------------------------- checking
-def header_problems(path: Path) -> list[str]:
+def header_problems(path: Path, timeout: float = DEFAULT_TIMEOUT) -> list[str]:
     """Problems that make ``path`` unusable as a store (empty when it opens fine)."""
-    h5py = _h5py()
     if not path.is_file():
         return [f"{path}: no such file"]
     try:
-        with h5py.File(path, "r") as handle:
+        with reading(path, timeout) as handle:
             if "data" not in handle:
                 return [f"{path}: missing group 'data'; not a robomimic/mimetic file"]
             attrs = handle["data"].attrs
@@ -476,8 +622,12 @@ def header_problems(path: Path) -> list[str]:
             if int(attrs["mimetic_format_version"]) != STORE_FORMAT_VERSION:
                 return [f"{path}: format version {int(attrs['mimetic_format_version'])}, "
                         f"expected {STORE_FORMAT_VERSION}"]
+    except LockTimeout:
+        raise
     except OSError as error:
-        return [f"{path}: not a readable HDF5 file (truncated or damaged?): {error}"]
+        text = str(error)
+        return [text if text.startswith(str(path)) else
+                f"{path}: not a readable HDF5 file (truncated or damaged?): {error}"]
     return []
 
 
@@ -493,9 +643,8 @@ def check_store(path: str | os.PathLike[str], quick: bool = False,
     problems = header_problems(path)
     if problems:
         return problems
-    h5py = _h5py()
     try:
-        with h5py.File(path, "r") as handle:
+        with reading(path) as handle:
             data = handle["data"]
             total = int(data.attrs["total"])
             demos = [k for k in data.keys() if k.startswith("demo_")]
@@ -515,6 +664,8 @@ def check_store(path: str | os.PathLike[str], quick: bool = False,
                                                   quick))
                 if reference_keys is None and "obs" in data[name]:
                     reference_keys = sorted(data[name]["obs"].keys())
+    except LockTimeout:
+        raise
     except OSError as error:
         problems.append(f"{path}: read error (truncated or damaged?): {error}")
     return problems
@@ -535,8 +686,12 @@ def _episode_problems(path: Path, index: int, group: Any,
         problems.append(f"{where}: observation keys {keys} differ from episode 0's "
                         f"{reference_keys}")
     datasets = []
+    dataset_type = _h5py().Dataset
     for key in keys:
         values = group["obs"][key]
+        if not isinstance(values, dataset_type):
+            problems.append(f"{where}, key obs/{key}: a group, expected a dataset")
+            continue
         if values.shape[0] != length:
             problems.append(f"{where}, key obs/{key}: {values.shape[0]} samples, expected "
                             f"num_samples = {length}")
@@ -554,7 +709,11 @@ def _episode_problems(path: Path, index: int, group: Any,
             problems.append(f"{where}: missing label dataset {key!r} (listed in "
                             "attrs['mimetic_labels'])")
     for key in ("actions", "rewards", "dones", *[k for k in labels if k in group]):
-        values = group[key]
+        values = group.get(key)
+        if not isinstance(values, dataset_type):
+            problems.append(f"{where}, key {key}: " + ("missing" if values is None else
+                                                       "a group, expected a dataset"))
+            continue
         if values.shape[0] != length:
             problems.append(f"{where}, key {key}: {values.shape[0]} samples, expected "
                             f"num_samples = {length}")
@@ -636,11 +795,12 @@ class StoreWindows:
         if problems:
             raise ValueError(problems[0])
         self._handle: Any = None
+        self._lock_fd = -1
         self._pid = -1
         self.cache_bytes = int(cache_bytes)
         self._cached_bytes = 0
         self._frame_cache: dict[tuple[str, int], tuple[np.ndarray, np.ndarray]] = {}
-        with _h5py().File(self.path, "r") as handle:
+        with reading(self.path) as handle:
             data = handle["data"]
             total = int(data.attrs["total"])
             if total == 0:
@@ -725,19 +885,21 @@ class StoreWindows:
         return int(self.episode_index.size)
 
     def __getstate__(self) -> dict[str, Any]:
-        return {**self.__dict__, "_handle": None, "_pid": -1, "_frame_cache": {},
-                "_cached_bytes": 0}
+        return {**self.__dict__, "_handle": None, "_pid": -1, "_lock_fd": -1,
+                "_frame_cache": {}, "_cached_bytes": 0}
 
     def _file(self) -> Any:
         if self._handle is None or self._pid != os.getpid():  # h5py handles do not survive fork
-            self._handle = _h5py().File(self.path, "r")
+            self._lock_fd, self._handle = _open_shared(self.path, DEFAULT_TIMEOUT)
             self._pid = os.getpid()
         return self._handle
 
     def close(self) -> None:
-        if self._handle is not None:
+        """Close the file (and release the readers' lock that keeps appends out of it)."""
+        if self._handle is not None and self._pid == os.getpid():
             self._handle.close()
-            self._handle = None
+            os.close(self._lock_fd)
+        self._handle = None
 
     def batch(self, indices: np.ndarray) -> WindowBatch:
         """The windows at ``indices``, as :class:`~mimetic.data.windows.WindowBatch`."""

@@ -168,8 +168,8 @@ class SequenceWindows:
         for index, trajectory in enumerate(self.trajectories):
             found = sorted(_observation_map(trajectory))
             if found != keys:
-                raise ValueError(f"trajectories[{index}]: observation keys {found}, expected "
-                                 f"episode 0's {keys}")
+                raise ValueError(f"{trajectory.name(index)}: observation keys {found}, "
+                                 f"expected {self.trajectories[0].name(0)}'s {keys}")
         self.observations = {key: compact(np.concatenate([
             np.asarray(_observation_map(t)[key]) for t in self.trajectories])) for key in keys}
         self.actions = compact(np.concatenate([np.asarray(t.actions)
@@ -177,8 +177,9 @@ class SequenceWindows:
         label_keys = sorted(self.trajectories[0].labels or {})
         for index, trajectory in enumerate(self.trajectories):
             if sorted(trajectory.labels or {}) != label_keys:
-                raise ValueError(f"trajectories[{index}]: labels {sorted(trajectory.labels or {})}"
-                                 f", expected episode 0's {label_keys}")
+                raise ValueError(f"{trajectory.name(index)}: labels "
+                                 f"{sorted(trajectory.labels or {})}, expected "
+                                 f"{self.trajectories[0].name(0)}'s {label_keys}")
         self.labels = {key: compact(np.concatenate([np.asarray(t.labels[key])  # type: ignore[index]
                                                     for t in self.trajectories]))
                        for key in label_keys}

@@ -55,7 +55,13 @@ import numpy as np
 
 from mimetic.core.fileio import published, published_directory
 from mimetic.core.types import Trajectory
-from mimetic.data.store import ARRAY_KEY, DemonstrationStore, _temporary, _temporary_directory
+from mimetic.data.store import (
+    ARRAY_KEY,
+    DemonstrationStore,
+    _temporary,
+    _temporary_directory,
+    reading,
+)
 
 FORMAT = "mimetic.zarr-replay"
 FORMAT_VERSION = 1
@@ -337,11 +343,10 @@ def _observations(episode: Trajectory) -> dict[str, np.ndarray]:
 
 def _write_buffer(directory: Path, store: DemonstrationStore, layout: dict[str, Any]) -> None:
     """The replay buffer of ``store`` in the (empty) directory, episode by episode."""
-    import h5py
     import numcodecs
 
     keys, labels = sorted(layout["obs"]), sorted(layout["labels"])
-    with h5py.File(store.path, "r") as handle:
+    with reading(store.path) as handle:
         demos = [handle["data"][f"demo_{i}"] for i in range(len(store))]
         lengths = np.array([int(d.attrs["num_samples"]) for d in demos], dtype=np.int64)
         with_rewards = all(bool(d.attrs.get("has_rewards", True)) for d in demos)

@@ -7,6 +7,7 @@ written to a temporary name and renamed, so a crash never leaves half a video.
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from collections.abc import Callable, Sequence
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from mimetic.core.fileio import published
+from mimetic.core.fileio import NoSpaceError, file_size_limit, free_bytes, limits, published
 
 
 def write_video(frames: Sequence[np.ndarray] | np.ndarray, path: str | os.PathLike[str],
@@ -46,7 +47,42 @@ def write_video(frames: Sequence[np.ndarray] | np.ndarray, path: str | os.PathLi
                 writer.append_data(frame)
         finally:
             writer.close()
+        if not mp4_complete(tmp):  # ffmpeg stopped early (imageio does not say why)
+            size = os.path.getsize(tmp)
+            limit = file_size_limit()
+            if (limit is not None and size >= limit) or free_bytes(tmp) < (1 << 20):
+                raise NoSpaceError(errno.ENOSPC, f"{path}: ffmpeg stopped after {size} bytes: "
+                                   f"{limits(path)}; free space or raise the limit (no "
+                                   "video was written)")
+            raise RuntimeError(f"{path}: ffmpeg wrote an incomplete mp4 ({size} bytes); no "
+                               "video was written")
     return path
+
+
+def mp4_complete(path: str | os.PathLike[str]) -> bool:
+    """Whether the file's top-level MP4 boxes tile it exactly and include the ``moov`` box
+    (which ffmpeg writes last): a video cut short by a full disk or a size limit is not."""
+    size = os.path.getsize(path)
+    seen = set()
+    offset = 0
+    with open(path, "rb") as handle:
+        while offset < size:
+            handle.seek(offset)
+            head = handle.read(16)
+            if len(head) < 8:
+                return False
+            length, kind = int.from_bytes(head[:4], "big"), head[4:8]
+            if length == 1:
+                if len(head) < 16:
+                    return False
+                length = int.from_bytes(head[8:16], "big")
+            elif length == 0:
+                length = size - offset
+            if length < 8 or offset + length > size:
+                return False
+            seen.add(kind)
+            offset += length
+    return b"moov" in seen
 
 
 def record_video(env: Any, act: Callable[[Any], Any], horizon: int, seed: int,

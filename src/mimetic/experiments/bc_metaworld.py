@@ -39,6 +39,7 @@ from mimetic.envs.metaworld import MetaWorldEnv, MetaWorldExpert
 from mimetic.evaluation.episodes import Evaluation, evaluate_policy
 from mimetic.evaluation.video import write_video
 from mimetic.policies.bc import BCConfig, BCPolicy
+from mimetic.reporting.plots import save_figure
 from mimetic.reporting.study import CellRunDirectory, RunField, RunOptions, Study
 from mimetic.reporting.tables import escape, markdown_table, number
 from mimetic.training.config import TrainerConfig
@@ -250,5 +251,5 @@ def _success_plot(path: Path, rows: list[dict[str, Any]], episodes: int) -> Path
     axis.set_ylabel(f"success rate ({episodes} episodes)")
     axis.legend(fontsize=8)
     axis.grid(alpha=0.3, axis="y")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     return path

@@ -65,6 +65,7 @@ from mimetic.envs.push_t import PushTConfig
 from mimetic.evaluation.episodes import EachEpisode, Evaluation, Sampled, evaluate_policy
 from mimetic.policies.bc import BCConfig
 from mimetic.policies.diffusion import DiffusionConfig
+from mimetic.reporting.plots import save_figure
 from mimetic.reporting.study import RunField, RunOptions, Study
 from mimetic.reporting.tables import escape, interval, markdown_table, number
 from mimetic.training.config import OptimizerConfig, TrainerConfig
@@ -608,7 +609,7 @@ def _plot_rollouts(study: Study, config: DiffusionMultimodalStudyConfig, task: s
                     fontsize=9)
     figure.tight_layout()
     output = study.plot_path(f"{task}_rollouts")
-    figure.savefig(output, dpi=120)
+    save_figure(figure, output, dpi=120)
     plt.close(figure)
     return output
 
@@ -675,7 +676,7 @@ def _plot_chunks(study: Study, config: DiffusionMultimodalStudyConfig, task: str
                     f"{sampled.prediction_horizon}) sampled at one start", fontsize=9)
     figure.tight_layout()
     output = study.plot_path(f"{task}_sampled_chunks")
-    figure.savefig(output, dpi=120)
+    save_figure(figure, output, dpi=120)
     plt.close(figure)
     return output
 

@@ -29,6 +29,7 @@ from mimetic.data.lasa import LasaShape, load_lasa
 from mimetic.dmp.discrete import DMP, DMPConfig, RegressionCache, fit, integrate, obstacle_avoidance
 from mimetic.dmp.metrics import dtw_distance, rmse
 from mimetic.dmp.promp import ProMP, ProMPConfig, fit_promp
+from mimetic.reporting.plots import save_figure
 from mimetic.reporting.study import RunField, RunOptions, Study
 from mimetic.reporting.tables import escape, markdown_table
 
@@ -292,7 +293,7 @@ def _reproduction_grid(path: Path, data: dict[str, LasaShape],
     figure.suptitle("LASA: demonstrations (grey) and DMP reproductions (blue)")
     figure.supxlabel("x")
     figure.supylabel("y")
-    figure.savefig(path, dpi=100)
+    save_figure(figure, path, dpi=100)
     return path
 
 
@@ -326,7 +327,7 @@ def _goal_fan(path: Path, shape: LasaShape, config: DmpLasaStudyConfig) -> Path:
     axis.set_ylabel("y")
     axis.legend()
     axis.set_aspect("equal", adjustable="datalim")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     return path
 
 
@@ -341,7 +342,7 @@ def _temporal_scaling(path: Path, shape: LasaShape, config: DmpLasaStudyConfig) 
     axis.set_ylabel("x")
     axis.set_title(f"{shape.name}: temporal scaling (same path, stretched time)")
     axis.legend()
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     return path
 
 
@@ -376,7 +377,7 @@ def _perturbation(path: Path, shape: LasaShape, config: DmpLasaStudyConfig) -> P
     right.set_ylabel("phase s")
     right.set_title("the phase waits while the arm is held")
     right.legend(fontsize=8)
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     return path
 
 
@@ -416,7 +417,7 @@ def _obstacles(path: Path, shape: LasaShape, config: DmpLasaStudyConfig) -> Path
     right.set_ylabel("y")
     right.set_zlabel("z")
     figure.suptitle(f"{shape.name}: obstacle avoidance (Pastor et al. 2009 coupling term)")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     return path
 
 
@@ -450,7 +451,7 @@ def _arm(path: Path, shape: LasaShape, config: DmpLasaStudyConfig) -> tuple[Path
     right.set_xlabel("time [s]")
     right.set_ylabel("||x - x_d|| [mm]")
     right.set_title("tracking error (damped least-squares IK + computed torque)")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     return path, {"shape": shape.name, "size_m": config.arm_size,
                   "max_error_m": result.max_error, "rms_error_m": result.rms_error,
                   "steps": int(result.times.size)}
@@ -496,5 +497,5 @@ def _promp_figure(path: Path, shape: LasaShape, config: DmpLasaStudyConfig,
     axes[0].legend(fontsize=8)
     figure.suptitle(f"{shape.name}: ProMP (Paraschos et al. 2013); grey demonstrations, blue "
                     "samples, orange 95% regions")
-    figure.savefig(path, dpi=100)
+    save_figure(figure, path, dpi=100)
     return path

@@ -51,6 +51,7 @@ from mimetic.core.types import Trajectory
 from mimetic.envs.robosuite_experts import HORIZONS, ExpertConfig
 from mimetic.evaluation.episodes import evaluate_policy
 from mimetic.policies.hydra import HydraConfig
+from mimetic.reporting.plots import save_figure
 from mimetic.reporting.study import RunField, RunOptions, Study
 from mimetic.reporting.tables import escape, interval, markdown_table
 from mimetic.training.config import TrainerConfig
@@ -330,7 +331,7 @@ def _plots(study: Study, config: HydraRobosuiteStudyConfig, task: str,
     axis.grid(alpha=0.3)
     axis.legend(fontsize=8)
     path = study.plot_path(f"{task.lower()}-success")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     paths.append(path)
     modes = cells.get("hydra_modes", {}).get("modes")
     if modes:
@@ -340,7 +341,7 @@ def _plots(study: Study, config: HydraRobosuiteStudyConfig, task: str,
         axis.set(xlabel="step", yticks=[0, 1], yticklabels=["waypoint", "dense"],
                  title=f"{task}: HYDRA's mode over one test episode")
         path = study.plot_path(f"{task.lower()}-modes")
-        figure.savefig(path, dpi=110)
+        save_figure(figure, path, dpi=110)
         paths.append(path)
     return paths
 

@@ -153,7 +153,8 @@ class IrlContinuousStudyConfig:
         for name in ("steps", "reoptimise_steps"):
             if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1 or None, got {getattr(self, name)}")
-        if self.reference_python is not None and not Path(self.reference_python).exists():
+        # os.path.exists, not Path.exists: a name the system refuses (too long) is False
+        if self.reference_python is not None and not os.path.exists(self.reference_python):
             raise ValueError(f"reference_python: {self.reference_python} does not exist; "
                              "create the venv described in the docstring of "
                              "mimetic/peers/irl_reference.py (python -m mimetic.peers irl)")

@@ -33,10 +33,11 @@ from typing import Any, Literal
 
 import numpy as np
 
-from mimetic.core.configs import check_choices
+from mimetic.core.configs import check_choices, check_ranges
 from mimetic.core.executor import Executor, worker_count
 from mimetic.core.seeding import numpy_generator, stream
 from mimetic.core.statistics import MIN_SEEDS, compare
+from mimetic.reporting.plots import save_figure
 from mimetic.reporting.study import RunField, RunOptions, Study
 from mimetic.reporting.tables import escape, markdown_table
 from mimetic.routes.action import ActionRouteConfig
@@ -99,6 +100,11 @@ class RouteTableConfig:
 
     def __post_init__(self) -> None:
         check_choices(self)
+        check_ranges(self, counts=("trips", "min_segments", "trips_per_draw"),
+                     non_negative=("noise", "ceiling_mixtures"), positive=("maxent_scale",),
+                     fractions=("train_share", "style_shares"))
+        if not 0 < self.train_share < 1:
+            raise ValueError(f"train_share: expected a share in (0, 1), got {self.train_share}")
         if self.synthetic_size < 3 or self.test_trips < 0 or self.maps < 0:
             raise ValueError(f"synthetic_size, test_trips, maps: expected >= 3, >= 0, >= 0; got "
                              f"{self.synthetic_size}, {self.test_trips}, {self.maps}")
@@ -646,7 +652,7 @@ def _weights_plot(study: Study, weights: dict[str, Any]) -> Path:
     axis.legend(fontsize=8)
     figure.tight_layout()
     path = study.plot_path("weights")
-    figure.savefig(path, dpi=120)
+    save_figure(figure, path, dpi=120)
     plt.close(figure)
     return path
 
@@ -698,7 +704,7 @@ def _map(study: Study, network: Any, demonstrated: np.ndarray,
         figure.text(0.01, 0.005, "Map data (c) OpenStreetMap contributors, ODbL", fontsize=8)
     figure.tight_layout(rect=(0.0, 0.02, 1.0, 0.96))  # room for the title and credit
     path = study.plot_path(f"map_{index + 1}")
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     plt.close(figure)
     return path
 

@@ -4,7 +4,11 @@ Format ``mimetic.policy`` version 2. Metadata (JSON strings): ``policy`` (the re
 name, see :data:`mimetic.policies.table.POLICIES`), ``config`` (its model settings), ``spec``
 (:class:`~mimetic.policies.base.PolicySpec`), ``mimetic_version``; with training state also
 ``step``, ``trainer`` (the :class:`~mimetic.training.config.TrainerConfig`), ``windows`` and
-``world_size``, ``param_groups`` and ``numpy_rng`` (one per rank). Tensors::
+``world_size``, ``param_groups`` and ``numpy_rng`` (one per rank); and two checksums,
+``tensors_sha256`` (:func:`tensors_sha256`, over every tensor) and ``metadata_sha256``
+(:func:`metadata_sha256`, over the other metadata), which :func:`read_checkpoint` checks, so a
+damaged file is refused by name instead of loading wrong weights (checkpoints written before
+the checksums load unchecked). Tensors::
 
     model/<name>                    the weights being optimised
     ema/<name>                      their exponential moving average (when the run keeps one)
@@ -19,8 +23,10 @@ BC only) still load.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,6 +44,30 @@ from mimetic.reporting.runs import to_jsonable
 
 FORMAT = "mimetic.policy"
 VERSION = 2
+TENSORS_SHA256 = "tensors_sha256"
+"""Metadata key of the tensors' checksum (:func:`tensors_sha256`)."""
+METADATA_SHA256 = "metadata_sha256"
+"""Metadata key of the other metadata's checksum (:func:`metadata_sha256`)."""
+
+
+def tensors_sha256(tensors: Mapping[str, torch.Tensor]) -> str:
+    """SHA-256 (hex) of ``tensors`` in sorted-name order: for each, one JSON line
+    ``["<name>", "<dtype>", [<shape>]]`` then its raw bytes (C order, as safetensors stores
+    them on a little-endian machine)."""
+    digest = hashlib.sha256()
+    for name in sorted(tensors):
+        tensor = tensors[name].detach().cpu().contiguous()
+        line = json.dumps([name, str(tensor.dtype).removeprefix("torch."), list(tensor.shape)])
+        digest.update(line.encode() + b"\n")
+        digest.update(tensor.reshape(-1).view(torch.uint8).numpy().data)
+    return digest.hexdigest()
+
+
+def metadata_sha256(metadata: Mapping[str, str]) -> str:
+    """SHA-256 (hex) of the metadata other than ``metadata_sha256`` itself, as JSON with
+    sorted keys."""
+    kept = {k: v for k, v in metadata.items() if k != METADATA_SHA256}
+    return hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()
 
 
 @dataclass
@@ -82,6 +112,8 @@ def save_checkpoint(path: str | os.PathLike[str], policy: Any,
                          "windows": str(state.windows), "world_size": str(state.world_size),
                          "param_groups": json.dumps(state.optimizer["param_groups"]),
                          "numpy_rng": json.dumps(state.numpy_rng)})
+    metadata[TENSORS_SHA256] = tensors_sha256(tensors)
+    metadata[METADATA_SHA256] = metadata_sha256(metadata)
     path = Path(path)
     atomic_write_bytes(path, save(tensors, metadata=metadata))
     return path
@@ -89,7 +121,13 @@ def save_checkpoint(path: str | os.PathLike[str], policy: Any,
 
 def read_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, str],
                                                              dict[str, torch.Tensor]]:
-    """``(metadata, tensors)`` of a checkpoint, with errors that name the file."""
+    """``(metadata, tensors)`` of a checkpoint, with errors that name the file.
+
+    Raises:
+        FileNotFoundError: there is no such file.
+        ValueError: the file is no mimetic checkpoint, is of a newer format than this mimetic
+            reads, or is damaged (truncated, unparsable, or its checksums do not match).
+    """
     from safetensors import safe_open
 
     path = Path(path)
@@ -102,15 +140,43 @@ def read_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, str],
     except Exception as error:  # safetensors raises its own error types
         raise ValueError(f"{path}: not a readable safetensors checkpoint (truncated or "
                          f"damaged?): {error}") from error
+    # the metadata's checksum first: a damaged format or version must not read as a foreign
+    # or newer file (later format versions keep this key and its definition); a writer that
+    # records one checksum records both, so a damaged key name cannot switch the check off
+    if (METADATA_SHA256 in metadata) != (TENSORS_SHA256 in metadata):
+        missing = METADATA_SHA256 if TENSORS_SHA256 in metadata else TENSORS_SHA256
+        raise ValueError(f"{path}: damaged checkpoint: its metadata has no {missing!r} beside "
+                         "the other checksum; use an earlier checkpoint (another step_* file "
+                         "of the run) or retrain")
+    _check_sum(path, metadata, METADATA_SHA256, "metadata", lambda: metadata_sha256(metadata))
     if metadata.get("format") == "mimetic.bc" and metadata.get("version") == "1":
         return _upgrade_v1(metadata, tensors)
     if metadata.get("format") != FORMAT:
         raise ValueError(f"{path}: not a mimetic policy checkpoint (format "
                          f"{metadata.get('format')!r})")
-    if int(metadata.get("version", "0")) > VERSION:
-        raise ValueError(f"{path}: checkpoint version {metadata['version']} is newer than this "
+    version = metadata.get("version", "0")
+    if not version.isdigit():
+        raise ValueError(f"{path}: damaged checkpoint (format version {version!r} is not a "
+                         "number); use an earlier checkpoint")
+    if int(version) > VERSION:
+        raise ValueError(f"{path}: checkpoint version {version} is newer than this "
                          f"mimetic ({__version__}) reads (<= {VERSION}); upgrade mimetic")
+    _check_sum(path, metadata, TENSORS_SHA256, "tensors", lambda: tensors_sha256(tensors))
     return metadata, tensors
+
+
+def _check_sum(path: Path, metadata: dict[str, str], key: str, what: str,
+               compute: Callable[[], str]) -> None:
+    """Compare the checksum recorded under ``key`` (where the writer recorded one) with the
+    file's."""
+    recorded = metadata.get(key)
+    if recorded is None:
+        return  # written before the checksums (or by hand): nothing to check against
+    actual = compute()
+    if actual != recorded:
+        raise ValueError(f"{path}: damaged checkpoint: the SHA-256 of its {what} is "
+                         f"{actual[:16]}..., not the recorded {recorded[:16]}...; use an "
+                         "earlier checkpoint (another step_* file of the run) or retrain")
 
 
 def build_policy(metadata: dict[str, str], tensors: dict[str, torch.Tensor]) -> nn.Module:
@@ -158,7 +224,7 @@ def load_policy(path: str | os.PathLike[str], *, ema: bool = True) -> Any:
         averaged = _prefixed(tensors, "ema")
         if ema and averaged:
             policy.load_state_dict(averaged)
-    except (KeyError, RuntimeError, TypeError) as error:
+    except (KeyError, RuntimeError, TypeError, ValueError) as error:
         raise ValueError(f"{path}: the checkpoint does not match its recorded policy "
                          f"{metadata.get('policy')!r}: {error}") from error
     policy.eval()

@@ -2,11 +2,26 @@
 
 from __future__ import annotations
 
+import io
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
+
+from mimetic.core.fileio import atomic_write_bytes
+
+
+def save_figure(figure: Any, path: str | os.PathLike[str], dpi: int = 110) -> Path:
+    """Render ``figure`` in memory and write it to ``path`` atomically (the format from the
+    suffix, png by default): a full disk leaves the earlier file and names this one."""
+    path = Path(path)
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format=path.suffix.lstrip(".") or "png", dpi=dpi)
+    atomic_write_bytes(path, buffer.getvalue())
+    return path
 
 
 def reward_heatmaps(path: Path, layout: tuple[int, int], rewards: Mapping[str, np.ndarray],
@@ -28,7 +43,7 @@ def reward_heatmaps(path: Path, layout: tuple[int, int], rewards: Mapping[str, n
         figure.colorbar(image, ax=axis, shrink=0.8)
     if title:
         figure.suptitle(title)
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     return path
 
 
@@ -57,7 +72,7 @@ def line_plot(path: Path, series: Mapping[str, tuple[Sequence[float], Sequence[f
     axis.legend()
     if title:
         axis.set_title(title)
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     return path
 
 
@@ -88,5 +103,5 @@ def interval_plot(path: Path,
         axis.set_title(title)
     if note:
         figure.supxlabel(note, fontsize=8)
-    figure.savefig(path, dpi=110)
+    save_figure(figure, path, dpi=110)
     return path

@@ -18,7 +18,9 @@ Layout (stable; later algorithms add files, never move these)::
         artifacts/      learned rewards, policies, demonstrations (npz / safetensors)
 
 Every file is written atomically (temporary file, then rename), so an interrupted run never
-leaves a half-written ``summary.json`` behind.
+leaves a half-written ``summary.json`` behind. A run restarted into the same folder
+(:meth:`RunDirectory.reopen`, e.g. ``mimetic train NAME --run-dir DIR --resume auto``) keeps
+its metric rows and its checkpoints.
 """
 
 from __future__ import annotations
@@ -108,6 +110,19 @@ class RunDirectory:
         self._writer: Any = None
 
     @classmethod
+    def reopen(cls, path: str | os.PathLike[str]) -> RunDirectory:
+        """The run directory ``path``, made if missing, else continued: the rows of its
+        ``metrics.csv`` are kept (a resumed trainer drops those it logs again,
+        :meth:`discard_rows`), its ``summary.json`` (an earlier attempt's outcome) is removed
+        so that this attempt's is the one recorded, and the command's report and failure
+        marking reach it (:func:`register_created`)."""
+        run = cls(path)
+        run._rows = _read_metrics(run.path / "metrics.csv")
+        (run.path / "summary.json").unlink(missing_ok=True)
+        register_created(run.path)
+        return run
+
+    @classmethod
     def create(cls, name: str, root: str | os.PathLike[str] | None = None) -> RunDirectory:
         """A fresh ``<root>/<name>-<timestamp>`` (``root`` defaults to ``$MIMETIC_RUNS`` or
         ``./runs``); a numeric suffix keeps concurrent runs apart."""
@@ -185,6 +200,15 @@ class RunDirectory:
             self._writer.close()
             self._writer = None
 
+    def discard_rows(self, series: str, from_step: int) -> int:
+        """Forget the rows of ``series`` at ``from_step`` and later (a resumed run logs them
+        again); returns how many. ``metrics.csv`` changes at the next :meth:`flush_metrics`."""
+        kept = [row for row in self._rows
+                if not (row["series"] == series and row["step"] >= from_step)]
+        dropped = len(self._rows) - len(kept)
+        self._rows = kept
+        return dropped
+
     def log_series(self, series: str, **columns: Any) -> None:
         """Record whole per-step sequences at once: ``log_series('maxent', loss=[...])``."""
         lengths = {len(v) for v in columns.values()}
@@ -207,3 +231,21 @@ class RunDirectory:
         if self._writer is not None:
             self._writer.flush()
         return path
+
+
+def _read_metrics(path: Path) -> list[dict[str, Any]]:
+    """The rows of an existing ``metrics.csv`` (none when there is no such file)."""
+    if not path.is_file():
+        return []
+    rows = []
+    with path.open(newline="", encoding="utf-8") as handle:
+        for line, row in enumerate(csv.DictReader(handle), start=2):
+            try:
+                rows.append({"series": row["series"], "step": int(row["step"]),
+                             **{k: float(v) for k, v in row.items()
+                                if k not in ("series", "step") and v not in ("", None)}})
+            except (KeyError, TypeError, ValueError) as error:
+                raise ValueError(f"{path}: line {line} is not a metrics row ({error}); move "
+                                 "the file aside to continue the run without its earlier "
+                                 "metrics") from error
+    return rows

@@ -64,6 +64,9 @@ class TrainerConfig:
     without an environment, such as `mimetic train bc`, reject values above 0)."""
     checkpoint_every: int = 500
     """Steps between checkpoints in the run directory (0: only the final one)."""
+    keep_last: int = 0
+    """Keep only the newest N step checkpoints, deleting older ones once a new one is written
+    (the final checkpoint is always kept; 0: keep every one)."""
     device: Literal["auto", "cpu", "cuda"] = "auto"
     """Where to train: auto takes CUDA when present (under torchrun, each rank's own GPU)."""
     optim: OptimizerConfig = field(default_factory=OptimizerConfig)
@@ -74,6 +77,6 @@ class TrainerConfig:
         for name in ("steps", "batch_size", "log_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
-        for name in ("eval_every", "checkpoint_every", "seed"):
+        for name in ("eval_every", "checkpoint_every", "keep_last", "seed"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")

@@ -7,6 +7,13 @@ training runs in one process and nothing here is initialised. The trainer wraps 
 ``DistributedDataParallel``, so gradients are averaged over ranks after every backward pass;
 only rank 0 writes the run directory and checkpoints. End every run with :func:`teardown`
 (a barrier, then ``destroy_process_group``): processes that exit without it abort at exit.
+
+Restarts (``torchrun --max-restarts N``): torchrun's agent keeps one key-value store across
+all attempts, and torch does not scope the process group's keys by attempt, so a restarted
+rank can read a dead rank's address and fail to connect (pytorch/pytorch#135712). On one
+node, where every worker sees the same ``TORCHELASTIC_RESTART_COUNT``, :func:`setup` scopes
+the keys by it; a multi-node job that restarts should run torchrun with
+``TORCH_DISABLE_SHARE_RDZV_TCP_STORE=1`` (a fresh store per attempt).
 """
 
 from __future__ import annotations
@@ -62,8 +69,34 @@ def setup(device: str = "auto") -> DistributedContext:
     if not dist.is_initialized():
         if use_cuda:
             torch.cuda.set_device(local)
-        dist.init_process_group(backend=backend)
+        store = _attempt_store(world, rank)
+        if store is None:
+            dist.init_process_group(backend=backend)
+        else:
+            dist.init_process_group(backend=backend, store=store, rank=rank, world_size=world)
     return DistributedContext(rank=rank, world_size=world, local_rank=local, backend=backend)
+
+
+def _attempt_store(world: int, rank: int) -> Any:
+    """torchrun's shared store with this restart attempt's own key prefix, where all workers
+    agree on the attempt (one node); None to let torch join by ``env://`` as usual."""
+    import sys
+
+    import torch.distributed as dist
+    from torch.distributed.constants import default_pg_timeout
+
+    if os.environ.get("TORCHELASTIC_USE_AGENT_STORE") != "True":
+        return None  # the store is made afresh for each attempt
+    attempt = os.environ.get("TORCHELASTIC_RESTART_COUNT", "0")
+    if os.environ.get("GROUP_WORLD_SIZE", "1") != "1":
+        if attempt != "0" and rank == 0:
+            print("mimetic: a restarted multi-node job shares torchrun's store with the failed "
+                  "attempt (pytorch/pytorch#135712); if joining the process group fails, run "
+                  "torchrun with TORCH_DISABLE_SHARE_RDZV_TCP_STORE=1", file=sys.stderr)
+        return None  # each node counts its own restarts: no prefix all workers agree on
+    store = dist.TCPStore(os.environ["MASTER_ADDR"], int(os.environ["MASTER_PORT"]), world,
+                          is_master=False, timeout=default_pg_timeout)
+    return dist.PrefixStore(f"mimetic/attempt_{attempt}/default_pg", store)
 
 
 def teardown(context: DistributedContext) -> None:

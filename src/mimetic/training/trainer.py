@@ -10,8 +10,10 @@ A policy supplies ``loss(batch, generator) -> (loss, metrics)`` on a
   ``TrainerConfig.seed`` (or a caller's ``SeedSequence``) -- no global seeding;
 * the cadence: metric rows (``metrics.csv`` and TensorBoard, series ``<series>``),
   evaluations by a caller's ``evaluator(policy) -> metrics`` (series ``<series>_eval``, with
-  the EMA weights when kept), checkpoints under ``run_dir/<checkpoint_dir>/``;
-* a progress bar, and exact resume from any checkpoint it wrote (same data, same config);
+  the EMA weights when kept), checkpoints under ``run_dir/<checkpoint_dir>/`` (the newest
+  ``keep_last`` of them, :func:`prune_checkpoints`);
+* a progress bar, and exact resume from any checkpoint it wrote (same data, same config),
+  e.g. the newest one that loads (:func:`newest_resumable`);
 * several processes under ``torchrun``: ``DistributedDataParallel`` averages gradients,
   each rank draws its ``B / W`` windows, only rank 0 writes.
 
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -85,6 +88,80 @@ def checkpoint_path(name: str = FINAL, checkpoint_dir: str = "checkpoints") -> s
     return f"{checkpoint_dir}/{name}.safetensors"
 
 
+_STEP_FILE = re.compile(r"step_(\d+)\.safetensors")
+
+
+def _step_files(folder: Path) -> list[tuple[int, Path]]:
+    """The ``step_*`` checkpoints in ``folder`` as ``(step, path)``, oldest first."""
+    if not folder.is_dir():
+        return []
+    found = [(int(m.group(1)), entry) for entry in folder.iterdir()
+             if (m := _STEP_FILE.fullmatch(entry.name))]
+    return sorted(found)
+
+
+def prune_checkpoints(folder: str | os.PathLike[str], keep_last: int) -> list[Path]:
+    """Delete all but the newest ``keep_last`` ``step_*`` checkpoints in ``folder`` (the
+    ``final`` one is never touched; 0 keeps every one); returns the deleted paths. Call it
+    only after the newest checkpoint is written: the folder's entry is first flushed to disk,
+    so a crash never leaves fewer checkpoints than ``keep_last``."""
+    if keep_last == 0:
+        return []
+    folder = Path(folder)
+    older = [path for _, path in _step_files(folder)[:-keep_last]]
+    if older:
+        _sync_directory(folder)
+    for path in older:
+        path.unlink(missing_ok=True)
+    return older
+
+
+def _sync_directory(folder: Path) -> None:
+    """Flush a directory's entries (the rename of a new file) to disk where the OS can."""
+    try:
+        descriptor = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return  # e.g. Windows, where a directory cannot be opened; renames are durable there
+    try:
+        os.fsync(descriptor)
+    except OSError:
+        pass  # some file systems refuse fsync on directories; nothing more can be done
+    finally:
+        os.close(descriptor)
+
+
+def newest_resumable(folder: str | os.PathLike[str]) -> tuple[Path | None, list[str]]:
+    """The newest checkpoint in ``folder`` that loads and holds training state (``final``
+    or a ``step_*`` one, by recorded step; its checksums are checked), or None when there is
+    none; and one line for each newer checkpoint skipped as damaged."""
+    folder = Path(folder)
+    candidates = [(step, 1, path) for step, path in _step_files(folder)]
+    final = folder / f"{FINAL}.safetensors"
+    if final.is_file():
+        candidates.append((_recorded_step(final), 2, final))  # preferred at the same step
+    skipped = []
+    for _, _, path in sorted(candidates, reverse=True):
+        try:
+            training_state(*read_checkpoint(path))
+        except (OSError, KeyError, ValueError) as error:
+            skipped.append(f"{error}; skipped")
+            continue
+        return path, skipped
+    return None, skipped
+
+
+def _recorded_step(path: Path) -> int:
+    """The ``step`` in a checkpoint's header (a large number when unreadable, so that the
+    full read reports the damage first)."""
+    from safetensors import safe_open
+
+    try:
+        with safe_open(str(path), framework="pt") as handle:
+            return int((handle.metadata() or {})["step"])
+    except Exception:  # any damage: let read_checkpoint name it
+        return 1 << 62
+
+
 def initial_generator(seed: SeedLike) -> torch.Generator:
     """The generator a policy's initial weights are drawn from (``stream(seed, INIT)``)."""
     return torch.Generator().manual_seed(torch_seed(stream(seed, INIT)))
@@ -117,6 +194,8 @@ class TrainingResult:
     seconds: float
     samples_per_second: float
     final_metrics: dict[str, float]
+    first_step: int = 0
+    """The step this call began at: a resumed checkpoint's step, else 0."""
 
 
 def _ema_model(policy: nn.Module, decay: float) -> Any:
@@ -139,7 +218,9 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
             root is then its child ``config.seed``, else ``SeedSequence(config.seed)``. Build
             the policy with ``initial_generator(derive(seed, config.seed))``.
         resume: a checkpoint written by this function; training continues at its step and
-            reproduces the uninterrupted run exactly.
+            reproduces the uninterrupted run exactly. Rows of ``run_dir``'s metrics (a
+            reopened run, :meth:`~mimetic.reporting.runs.RunDirectory.reopen`) from that step
+            on are dropped, since the run logs them again.
         context: this process's rank (from :func:`mimetic.training.distributed.setup`).
 
     Raises:
@@ -165,6 +246,10 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
     if resume is not None:
         start = _restore(resume, policy, data, config, context, optimizer, ema, torch_noise,
                          numpy_noise)
+        if run_dir is not None and context.is_main:
+            run_dir.discard_rows(series, start)  # logged again from the checkpoint on
+            run_dir.discard_rows(f"{series}_eval", start + 1)
+    keep_last = config.keep_last
     module: nn.Module = _LossModule(policy)
     if context.enabled:
         from torch.nn.parallel import DistributedDataParallel
@@ -183,8 +268,11 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
             torch_rng=gather_objects(torch_noise.get_state(), context),
             numpy_rng=gather_objects(numpy_noise.bit_generator.state, context))
         if writer is not None:
-            save_checkpoint(writer.file(checkpoint_path(name, checkpoint_dir)), policy, state)
-            writer.flush_metrics()  # a run killed later keeps its rows up to here
+            writer.flush_metrics()  # first, so metrics.csv covers every checkpoint on disk
+            path = save_checkpoint(writer.file(checkpoint_path(name, checkpoint_dir)), policy,
+                                   state)
+            if name != FINAL:
+                prune_checkpoints(path.parent, keep_last)
 
     def evaluate(step: int) -> dict[str, float]:
         target = ema.module if ema is not None else policy
@@ -240,10 +328,11 @@ def train(policy: nn.Module, data: WindowDataset, config: TrainerConfig, *,
     samples = (config.steps - start) * config.batch_size
     return TrainingResult(policy=trained, raw_policy=policy, steps=config.steps,
                           seconds=seconds, samples_per_second=samples / max(seconds, 1e-12),
-                          final_metrics=metrics)
+                          final_metrics=metrics, first_step=start)
 
 
-_MAY_CHANGE_ON_RESUME = ("steps", "eval_every", "log_every", "checkpoint_every", "device")
+_MAY_CHANGE_ON_RESUME = ("steps", "eval_every", "log_every", "checkpoint_every", "keep_last",
+                         "device")
 
 
 def _fixed_settings(trainer: dict[str, Any]) -> dict[str, Any]:
