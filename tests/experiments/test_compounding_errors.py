@@ -70,6 +70,11 @@ def test_lane_keeping_run_scores_every_learner_on_the_same_test_episodes(
     assert [c["family"] for c in summary["comparisons"]] == [3, 3, 3]
     assert summary["expert_check"]["verdict"]
     assert (path / summary["plots"][0]).exists()
+    known = summary["known_answer"]  # the exact chain at the run's horizons
+    assert known["horizons"] == [10, 20, 40]
+    assert known["bc"] == pytest.approx(known["bc_closed_form"], rel=1e-9)
+    assert known["dagger"] == pytest.approx(known["dagger_closed_form"], rel=1e-9)
+    assert "## The known answer" in (path / "summary.md").read_text()
     assert "epsilon" in (path / "summary.md").read_text()
 
 

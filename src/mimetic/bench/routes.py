@@ -19,6 +19,7 @@ from typing import Any, Literal
 import numpy as np
 
 from mimetic.core.configs import check_choices
+from mimetic.core.statistics import growth_exponent
 from mimetic.reporting.plots import line_plot
 from mimetic.reporting.runs import RunDirectory
 from mimetic.routes.features import time_based_theta
@@ -52,11 +53,6 @@ class RoutesBenchConfig:
             raise ValueError(f"fractions: expected values in (0, 1], got {self.fractions}")
         if self.trips < 1 or self.repeats < 1:
             raise ValueError("trips, repeats: expected >= 1")
-
-
-def growth_exponent(sizes: np.ndarray, seconds: np.ndarray) -> float:
-    """Least-squares slope of ``log seconds`` on ``log size``."""
-    return float(np.polyfit(np.log(sizes), np.log(seconds), 1)[0])
 
 
 def run(config: RoutesBenchConfig) -> Path:

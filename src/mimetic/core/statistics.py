@@ -230,3 +230,9 @@ def interval_summary(values: np.ndarray, generator: np.random.Generator | None =
         out |= {"bootstrap_low": low, "bootstrap_high": high}
     return out
 
+
+def growth_exponent(sizes: Any, values: Any) -> float:
+    """The exponent ``k`` of a power law ``values ~ sizes^k``: the least-squares slope of
+    ``log values`` on ``log sizes`` (both must be positive)."""
+    return float(np.polyfit(np.log(np.asarray(sizes, dtype=np.float64)),
+                            np.log(np.asarray(values, dtype=np.float64)), 1)[0])

@@ -36,6 +36,7 @@ and dashboard, extra ``box2d``; slow).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
@@ -49,7 +50,7 @@ from mimetic.collection.rollouts import rollout
 from mimetic.core.configs import check_choices
 from mimetic.core.extras import ENV_EXTRAS, require
 from mimetic.core.seeding import derive, env_seeds, seed_sequence, stream
-from mimetic.core.statistics import compare, seed_interval
+from mimetic.core.statistics import compare, growth_exponent, seed_interval
 from mimetic.envs.lane_keeping import LaneKeepingConfig
 from mimetic.envs.tasks import ImitationTask, imitation_task, mistakes
 from mimetic.evaluation.episodes import replay_actions
@@ -59,6 +60,7 @@ from mimetic.policies.bc import BCConfig, BCPolicy
 from mimetic.reporting.plots import line_plot
 from mimetic.reporting.study import RunField, RunOptions, Study
 from mimetic.reporting.tables import escape, interval, markdown_table, number
+from mimetic.tabular.compounding import chain_check
 from mimetic.training.config import TrainerConfig
 
 TEST, CHECK, LEARNERS = 0, 1, 2
@@ -66,6 +68,9 @@ TEST, CHECK, LEARNERS = 0, 1, 2
 DEMOS, BC, DAGGER = 0, 1, 2
 """Children of a training seed's stream."""
 METHODS = ("bc", "dagger")
+CHAIN_EPSILON = 0.001
+"""Error rate of the known-answer chain (:mod:`mimetic.tabular.compounding`) every run
+reports first."""
 
 
 @dataclass(frozen=True)
@@ -233,11 +238,6 @@ def lane_env(horizon: int, lane: LaneKeepingConfig, **kwargs: Any) -> Any:
     return LaneKeepingEnv(lane, max_episode_steps=horizon, **kwargs)
 
 
-def growth_exponent(horizons: np.ndarray, costs: np.ndarray) -> float:
-    """Least-squares slope of ``log cost`` on ``log T`` (costs must be positive)."""
-    return float(np.polyfit(np.log(horizons), np.log(costs), 1)[0])
-
-
 def fitted_exponent(horizons: np.ndarray, regrets: np.ndarray, epsilon: float
                     ) -> tuple[float | None, str]:
     """The growth exponent over the points with ``epsilon * T <= 1`` and positive regret,
@@ -270,6 +270,7 @@ def run(config: CompoundingErrorsStudyConfig) -> Path:
             raise RuntimeError("the expert's test episodes differ between processes; the "
                                "environment is not reproducible from its seed")
     summary = summarise(config, task, report, outcomes, test_seeds)
+    summary["known_answer"] = dataclasses.asdict(chain_check(CHAIN_EPSILON, config.horizons))
     summary["plots"] = [study.relative(_plot(study, task, summary))]
     for row in summary["rows"]:
         study.run_dir.log("horizons", row["horizon"], **{k: v for k, v in row.items()
@@ -377,7 +378,22 @@ def _console(task: ImitationTask, report: Any, summary: dict[str, Any]) -> list[
                      f"{r['bc_epsilon_T']:.2f} / {r['dagger_epsilon_T']:.2f}  expert cost "
                      f"{r['expert_cost']:.2f}")
     lines.append(f"  {summary['significance']}")
+    lines.append(f"  {_known_answer_text(summary['known_answer'])}")
     return lines
+
+
+def _known_answer_text(check: dict[str, Any]) -> str:
+    """One sentence on the exact chain check (the bounds where their answer is known)."""
+    def exponent(value: float | None) -> str:
+        return "not fitted" if value is None else f"{value:.2f}"
+
+    fitted = ", ".join(str(t) for t in check["fitted_on"]) or "none"
+    return (f"known answer (exact chain, epsilon {check['epsilon']}): BC regret "
+            f"{check['bc'][-1]:.3g} at T = {check['horizons'][-1]} (closed form "
+            f"{check['bc_closed_form'][-1]:.3g}), exponent {exponent(check['bc_exponent'])}; "
+            f"DAgger {check['dagger'][-1]:.3g} (closed form "
+            f"{check['dagger_closed_form'][-1]:.3g}), exponent "
+            f"{exponent(check['dagger_exponent'])}; fitted on T = {fitted}")
 
 
 def _markdown(task: ImitationTask, report: Any, summary: dict[str, Any]) -> list[str]:
@@ -408,5 +424,10 @@ def _markdown(task: ImitationTask, report: Any, summary: dict[str, Any]) -> list
                          "eps*T (BC / DAgger)", "T^2 eps", "u T eps"], rows),
         "", escape(f"Growth exponent of the regret: BC {_exponent_text(summary, 'bc')}; "
                    f"DAgger {_exponent_text(summary, 'dagger')}."),
-        "", escape(summary["significance"]), "", f"![regret]({summary['plots'][0]})"]
+        "", escape(summary["significance"]), "", f"![regret]({summary['plots'][0]})",
+        "", "## The known answer", "", escape(
+            "The bounds on a chain where they are tight (mimetic.tabular.compounding: cost 1 "
+            "off the centre cell, a tabular learner that errs at rate epsilon, BC never saw "
+            "an off-centre cell, DAgger did), computed exactly: "
+            + _known_answer_text(summary["known_answer"]) + ".")]
     return lines
