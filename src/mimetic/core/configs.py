@@ -41,16 +41,15 @@ def holds_nan(value: Any) -> bool:
     return isinstance(value, float) and math.isnan(value)
 
 
-def nan_fields(config: Any, prefix: str = "") -> list[str]:
+def nan_fields(config: Any) -> list[str]:
     """Dotted names of the fields of a (nested) config instance that hold nan."""
-    names = []
-    for field in dataclasses.fields(config):
-        value = getattr(config, field.name)
-        if dataclasses.is_dataclass(value) and not isinstance(value, type):
-            names += nan_fields(value, f"{prefix}{field.name}.")
-        elif holds_nan(value):
-            names.append(prefix + field.name)
-    return names
+    def value(name: str) -> Any:
+        found = config
+        for part in name.split("."):
+            found = getattr(found, part)
+        return found
+
+    return [name for name in leaf_fields(config) if holds_nan(value(name))]
 
 
 def check_choices(config: Any) -> None:

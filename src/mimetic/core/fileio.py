@@ -13,6 +13,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from mimetic.core.locks import lock_path
+
 LIMIT_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT})
 """The errors of a write that the disk or a limit stopped (no space, file too large, quota)."""
 _LIMIT_WORDS = ("No space left", "File too large", "Disk quota exceeded", "errno = 28",
@@ -114,6 +116,20 @@ def explained_write_errors(path: str | os.PathLike[str]) -> Iterator[None]:
                                  "file is unchanged)") from error
 
 
+def sync_directory(folder: str | os.PathLike[str]) -> None:
+    """Flush a directory's entries (a rename or deletion in it) to disk where the OS can."""
+    try:
+        descriptor = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return  # e.g. Windows, where a directory cannot be opened; renames are durable there
+    try:
+        os.fsync(descriptor)
+    except OSError:
+        pass  # some file systems refuse fsync on directories; nothing more can be done
+    finally:
+        os.close(descriptor)
+
+
 def umask_mode(path: str | os.PathLike[str]) -> None:
     """Give ``path`` the mode a newly created file gets under the user's umask (``0o666 &
     ~umask``): temporary files from ``tempfile.mkstemp`` are owner-only, and that mode would
@@ -136,7 +152,7 @@ def published(tmp: str | os.PathLike[str], target: str | os.PathLike[str]) -> It
         Path(tmp).unlink(missing_ok=True)
         raise
     finally:  # a store written at the temporary name took its own writers' lock
-        Path(tmp).with_name(f".{Path(tmp).name}.lock").unlink(missing_ok=True)
+        lock_path(tmp).unlink(missing_ok=True)
 
 
 @contextmanager

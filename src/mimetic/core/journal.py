@@ -30,7 +30,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from mimetic.core.fileio import file_size_limit
+from mimetic.core.fileio import file_size_limit, sync_directory
 
 PAGE = 4096
 MAGIC = b"MIMETIC-JOURNAL-1\n"
@@ -43,14 +43,6 @@ def journal_path(path: str | os.PathLike[str]) -> Path:
     """The journal of ``path``: ``.<name>.journal`` beside it."""
     path = Path(path)
     return path.with_name(f".{path.name}.journal")
-
-
-def _sync_directory(path: Path) -> None:
-    fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class GuardedFile(io.RawIOBase):
@@ -222,7 +214,7 @@ def roll_back(path: str | os.PathLike[str], journal: str | os.PathLike[str] | No
             handle.flush()
             os.fsync(handle.fileno())
     journal.unlink(missing_ok=True)
-    _sync_directory(path)
+    sync_directory(path.parent)
     return True
 
 
@@ -245,4 +237,4 @@ def changed_in_place(path: str | os.PathLike[str]) -> Iterator[JournaledFile]:
         raise
     handle.close()
     journal.unlink()
-    _sync_directory(path)
+    sync_directory(path.parent)

@@ -190,7 +190,15 @@ def recover(path: str | os.PathLike[str], timeout: float = DEFAULT_TIMEOUT) -> b
     path = Path(path)
     if not journal_path(path).exists():
         return False
-    with writer_lock(path, timeout), file_lock(path, exclusive=True, timeout=timeout):
+    with writer_lock(path, timeout):
+        return _roll_back_locked(path, timeout)
+
+
+def _roll_back_locked(path: Path, timeout: float) -> bool:
+    """:func:`recover` for a caller that holds the writers' lock already."""
+    if not journal_path(path).exists():
+        return False
+    with file_lock(path, exclusive=True, timeout=timeout):
         return roll_back(path)
 
 
@@ -289,7 +297,7 @@ class DemonstrationStore:
         path.parent.mkdir(parents=True, exist_ok=True)
         check_space(path, 64 << 10)
         with writer_lock(path):
-            journal_path(path).unlink(missing_ok=True)  # a replaced file's dead writer's
+            journal_path(path).unlink(missing_ok=True)  # the replaced file's, if any
             tmp = _temporary(path)
             with published(tmp, path):
                 with h5py.File(tmp, "w") as handle:
@@ -314,9 +322,7 @@ class DemonstrationStore:
                                 f"{type(trajectory).__name__}")
         _check_label_names(self.path, episodes)
         with writer_lock(self.path, self.lock_timeout):
-            if journal_path(self.path).exists():  # a killed writer's half-done append
-                with file_lock(self.path, exclusive=True, timeout=self.lock_timeout):
-                    roll_back(self.path)
+            _roll_back_locked(self.path, self.lock_timeout)  # a killed writer's append
             layout = self.layout()
             self._check_compatible(episodes, layout)
             return self._append_locked(episodes, layout)

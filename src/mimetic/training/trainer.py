@@ -39,6 +39,7 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from mimetic.core.configs import from_dict
+from mimetic.core.fileio import sync_directory
 from mimetic.core.seeding import SeedLike, derive, numpy_generator, stream, torch_seed
 from mimetic.data.windows import WindowDataset
 from mimetic.policies.checkpoint import (
@@ -110,24 +111,10 @@ def prune_checkpoints(folder: str | os.PathLike[str], keep_last: int) -> list[Pa
     folder = Path(folder)
     older = [path for _, path in _step_files(folder)[:-keep_last]]
     if older:
-        _sync_directory(folder)
+        sync_directory(folder)
     for path in older:
         path.unlink(missing_ok=True)
     return older
-
-
-def _sync_directory(folder: Path) -> None:
-    """Flush a directory's entries (the rename of a new file) to disk where the OS can."""
-    try:
-        descriptor = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return  # e.g. Windows, where a directory cannot be opened; renames are durable there
-    try:
-        os.fsync(descriptor)
-    except OSError:
-        pass  # some file systems refuse fsync on directories; nothing more can be done
-    finally:
-        os.close(descriptor)
 
 
 def newest_resumable(folder: str | os.PathLike[str]) -> tuple[Path | None, list[str]]:
