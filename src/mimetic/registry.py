@@ -89,9 +89,11 @@ EXPERIMENTS: dict[str, Entry] = {
     "hydra-robosuite": Entry(
         "mimetic.experiments.hydra_robosuite:HydraRobosuiteStudyConfig",
         "mimetic.experiments.hydra_robosuite:run",
-        "BC (Gaussian, GMM; raw and relabelled) vs HYDRA (with and without relabelling) on "
-        "robosuite Lift, Stack and PickPlaceCan from scripted noisy demonstrators: success "
-        "vs demonstrations, mode sequences, videos (extra 'robosuite'; --quick)."),
+        "Relabelled BC-GMM and BC-RNN vs HYDRA (with and without history, executed by "
+        "tracking or servoing) on robosuite Lift and PickPlaceCan from noisy minimum-jerk "
+        "demonstrators: success vs demonstrations, paired statistics, training budgets, "
+        "mode sequences, videos (extra 'robosuite'; resumable; --quick; the full grid: "
+        "scripts/hydra-full-grid.sh)."),
     "bc-metaworld": Entry(
         "mimetic.experiments.bc_metaworld:BcMetaWorldStudyConfig",
         "mimetic.experiments.bc_metaworld:run",

@@ -7,6 +7,8 @@ import pytest
 
 from mimetic.control.waypoints import (
     WaypointControllerConfig,
+    minimum_jerk,
+    minimum_jerk_path,
     pose_to_waypoint,
     relabel_actions,
     segment_waypoints,
@@ -107,3 +109,33 @@ def test_bad_input_is_named() -> None:
                         np.tile(w, (2, 1)), np.array([0, 1]))
     with pytest.raises(ValueError, match="speed"):
         WaypointControllerConfig(speed=1.5)
+
+
+def test_the_minimum_jerk_path_starts_still_ends_at_w_and_bows_at_its_middle() -> None:
+    s = minimum_jerk(np.linspace(0, 1, 201))
+    assert s[0] == 0 and s[-1] == 1 and np.all(np.diff(s) >= 0)
+    velocity = np.gradient(s, 1 / 200)
+    assert velocity[0] < 1e-3 and velocity[-1] < 1e-3
+    assert velocity.max() == pytest.approx(1.875, rel=1e-3)  # the peak: 15/8 of the mean
+    start = np.array([0.1, 0.0, 1.0])
+    turned = quaternion_multiply(rotvec_to_quaternion(np.array([0.0, 0.0, 0.6])), DOWN)
+    w = pose_to_waypoint(np.array([0.3, 0.0, 1.0]), turned, 1.0)
+    bow = np.array([0.0, 0.05, 0.0])
+    path = minimum_jerk_path(start, DOWN, w, 20, bow)
+    assert path.shape == (20, 7)
+    np.testing.assert_allclose(path[-1], w)
+    np.testing.assert_allclose(path[9, 1], 0.05 * np.sin(np.pi * minimum_jerk(0.5)), atol=1e-12)
+    np.testing.assert_allclose(path[:, 0], 0.1 + 0.2 * minimum_jerk(np.arange(1, 21) / 20))
+    assert np.all(path[:, 6] == 1.0)
+    # the orientation turns by s_k of the whole turn
+    _, rotation = waypoint_errors(start, DOWN, path[9])
+    np.testing.assert_allclose(np.linalg.norm(rotation), 0.6 * minimum_jerk(0.5), atol=1e-9)
+    # an ideal arm tracking it moves like neither the straight controller nor in one step
+    config = WaypointControllerConfig()
+    straight = waypoint_action(start, DOWN, w, config)
+    first = (path[0, :3] - start) / config.max_translation
+    assert np.linalg.norm(first) < 0.1 < np.linalg.norm(straight[:3])
+    with pytest.raises(ValueError, match="steps"):
+        minimum_jerk_path(start, DOWN, w, 0)
+    with pytest.raises(ValueError, match="bow"):
+        minimum_jerk_path(start, DOWN, w, 5, np.array([np.nan, 0, 0]))

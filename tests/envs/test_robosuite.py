@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 from collections.abc import Iterator
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -21,7 +22,7 @@ from mimetic.control.waypoints import (
 from mimetic.core.rotations import quaternion_multiply, rotvec_to_quaternion
 from mimetic.envs import robosuite
 from mimetic.envs.robosuite import RobosuiteEnv
-from mimetic.envs.robosuite_experts import HORIZONS, scripted_demonstration
+from mimetic.envs.robosuite_experts import HORIZONS, ExpertConfig, scripted_demonstration
 
 pytestmark = pytest.mark.slow
 
@@ -113,3 +114,25 @@ def test_the_noisy_demonstrators_succeed(task: str, episodes: int) -> None:
     dense = labels["modes"] == 1
     np.testing.assert_array_equal(clean.actions[dense], trajectory.actions[dense])
     assert np.abs(clean.actions[~dense] - trajectory.actions[~dense]).mean() > 0.05
+
+
+def test_minimum_jerk_demonstrators_are_not_the_relabelling_controller(lift: RobosuiteEnv
+                                                                       ) -> None:
+    """Without noise, relabelling a controller demonstrator's episode changes nothing (its
+    actions are the relabelling controller's), while the minimum-jerk demonstrator's
+    waypoint steps are relabelled into different actions: relabelling is not an oracle
+    denoiser of the demonstrator here."""
+    moved = {}
+    for motion in ("controller", "minimum-jerk"):
+        trajectory, ok = scripted_demonstration(lift, 4, replace(ExpertConfig(), motion=motion),
+                                                noisy=False)
+        assert ok
+        waypoint = (trajectory.labels or {})["modes"] == 0
+        moved[motion] = float(np.abs(relabel(trajectory).actions[waypoint]
+                                     - trajectory.actions[waypoint]).mean())
+    assert moved["controller"] < 1e-9
+    assert moved["minimum-jerk"] > 0.05
+    with pytest.raises(ValueError, match="motion"):
+        ExpertConfig(motion="straight")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="path_speed"):
+        ExpertConfig(path_speed=(0.03, 0.01))

@@ -4,6 +4,7 @@ waypoint chasing, and the checkpoint round trip."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +13,7 @@ import pytest
 import torch
 
 from mimetic.algorithms.hydra import HydraLearnerConfig, train_hydra
-from mimetic.control.waypoints import WaypointControllerConfig, pose_to_waypoint
+from mimetic.control.waypoints import WaypointControllerConfig, pose_to_waypoint, waypoint_action
 from mimetic.core.rotations import quaternion_multiply, rotvec_to_quaternion
 from mimetic.core.types import Trajectory
 from mimetic.data.windows import SequenceWindows
@@ -46,9 +47,16 @@ def episodes(count: int = 3, length: int = 20, seed: int = 0) -> list[Trajectory
     return out
 
 
-def small(head: str = "gaussian", alpha: float = 0.3, **controller: float) -> HydraConfig:
+def small(head: str = "gaussian", alpha: float = 0.3, history: int = 1,
+          execution: str = "servo", **controller: float) -> HydraConfig:
     return HydraConfig(network=BCConfig(head=head, hidden=(16,), features=8), alpha=alpha,
+                       history=history, rnn_hidden=12, rnn_layers=1,
+                       execution=execution,  # type: ignore[arg-type]
                        controller=WaypointControllerConfig(**controller))  # type: ignore[arg-type]
+
+
+ONE = HydraPolicy.window_for(small())
+"""Windows of one observation (history = 1)."""
 
 
 def gaussian_nll(head: torch.nn.Module, features: torch.Tensor, target: torch.Tensor
@@ -60,16 +68,16 @@ def gaussian_nll(head: torch.nn.Module, features: torch.Tensor, target: torch.Te
 
 
 def test_the_losses_match_hand_computed_values() -> None:
-    data = SequenceWindows(episodes(), HydraPolicy.window)
+    data = SequenceWindows(episodes(), ONE)
     policy = build_policy("hydra", data, small(alpha=0.3), 1)[0]
     batch = data.batch(np.arange(len(data))).to_torch()
     loss, metrics = policy.loss(batch)
-    observations = {k: v[:, -1] for k, v in batch.observations.items()}
+    observations = dict(batch.observations)
     features = policy._features(observations)
     actions = batch.actions[:, 0]
     standard = (actions - policy.action_standardizer.mean) / policy.action_standardizer.std
     nll_a = gaussian_nll(policy.action_head, features, standard)
-    pose = observations["proprio"][:, :7]
+    pose = observations["proprio"][:, -1, :7]
     relative = relative_waypoints(pose, batch.labels["waypoints"][:, 0])
     nll_w = gaussian_nll(policy.waypoint_head, features, relative)
     p = torch.sigmoid(policy.mode_head(features)[:, 0])
@@ -104,7 +112,7 @@ def test_relative_waypoints_are_translation_and_rotation_errors_in_scaled_units(
 
 
 def test_the_mode_head_switches_between_dense_actions_and_waypoint_chasing() -> None:
-    data = SequenceWindows(episodes(), HydraPolicy.window)
+    data = SequenceWindows(episodes(), ONE)
     policy = build_policy("hydra", data, small(timeout=3), 0)[0].eval()
     observation = {"proprio": np.concatenate([[0.0, 0.0, 0.9], DOWN, [0.02, 0.02]]),
                    "object": np.zeros(4)}
@@ -152,34 +160,14 @@ def test_the_mode_head_switches_between_dense_actions_and_waypoint_chasing() -> 
     assert len(queries) == 2
 
 
-def test_training_lowers_the_loss_and_the_checkpoint_round_trips(tmp_path: Path) -> None:
-    demos = episodes(count=4)
-    config = HydraLearnerConfig(small(head="gmm"), TrainerConfig(steps=60, batch_size=32,
-                                                                 checkpoint_every=0))
-    data = SequenceWindows(demos, HydraPolicy.window)
-    fresh = build_policy("hydra", data, config.policy, 0)[0]
-    batch = data.batch(np.arange(len(data))).to_torch()
-    before = float(fresh.loss(batch)[0].detach())
-    policy = train_hydra(demos, config, progress=False)
-    assert float(policy.loss(batch)[0].detach()) < before - 0.5
-    path = save_checkpoint(tmp_path / "hydra.safetensors", policy)
-    loaded = load_policy(path)
-    assert isinstance(loaded, HydraPolicy) and loaded.config == policy.config
-    observation = {"proprio": demos[0].observations["proprio"][3],  # type: ignore[index]
-                   "object": demos[0].observations["object"][3]}  # type: ignore[index]
-    policy.eval()
-    for a, b in zip(policy.query(observation), loaded.query(observation), strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
-
-
 def test_bad_specs_and_batches_are_named() -> None:
-    data = SequenceWindows(episodes(), HydraPolicy.window)
+    data = SequenceWindows(episodes(), ONE)
     policy = build_policy("hydra", data, small(), 0)[0]
     with pytest.raises(ValueError, match="pose_key"):
         HydraPolicy(HydraConfig(network=BCConfig(head="gmm"), pose_key="object"),
                     policy.spec, policy.stats)
     unlabelled = [Trajectory(t.observations, t.actions) for t in episodes()]
-    batch = SequenceWindows(unlabelled, HydraPolicy.window).batch(np.arange(4)).to_torch()
+    batch = SequenceWindows(unlabelled, ONE).batch(np.arange(4)).to_torch()
     with pytest.raises(KeyError, match="missing label 'waypoints'"):
         policy.loss(batch)
     with pytest.raises(ValueError, match=r"network\.head"):
@@ -189,9 +177,9 @@ def test_bad_specs_and_batches_are_named() -> None:
 
 
 def test_a_time_input_policy_sees_the_step() -> None:
-    data = SequenceWindows(episodes(), HydraPolicy.window)
+    data = SequenceWindows(episodes(), ONE)
     config = HydraConfig(network=BCConfig(head="gaussian", hidden=(16,), features=8,
-                                          time_input=True))
+                                          time_input=True), history=1)
     policy = build_policy("hydra", data, config, 0)[0].eval()
     observation = {"proprio": np.concatenate([[0.0, 0.0, 0.9], DOWN, [0.02, 0.02]]),
                    "object": np.zeros(4)}
@@ -199,3 +187,116 @@ def test_a_time_input_policy_sees_the_step() -> None:
     assert not np.allclose(early[2], late[2])
     batch = data.batch(np.arange(8)).to_torch()
     assert torch.isfinite(policy.loss(batch)[0])
+
+
+def test_tracking_decides_the_mode_and_the_waypoint_at_every_step() -> None:
+    data = SequenceWindows(episodes(), ONE)
+    policy = build_policy("hydra", data, small(execution="track"), 0)[0].eval()
+    observation = {"proprio": np.concatenate([[0.0, 0.0, 0.9], DOWN, [0.02, 0.02]]),
+                   "object": np.zeros(4)}
+    with torch.no_grad():
+        policy.mode_head.weight.zero_()
+        policy.mode_head.bias.fill_(-20.0)  # waypoint mode
+    policy.reset()
+    moved = dict(observation)
+    moved["proprio"] = observation["proprio"] + np.r_[0.05, -0.03, 0.0, np.zeros(6)]
+    for current in (observation, moved):  # the waypoint predicted at this step is chased
+        _, waypoint, _ = policy.query(current)
+        action = policy.act(current)
+        pose = current["proprio"]
+        np.testing.assert_allclose(action, waypoint_action(pose[:3], pose[3:7], waypoint,
+                                                           policy.config.controller))
+    with torch.no_grad():
+        policy.mode_head.bias.fill_(20.0)  # the next step decides again: dense
+    _, _, dense_action = policy.query(observation)
+    np.testing.assert_allclose(policy.act(observation), np.clip(dense_action, -1, 1))
+    assert policy.mode_log == [0, 0, 1]
+    servo = HydraPolicy(replace(policy.config, execution="servo"), policy.spec, policy.stats)
+    servo.load_state_dict(policy.state_dict())
+    servo.eval()
+    with torch.no_grad():
+        servo.mode_head.bias.fill_(-20.0)
+    servo.reset()
+    servo.act(observation)
+    with torch.no_grad():
+        servo.mode_head.bias.fill_(20.0)
+    servo.act(observation)  # still chasing the first waypoint: no new decision
+    assert servo.mode_log == [0, 0]
+
+
+def test_a_history_policy_reads_the_last_observations_as_it_trained() -> None:
+    config = small(history=3, execution="servo", timeout=2)
+    window = HydraPolicy.window_for(config)
+    assert window.observation_horizon == 3
+    demos = episodes(count=2, length=8)
+    data = SequenceWindows(demos, window)
+    policy = build_policy("hydra", data, config, 0)[0].eval()
+    assert isinstance(policy.rnn, torch.nn.LSTM)
+    # acting along episode 0 queries exactly the windows it trained on
+    batch = data.batch(np.flatnonzero(data.episode_index == 0))
+    seen: list[dict[str, np.ndarray]] = []
+    original = policy.query_batch
+
+    def recording(obs: dict[str, np.ndarray], steps: np.ndarray, generators: Any,
+                  deterministic: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        seen.append({k: np.array(v) for k, v in obs.items()})
+        return original(obs, steps, generators, deterministic)
+
+    policy.query_batch = recording  # type: ignore[method-assign]
+    with torch.no_grad():
+        policy.mode_head.weight.zero_()
+        policy.mode_head.bias.fill_(20.0)  # dense: a query at every step
+    policy.reset()
+    obs = demos[0].observations
+    for t in range(len(demos[0])):
+        policy.act({k: obs[k][t] for k in ("proprio", "object")})  # type: ignore[index]
+    assert len(seen) == len(demos[0])
+    for t, query in enumerate(seen):
+        for key in ("proprio", "object"):
+            np.testing.assert_allclose(query[key][0], batch.observations[key][t],
+                                       rtol=1e-6, atol=1e-6)
+    # an earlier observation changes the prediction (the history is read)
+    last = {k: obs[k][5] for k in ("proprio", "object")}  # type: ignore[index]
+    policy.reset()
+    fresh = policy.query(last)[2]
+    policy.act({k: obs[k][0] for k in ("proprio", "object")})  # type: ignore[index]
+    assert not np.allclose(policy.query(last)[2], fresh)
+    # servo chasing still advances the history
+    with torch.no_grad():
+        policy.mode_head.bias.fill_(-20.0)
+    policy.reset()
+    for t in range(3):
+        policy.act({k: obs[k][t] for k in ("proprio", "object")})  # type: ignore[index]
+    history = policy._history.advance({"proprio": obs["proprio"][3:4]}, [0],  # type: ignore[index]
+                                      commit=False)["proprio"][0]
+    np.testing.assert_allclose(history, obs["proprio"][1:4])  # type: ignore[index]
+    with pytest.raises(ValueError, match="history"):
+        policy.loss(SequenceWindows(demos, ONE).batch(np.arange(4)).to_torch())
+    with pytest.raises(ValueError, match="history"):
+        HydraConfig(history=0)
+    with pytest.raises(ValueError, match="execution"):
+        HydraConfig(execution="chase")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("history", [1, 3])
+def test_history_and_single_observation_policies_train_and_round_trip(
+        tmp_path: Path, history: int) -> None:
+    demos = episodes(count=4)
+    config = HydraLearnerConfig(small(head="gmm", history=history, execution="track"),
+                                TrainerConfig(steps=60, batch_size=32, checkpoint_every=0))
+    data = SequenceWindows(demos, HydraPolicy.window_for(config.policy))
+    fresh = build_policy("hydra", data, config.policy, 0)[0]
+    batch = data.batch(np.arange(len(data))).to_torch()
+    before = float(fresh.loss(batch)[0].detach())
+    policy = train_hydra(demos, config, progress=False)
+    assert float(policy.loss(batch)[0].detach()) < before - 0.5
+    loaded = load_policy(save_checkpoint(tmp_path / "hydra.safetensors", policy))
+    assert isinstance(loaded, HydraPolicy) and loaded.config == policy.config
+    policy.eval()
+    policy.reset(2)
+    loaded.reset(2)
+    for t in range(4):
+        rows = {k: np.stack([d.observations[k][t] for d in demos[:2]])  # type: ignore[index]
+                for k in ("proprio", "object")}
+        np.testing.assert_allclose(policy.act_batch(rows), loaded.act_batch(rows),
+                                   rtol=1e-6, atol=1e-6)

@@ -15,6 +15,9 @@ action relabelling (Sec. 4.2): inside waypoint segments (``m = 0``) the recorded
 actions are replaced by what this controller would command toward ``w`` from the recorded
 pose, and dense segments (``m = 1``) are left untouched. :func:`segment_waypoints` labels
 human data the way the paper does: the waypoint of a segment is the pose where it ends.
+:func:`minimum_jerk_path` is a human-like way of reaching ``w`` that is *not* this controller:
+the minimum-jerk profile of Flash & Hogan (1985), bowed sideways, which the scripted
+demonstrators follow so that relabelling changes what a learner is taught.
 
 Quaternions are scalar-first ``(w, x, y, z)`` (:mod:`mimetic.core.rotations`).
 """
@@ -27,6 +30,7 @@ import numpy as np
 
 from mimetic.core.rotations import (
     quaternion_difference,
+    quaternion_multiply,
     quaternion_to_rotvec,
     rotvec_to_quaternion,
 )
@@ -196,3 +200,40 @@ def segment_waypoints(positions: np.ndarray, quaternions: np.ndarray, gripper: n
                                               gripper[end - 1])
             start = end
     return out
+
+
+def minimum_jerk(tau: np.ndarray | float) -> np.ndarray:
+    """The minimum-jerk profile ``s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5`` on ``[0, 1]``
+    (Flash & Hogan 1985): ``s(0) = 0``, ``s(1) = 1``, zero velocity and acceleration at
+    both ends; ``tau`` is clipped to ``[0, 1]``."""
+    tau = np.clip(np.asarray(tau, dtype=np.float64), 0.0, 1.0)
+    return np.asarray(tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2))
+
+
+def minimum_jerk_path(position: np.ndarray, quaternion: np.ndarray, waypoint: np.ndarray,
+                      steps: int, bow: np.ndarray | None = None) -> np.ndarray:
+    """``(steps, 7)`` intermediate waypoints from the pose to ``w``, one per step
+    ``k = 1 .. steps``, along the minimum-jerk profile ``s_k = s(k / steps)``: the position
+    ``p_0 + s_k (p_w - p_0) + sin(pi s_k) bow`` (``bow`` ``(3,)``: the sideways offset at
+    the middle of the path, zero at both ends), the orientation turned by ``s_k`` times the
+    rotation that takes the current orientation to ``w``'s, and ``w``'s gripper state. The
+    last row is ``w``."""
+    if steps < 1:
+        raise ValueError(f"steps: expected >= 1, got {steps}")
+    start, quaternion = _check_pose(position, quaternion)
+    waypoint = check_waypoints(waypoint)
+    if start.shape != (3,) or waypoint.shape != (7,):
+        raise ValueError(f"pose, waypoint: expected one pose and one (7,) waypoint, got "
+                         f"{start.shape} and {waypoint.shape}")
+    bow = np.zeros(3) if bow is None else np.asarray(bow, dtype=np.float64)
+    if bow.shape != (3,) or not np.all(np.isfinite(bow)):
+        raise ValueError(f"bow: expected a finite (3,) offset, got {bow!r}")
+    s = minimum_jerk(np.arange(1, steps + 1) / steps)
+    positions = (start + s[:, None] * (waypoint[:3] - start)
+                 + np.sin(np.pi * s)[:, None] * bow)
+    turn = quaternion_difference(rotvec_to_quaternion(waypoint[3:6]), quaternion)
+    orientations = quaternion_multiply(rotvec_to_quaternion(s[:, None] * turn),
+                                       np.broadcast_to(quaternion, (steps, 4)))
+    path = pose_to_waypoint(positions, orientations, waypoint[6])
+    path[-1] = waypoint
+    return path

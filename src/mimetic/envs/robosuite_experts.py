@@ -1,9 +1,14 @@
 """Scripted HYDRA demonstrators for the robosuite tasks, from privileged object poses.
 
 Each expert moves through **waypoints** (above the object, the grasp pose, lift, above the
-target) with :func:`mimetic.control.waypoints.waypoint_action`, and acts **densely**
-in the contact phases (closing the gripper, lowering onto the target and letting go), the
-structure HYDRA (Belkhale, Cui & Sadigh 2023) assumes of human demonstrations. Human-like
+target) and acts **densely** in the contact phases (closing the gripper, lowering onto the
+target and letting go), the structure HYDRA (Belkhale, Cui & Sadigh 2023) assumes of human
+demonstrations. Between waypoints it moves as a person does, not as HYDRA's controller does
+(``ExpertConfig.motion="minimum-jerk"``, the default): along a minimum-jerk profile
+(:func:`mimetic.control.waypoints.minimum_jerk_path`) at a speed drawn per segment, bowed
+sideways by a random amount, so relabelling (which replaces these actions by the waypoint
+controller's) changes what a learner is taught; ``motion="controller"`` drives straight at
+the waypoint with :func:`~mimetic.control.waypoints.waypoint_action` itself. Human-like
 low-level noise (:class:`DemonstratorNoise`: jitter, pauses and small detours) is added to
 every executed action, so the recorded actions are noisy at the low level while the
 waypoints (the high level) are exact: the premise of HYDRA's action relabelling.
@@ -20,16 +25,20 @@ Needs the optional extra ``robosuite``.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Literal
 
 import numpy as np
 
 from mimetic.control.waypoints import (
     WaypointControllerConfig,
+    minimum_jerk_path,
     pose_to_waypoint,
     waypoint_action,
+    waypoint_errors,
     waypoint_reached,
 )
+from mimetic.core.configs import check_choices, check_ranges
 from mimetic.core.rotations import quaternion_multiply, rotvec_to_quaternion
 from mimetic.core.types import Trajectory
 from mimetic.envs.robosuite import RobosuiteEnv, xyzw_to_wxyz
@@ -84,6 +93,27 @@ class ExpertConfig:
     """Translation command while lowering onto the target (dense)."""
     retries: int = 2
     """Fresh attempts after losing the object on the way up."""
+    motion: Literal["minimum-jerk", "controller"] = "minimum-jerk"
+    """How waypoint segments are travelled: a bowed minimum-jerk path at a speed drawn per
+    segment (human-like; not the relabelling controller), or the waypoint controller
+    itself (the relabelling controller's own actions, plus noise)."""
+    path_speed: tuple[float, float] = (0.012, 0.026)
+    """Range of a segment's mean speed (metres per step, drawn uniformly per segment); the
+    minimum-jerk peak is 1.875 times the mean (0.05 m per step is a full command)."""
+    path_turn_speed: float = 0.12
+    """Mean turning speed (radians per step) that bounds a segment's duration from below."""
+    path_bow: float = 0.2
+    """Largest sideways bow of a path, as a fraction of its length (drawn uniformly in
+    [0, path_bow] per segment, in a random direction across the path, never downward)."""
+
+    def __post_init__(self) -> None:
+        check_choices(self)
+        check_ranges(self, counts=("grasp_steps", "release_steps"),
+                     non_negative=("retries", "path_bow"),
+                     positive=("place_speed", "path_speed", "path_turn_speed"))
+        low, high = self.path_speed
+        if not low <= high:
+            raise ValueError(f"path_speed: expected low <= high, got {self.path_speed}")
 
 
 @dataclass(frozen=True)
@@ -280,6 +310,28 @@ class _Noise:
         return np.clip(out, -1.0, 1.0)
 
 
+# -------------------------------------------------------------------------------- motion
+def segment_path(position: np.ndarray, quaternion: np.ndarray, target: np.ndarray,
+                 config: ExpertConfig, rng: np.random.Generator) -> np.ndarray:
+    """A waypoint segment's human-like path from the pose to ``target``: ``(K, 7)``
+    intermediate waypoints of :func:`~mimetic.control.waypoints.minimum_jerk_path`, with a
+    mean speed and a bow drawn from ``rng`` (:class:`ExpertConfig`'s ranges)."""
+    translation, rotation = waypoint_errors(position, quaternion, target)
+    distance, angle = float(np.linalg.norm(translation)), float(np.linalg.norm(rotation))
+    speed = float(rng.uniform(*config.path_speed))
+    steps = max(3, int(np.ceil(max(distance / speed, angle / config.path_turn_speed))))
+    across = rng.normal(size=3)
+    if distance > 1e-9:  # perpendicular to the path
+        direction = translation / distance
+        across -= direction * float(across @ direction)
+    norm = float(np.linalg.norm(across))
+    across = across / norm if norm > 1e-9 else np.zeros(3)
+    if across[2] < 0:  # bow up or sideways, never into the table
+        across = -across
+    bow = across * distance * float(rng.uniform(0.0, config.path_bow))
+    return minimum_jerk_path(position, quaternion, target, steps, bow)
+
+
 # ----------------------------------------------------------------------------- recording
 def scripted_demonstration(env: RobosuiteEnv, seed: int, config: ExpertConfig | None = None,
                    noisy: bool = True) -> tuple[Trajectory, bool]:
@@ -289,6 +341,8 @@ def scripted_demonstration(env: RobosuiteEnv, seed: int, config: ExpertConfig | 
     config = config or ExpertConfig()
     rng = np.random.default_rng([seed, 7331])
     noise = _Noise(config.noise, rng)
+    paths = np.random.default_rng([seed, 7332])  # the motion's draws, apart from the noise's
+    tracker = replace(config.controller, speed=1.0, rotation_speed=1.0, gain=1.0)
     observation, _ = env.reset(seed=seed)
     observations: list[dict[str, np.ndarray]] = [observation]
     actions: list[np.ndarray] = []
@@ -303,13 +357,20 @@ def scripted_demonstration(env: RobosuiteEnv, seed: int, config: ExpertConfig | 
         target = phase.target(env)
         start = len(actions)
         step = 0
+        path = None
+        if phase.dense is None and config.motion == "minimum-jerk":
+            path = segment_path(*env.eef_pose(), target, config, paths)
         while not done:
             position, quaternion = env.eef_pose()
             if phase.dense is None:
                 if waypoint_reached(position, quaternion, target, config.controller) or (
                         step >= config.controller.timeout):
                     break
-                clean = waypoint_action(position, quaternion, target, config.controller)
+                if path is None:
+                    clean = waypoint_action(position, quaternion, target, config.controller)
+                else:  # track the path's next point (then w itself)
+                    clean = waypoint_action(position, quaternion,
+                                            path[min(step, len(path) - 1)], tracker)
             else:
                 dense = phase.dense(env, step, target)
                 if dense is None:

@@ -2,23 +2,32 @@
 Lift, Stack and PickPlaceCan, at equal demonstrations.
 
 Demonstrations come from the scripted, noisy waypoint demonstrators of
-:mod:`mimetic.envs.robosuite_experts` (only successful episodes are kept, and the share kept
-is reported as the demonstrator's success rate). Methods, all trained on the same episodes:
+:mod:`mimetic.envs.robosuite_experts` (human-like minimum-jerk motion between waypoints, so
+relabelling changes the actions; only successful episodes are kept, and the share kept is
+reported as the demonstrator's success rate). Methods, all trained on the same episodes:
 
 * ``bc-gaussian``, ``bc-gmm``: behaviour cloning of the raw (noisy) actions;
 * ``bc-gmm-relabelled``: BC (GMM) of the relabelled actions;
-* ``hydra-raw``: HYDRA without action relabelling;
-* ``hydra``: HYDRA (relabelled actions, mode and waypoint heads, the waypoint controller).
+* ``bc-rnn``, ``bc-rnn-relabelled``: BC-RNN (robomimic's LSTM-GMM) over the same history
+  HYDRA reads, of the raw or relabelled actions;
+* ``hydra-raw``: HYDRA (with history) without action relabelling;
+* ``hydra-no-history``: HYDRA reading only the current observation;
+* ``hydra``: HYDRA (history, relabelled actions, mode and waypoint heads, the waypoint
+  controller).
 
-For every task, number of demonstrations, method and training seed (each seed its own
-demonstrations), the policy is evaluated on the same test episodes (paired seeds, disjoint
-from every demonstration seed), :data:`EPISODE_BATCH` of them in lockstep
-(:func:`mimetic.evaluation.episodes.evaluate_policy`). Success rates carry 95% Student-t
+Every HYDRA learner is evaluated under each test-time execution of ``executions`` (``track``:
+the mode and the waypoint decided every step; ``servo``: a waypoint chased until reached),
+each a row of the tables. For every task, number of demonstrations, method and training seed
+(each seed its own demonstrations), the policy is evaluated on the same test episodes (paired
+seeds, disjoint from every demonstration seed), :data:`EPISODE_BATCH` of them in lockstep
+(:func:`mimetic.evaluation.episodes.evaluate_policy`). Each learner's training CPU time and
+wall time are recorded (the study's budget). Success rates carry 95% Student-t
 intervals over the per-seed means (the two-way bootstrap over seeds and episodes beside
 them), and HYDRA's paired differences against each baseline are paired t-tests over the
 seeds, Holm-adjusted over every difference of the task's table (no significance from fewer
 than 3 seeds). Plots (``plots/``): success against demonstrations per task, and one HYDRA
-episode's mode sequence; videos (``videos/``) of HYDRA and BC on the same test episode.
+episode's mode sequence; videos (``videos/``) of HYDRA and the first baseline on the same
+test episode.
 
 Each training seed's demonstrations and each (demonstrations, method, training seed) learner
 are cells of the study, run on spawned worker processes (MuJoCo's EGL does not survive a
@@ -27,6 +36,7 @@ fork); ``--resume RUN_DIR`` recomputes only the missing ones.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from functools import partial
@@ -50,16 +60,23 @@ from mimetic.core.statistics import compare, interval_summary
 from mimetic.core.types import Trajectory
 from mimetic.envs.robosuite_experts import HORIZONS, ExpertConfig
 from mimetic.evaluation.episodes import evaluate_policy
+from mimetic.policies.bc_rnn import BCRNNConfig
 from mimetic.policies.hydra import HydraConfig
 from mimetic.reporting.plots import save_figure
 from mimetic.reporting.study import RunField, RunOptions, Study
 from mimetic.reporting.tables import escape, interval, markdown_table
 from mimetic.training.config import TrainerConfig
+from mimetic.training.policy import train_policy
 
-METHODS = ("bc-gaussian", "bc-gmm", "bc-gmm-relabelled", "hydra-raw", "hydra")
+METHODS = ("bc-gaussian", "bc-gmm", "bc-gmm-relabelled", "bc-rnn", "bc-rnn-relabelled",
+           "hydra-raw", "hydra-no-history", "hydra")
 LABELS = {"bc-gaussian": "BC (Gaussian)", "bc-gmm": "BC (GMM)",
-          "bc-gmm-relabelled": "BC (GMM), relabelled", "hydra-raw": "HYDRA, no relabelling",
-          "hydra": "HYDRA"}
+          "bc-gmm-relabelled": "BC (GMM), relabelled", "bc-rnn": "BC-RNN",
+          "bc-rnn-relabelled": "BC-RNN, relabelled", "hydra-raw": "HYDRA, no relabelling",
+          "hydra-no-history": "HYDRA, no history", "hydra": "HYDRA"}
+RELABELLED = ("bc-gmm-relabelled", "bc-rnn-relabelled", "hydra-no-history", "hydra")
+"""The methods trained on relabelled actions."""
+Execution = Literal["track", "servo"]
 TEST, DEMOS, BOOTSTRAP = 0, 1, 2
 """Children of a task's stream (demonstrations: ``(1, r)`` for training seed ``r``)."""
 EPISODE_BATCH = 4
@@ -76,30 +93,39 @@ def _trainer(steps: int, batch_size: int) -> TrainerConfig:
 class HydraRobosuiteStudyConfig:
     """The HYDRA vs BC comparison on robosuite (module docstring)."""
 
-    tasks: tuple[Task, ...] = ("Lift", "Stack", "PickPlaceCan")
-    """robosuite tasks, each with its own scripted demonstrator."""
+    tasks: tuple[Task, ...] = ("Lift", "PickPlaceCan")
+    """robosuite tasks, each with its own scripted demonstrator (Stack: the GPU script)."""
     observation: Observation = "state"
     """What the learners see: state (proprio + object state) or pixels (agentview and
     eye-in-hand 84 x 84 cameras + proprio)."""
-    demonstrations: tuple[int, ...] = (10, 25)
-    """Successful demonstrations per training seed (the success-vs-demonstrations axis)."""
-    methods: tuple[str, ...] = METHODS
-    """Which of the five methods to run."""
-    training_seeds: int = 3
+    demonstrations: tuple[int, ...] = (25, 200)
+    """Successful demonstrations per training seed (the success-vs-demonstrations axis;
+    the learners with the most demonstrations are trained first)."""
+    methods: tuple[str, ...] = ("bc-gmm-relabelled", "bc-rnn", "hydra-no-history", "hydra")
+    """Which of the methods (module docstring) to run."""
+    executions: tuple[Execution, ...] = ("track", "servo")
+    """HYDRA's test-time executions, each evaluated on every HYDRA learner (the first is
+    the one compared with the baselines)."""
+    training_seeds: int = 5
     """Training seeds (each with its own demonstrations)."""
     evaluation_episodes: int = 50
     """Paired test episodes per method and seed."""
-    steps: int = 3000
+    steps: int = 30_000
     """Gradient steps of every learner."""
-    batch_size: int = 256
-    """Windows per gradient step (camera runs: 64 keeps a step under a second on a CPU)."""
-    hydra: HydraConfig = field(default_factory=HydraConfig)
-    """HYDRA's network, alpha and test-time controller. The BC baselines use the same
-    encoder and fusion MLP (hydra.network) with their own head (Gaussian or GMM)."""
+    batch_size: int = 100
+    """Windows per gradient step (robomimic's BC-RNN batch)."""
+    hydra: HydraConfig = field(default_factory=lambda: HydraConfig(rnn_hidden=128,
+                                                                   rnn_layers=1))
+    """HYDRA's network, history, alpha and test-time controller. The baselines use the same
+    encoder and fusion MLP (hydra.network) with their own head (Gaussian or GMM), and
+    BC-RNN the same history and LSTM (history, rnn_hidden, rnn_layers). The default LSTM
+    (128 wide, one layer) keeps a 30k-step learner near 10 CPU-minutes; robomimic's 400 x 2
+    is the GPU script's."""
     expert: ExpertConfig = field(default_factory=ExpertConfig)
     """The demonstrators: controller, noise, dense phases."""
     videos: bool = True
-    """Write one test episode of HYDRA and of BC (GMM) per task as mp4."""
+    """Write one test episode of HYDRA and of the first baseline of methods per task as
+    mp4."""
     save_demonstrations: bool = True
     """Write training seed 0's demonstrations (with w and m) to a store in the run
     directory (`mimetic train hydra --data` reads it)."""
@@ -122,22 +148,52 @@ class HydraRobosuiteStudyConfig:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
         if not self.tasks:
             raise ValueError("tasks: expected at least one task")
+        if not self.executions or len(set(self.executions)) != len(self.executions):
+            raise ValueError(f"executions: expected distinct entries of ('track', 'servo'), "
+                             f"got {self.executions}")
 
     def effective(self) -> HydraRobosuiteStudyConfig:
         """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
         if not self.run.quick:
             return self
         return replace(self, tasks=("Lift",), demonstrations=(5,), training_seeds=1,
-                       evaluation_episodes=5, steps=200)
+                       evaluation_episodes=5, steps=200, batch_size=32)
 
 
 # ------------------------------------------------------------------------------ helpers
 def _learner(config: HydraRobosuiteStudyConfig, method: str, seed_index: int) -> Any:
     trainer = replace(_trainer(config.steps, config.batch_size), seed=seed_index)
+    hydra = config.hydra
+    if method.startswith("bc-rnn"):
+        return BCRNNConfig(replace(hydra.network, head="gmm"), hydra.history,
+                           hydra.rnn_hidden, hydra.rnn_layers), trainer
     if method.startswith("bc"):
         head: Literal["gaussian", "gmm"] = "gaussian" if method == "bc-gaussian" else "gmm"
-        return LearnerConfig(replace(config.hydra.network, head=head), trainer)
-    return HydraLearnerConfig(config.hydra, trainer)
+        return LearnerConfig(replace(hydra.network, head=head), trainer)
+    if method == "hydra-no-history":
+        hydra = replace(hydra, history=1)
+    return HydraLearnerConfig(hydra, trainer)
+
+
+def rows_of(config: HydraRobosuiteStudyConfig) -> list[tuple[str, str, Execution | None]]:
+    """The tables' rows: ``(row, method, execution)``, a HYDRA method once per execution
+    (row ``method`` for the first execution, ``method/servo`` etc. for the others)."""
+    rows: list[tuple[str, str, Execution | None]] = []
+    for method in config.methods:
+        if not method.startswith("hydra"):
+            rows.append((method, method, None))
+            continue
+        for index, execution in enumerate(config.executions):
+            rows.append((method if index == 0 else f"{method}/{execution}", method, execution))
+    return rows
+
+
+def row_label(config: HydraRobosuiteStudyConfig, row: str) -> str:
+    """The row's name in the tables: the method's, and a HYDRA row's execution."""
+    method, _, execution = row.partition("/")
+    if not method.startswith("hydra"):
+        return LABELS[method]
+    return f"{LABELS[method]} ({execution or config.executions[0]})"
 
 
 class _ModeLogged:
@@ -190,17 +246,34 @@ def evaluate(policy: Any, task: str, observation: str, seeds: list[int],
 
 
 def _job(job: tuple[Any, ...]) -> dict[str, Any]:
+    """Train one learner and evaluate it (under each execution, for HYDRA): its rows'
+    evaluations and the training's CPU and wall seconds."""
     config, task, count, method, seed_index, demos, test_seeds, video = job
     data = demos[:count]
-    if method in ("bc-gmm-relabelled", "hydra"):
+    if method in RELABELLED:
         data = [relabel(t, config.hydra.controller, config.hydra.pose_key) for t in data]
-    if method.startswith("bc"):
-        policy: Any = train_bc(data, _learner(config, method, seed_index), progress=False)
+    learner = _learner(config, method, seed_index)
+    wall, cpu = time.perf_counter(), time.process_time()
+    if method.startswith("bc-rnn"):
+        policy: Any = train_policy("bc-rnn", data, *learner, progress=False).policy
+    elif method.startswith("bc"):
+        policy = train_bc(data, learner, progress=False)
     else:
-        policy = train_hydra(data, _learner(config, method, seed_index), progress=False)
-    policy.eval()
-    return evaluate(policy, task, config.observation, test_seeds,
-                    None if video is None else Path(video))
+        policy = train_hydra(data, learner, progress=False)
+    seconds = {"train_cpu_seconds": time.process_time() - cpu,
+               "train_wall_seconds": time.perf_counter() - wall}
+    policy.cpu().eval()
+    rows: dict[str, Any] = {}
+    wall = time.perf_counter()
+    for row, row_method, execution in rows_of(config):
+        if row_method != method:
+            continue
+        if execution is not None:  # the same trained weights, executed another way
+            policy.config = replace(policy.config, execution=execution)
+        first = execution is None or execution == config.executions[0]
+        rows[row] = evaluate(policy, task, config.observation, test_seeds,
+                             None if video is None or not first else Path(video))
+    return {"rows": rows, **seconds, "evaluation_wall_seconds": time.perf_counter() - wall}
 
 
 def _demos_job(job: tuple[Any, ...]) -> tuple[list[Trajectory], int]:
@@ -257,11 +330,12 @@ def _run_task(study: Study, config: HydraRobosuiteStudyConfig, task: str) -> dic
              "demonstrator": "scripted", "training_seed": 0})
         store.append(demos[0])
     jobs, keys = [], []
-    for count in config.demonstrations:
+    filmed = {"hydra", next((m for m in config.methods if not m.startswith("hydra")), "hydra")}
+    for count in sorted(config.demonstrations, reverse=True):  # the claim's cells first
         for method in config.methods:
             for r in range(config.training_seeds):
                 video = None
-                if config.videos and r == 0 and count == most and method in ("hydra", "bc-gmm"):
+                if config.videos and r == 0 and count == most and method in filmed:
                     video = str(study.run_dir.file(f"videos/{task.lower()}-{method}.mp4"))
                 jobs.append((config, task, count, method, r, demos[r], test_seeds, video))
                 keys.append(f"{task}/{count}-demos/{method}/seed-{r}")
@@ -269,30 +343,38 @@ def _run_task(study: Study, config: HydraRobosuiteStudyConfig, task: str) -> dic
     generator = numpy_generator(stream(root, BOOTSTRAP))
     cells: dict[str, dict[str, Any]] = {}
     successes: dict[tuple[int, str], np.ndarray] = {}
+    budget: dict[str, dict[str, float]] = {}
     for count in config.demonstrations:
-        for method in config.methods:
-            rows = [o for j, o in zip(jobs, outcomes, strict=True)
-                    if j[2] == count and j[3] == method]
-            success = np.stack([o["success"] for o in rows])
-            successes[(count, method)] = success
-            dense = np.concatenate([o["dense_fraction"] for o in rows])
+        for row, method, _ in rows_of(config):
+            learners = [o for j, o in zip(jobs, outcomes, strict=True)
+                        if j[2] == count and j[3] == method]
+            evaluations = [o["rows"][row] for o in learners]
+            success = np.stack([e["success"] for e in evaluations])
+            successes[(count, row)] = success
+            dense = np.concatenate([e["dense_fraction"] for e in evaluations])
             cell = {"success": interval_summary(success, generator),
-                    "length": float(np.mean([o["length"].mean() for o in rows])),
+                    "length": float(np.mean([e["length"].mean() for e in evaluations])),
                     "per_seed": [float(s.mean()) for s in success],
                     "episodes": success.astype(int).tolist()}
             if method.startswith("hydra"):
                 cell["dense_fraction"] = float(np.nanmean(dense))
-                if count == most:  # the episode of the videos: seed 0, first test episode
-                    cells[f"{method}_modes"] = {"modes": rows[0]["first_modes"]}
-            cells[f"{count}/{method}"] = cell
-    pairs = [("hydra", m) for m in config.methods if m != "hydra" and "hydra" in config.methods]
-    if {"bc-gmm", "bc-gmm-relabelled"} <= set(config.methods):
+                if count == most and row == "hydra":  # the videos' episode: seed 0, first
+                    cells["hydra_modes"] = {"modes": evaluations[0]["first_modes"]}
+            cells[f"{count}/{row}"] = cell
+            if row == method:
+                budget[f"{count}/{method}"] = {
+                    key: float(np.mean([o[key] for o in learners]))
+                    for key in ("train_cpu_seconds", "train_wall_seconds",
+                                "evaluation_wall_seconds")}
+    rows = [row for row, _, _ in rows_of(config)]
+    pairs = [("hydra", row) for row in rows if row != "hydra" and "hydra" in rows]
+    if {"bc-gmm", "bc-gmm-relabelled"} <= set(rows):
         pairs.append(("bc-gmm-relabelled", "bc-gmm"))  # what relabelling does for BC
-    compared = [(count, method, baseline) for count in config.demonstrations
-                for method, baseline in pairs]
-    comparisons = compare({(LABELS[m], f"{LABELS[b]} at {c} demonstrations"):
-                           successes[(c, m)] - successes[(c, b)] for c, m, b in compared},
-                          what="success rate")
+    compared = [(count, row, baseline) for count in config.demonstrations
+                for row, baseline in pairs]
+    comparisons = compare({(row_label(config, m), f"{row_label(config, b)} at {c} "
+                            "demonstrations"): successes[(c, m)] - successes[(c, b)]
+                           for c, m, b in compared}, what="success rate")
     differences = [{**comparison.to_json(), "demonstrations": count, "method": method,
                     "baseline": baseline}
                    for (count, method, baseline), comparison in zip(compared, comparisons,
@@ -302,7 +384,8 @@ def _run_task(study: Study, config: HydraRobosuiteStudyConfig, task: str) -> dic
     result = {"demonstrator_success": most * config.training_seeds / attempted,
               "demonstrator_attempts": attempted, "demonstration_length": float(
                   np.mean(demo_steps)), "demonstration_dense_share": float(np.mean(dense_share)),
-              "test_seeds": test_seeds, "cells": cells, "differences": differences}
+              "test_seeds": test_seeds, "cells": cells, "differences": differences,
+              "budget": budget}
     result["plots"] = [study.relative(p) for p in _plots(study, config, task, cells)]
     result["videos"] = sorted(study.relative(j[-1]) for j in jobs if j[-1] is not None)
     return result
@@ -317,15 +400,16 @@ def _plots(study: Study, config: HydraRobosuiteStudyConfig, task: str,
     axis = figure.subplots()
     counts = list(config.demonstrations)
     spread = 0.012 * (max(counts) - min(counts) or 10)  # side by side, so the bars show
-    for index, method in enumerate(config.methods):
-        means = [cells[f"{c}/{method}"]["success"]["mean"] for c in counts]
-        low = [m - cells[f"{c}/{method}"]["success"]["low"] for c, m in zip(counts, means,
-                                                                             strict=True)]
-        high = [cells[f"{c}/{method}"]["success"]["high"] - m for c, m in zip(counts, means,
-                                                                               strict=True)]
-        shift = (index - (len(config.methods) - 1) / 2) * spread
+    rows = [row for row, _, _ in rows_of(config)]
+    for index, row in enumerate(rows):
+        means = [cells[f"{c}/{row}"]["success"]["mean"] for c in counts]
+        low = [m - cells[f"{c}/{row}"]["success"]["low"] for c, m in zip(counts, means,
+                                                                          strict=True)]
+        high = [cells[f"{c}/{row}"]["success"]["high"] - m for c, m in zip(counts, means,
+                                                                            strict=True)]
+        shift = (index - (len(rows) - 1) / 2) * spread
         axis.errorbar([c + shift for c in counts], means, yerr=[low, high], marker="o",
-                      capsize=3, label=LABELS[method])
+                      capsize=3, label=row_label(config, row))
     axis.set(xlabel="demonstrations per seed", ylabel="success rate", ylim=(-0.02, 1.02),
              title=f"{task} ({config.observation}): success vs demonstrations")
     axis.grid(alpha=0.3)
@@ -352,9 +436,9 @@ def report(task: str, result: dict[str, Any], config: HydraRobosuiteStudyConfig,
     def text(value: str) -> str:
         return escape(value) if markdown else value
 
-    rows = [[LABELS[method], *[interval(result["cells"][f"{count}/{method}"]["success"])
-                               for count in config.demonstrations]]
-            for method in config.methods]
+    rows = [[row_label(config, row), *[interval(result["cells"][f"{count}/{row}"]["success"])
+                                       for count in config.demonstrations]]
+            for row, _, _ in rows_of(config)]
     lines = [f"## {task} ({config.observation})", "", text(
         f"Demonstrator: {result['demonstrator_success']:.2f} success over "
         f"{result['demonstrator_attempts']} noisy episodes (only successes kept); "
@@ -366,7 +450,13 @@ def report(task: str, result: dict[str, Any], config: HydraRobosuiteStudyConfig,
         f"Holm-adjusted over the {len(result['differences'])} below (no significance from "
         "fewer than 3 seeds)."), "",
         *markdown_table(["method", *[f"{c} demos" for c in config.demonstrations]], rows,
-                        raw=not markdown), ""]
+                        raw=not markdown), "",
+        text("Budget per learner (mean over seeds; training CPU minutes, and the wall "
+             "minutes of its evaluations): " + "; ".join(
+                 f"{LABELS[key.split('/')[1]]} at {key.split('/')[0]} demos "
+                 f"{b['train_cpu_seconds'] / 60:.1f} CPU-min, evaluation "
+                 f"{b['evaluation_wall_seconds'] / 60:.1f} min"
+                 for key, b in result["budget"].items()) + "."), ""]
     lines += [f"- {text(d['sentence'])}" for d in result["differences"]]
     if markdown:
         lines += ["", *[f"![{escape(Path(p).stem)}]({p})" for p in result["plots"]]]

@@ -106,24 +106,9 @@ class BCRNNPolicy(BuiltFromData, nn.Module):
                   steps: torch.Tensor | None) -> torch.Tensor:
         """``observations``: key -> ``(B, T_o, ...)`` raw tensors; ``steps``: ``(B,)`` the
         current step. Returns the LSTM's last output ``(B, rnn_hidden)``."""
-        first = observations[next(iter(self.shapes))]
-        batch, length = int(first.shape[0]), int(first.shape[1])
-        inputs = {key: observations[key].reshape(batch * length,
-                                                 *observations[key].shape[2:])
-                  for key in self.image_keys}
-        for key in self.vector_keys:
-            flat = observations[key].reshape(batch * length, -1)
-            inputs[key] = self.standardizers[key].forward(flat)
-        extra = None
-        if self.config.network.time_input:
-            if steps is None:
-                raise ValueError("steps: a time-input policy needs the step of each sample")
-            offsets = torch.arange(length - 1, -1, -1, device=steps.device)
-            history = torch.clamp(steps.to(torch.float32)[:, None] - offsets, min=0)
-            extra = history.reshape(-1, 1) / self.horizon
-        encoded = self.encoder(inputs, extra).reshape(batch, length, -1)
-        output, _ = self.rnn(encoded)
-        return output[:, -1]
+        return sequence_features(self.encoder, self.rnn, self.standardizers, self.image_keys,
+                                 self.vector_keys, observations, steps,
+                                 self.horizon if self.config.network.time_input else None)
 
     def loss(self, batch: WindowBatch, generator: torch.Generator | None = None
              ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -159,18 +144,7 @@ class BCRNNPolicy(BuiltFromData, nn.Module):
         device: torch.device = self.head.linear.weight.device  # type: ignore[union-attr,assignment]
         checked, batch = self.spec.check_batch(obs)
         rows = episode_rows(episodes, batch, len(self._t))
-        length = self.config.sequence_length
-        stacked: dict[str, np.ndarray] = {}
-        for key, values in checked.items():
-            windows = []
-            for j, episode in enumerate(rows):
-                history = self._history[episode].setdefault(key, [])
-                if not history:  # the episode's first step: pad with it, as training does
-                    history.extend([np.array(values[j])] * (length - 1))
-                history.append(np.array(values[j]))
-                del history[:-length]
-                windows.append(np.stack(history))
-            stacked[key] = np.stack(windows)
+        stacked = self._history.advance(checked, rows)
         inputs = {k: torch.from_numpy(v).to(device) for k, v in stacked.items()}
         steps = (torch.from_numpy(self._t[rows]).to(device)
                  if self.config.network.time_input else None)
@@ -193,5 +167,67 @@ class BCRNNPolicy(BuiltFromData, nn.Module):
                 raise ValueError("seed: one episode's seed; pass generators= for n episodes")
             self._generator.manual_seed(int(seed))
         self._t = np.zeros(n, dtype=np.int64)
-        self._history: list[dict[str, list[np.ndarray]]] = [{} for _ in range(n)]
+        self._history = ObservationHistory(n, self.config.sequence_length)
         self._generators = episode_generators(n, generators, self._generator)
+
+
+def sequence_features(encoder: nn.Module, rnn: nn.Module | None,
+                      standardizers: nn.ModuleDict, image_keys: Sequence[str],
+                      vector_keys: Sequence[str], observations: Mapping[str, torch.Tensor],
+                      steps: torch.Tensor | None, horizon: int | None) -> torch.Tensor:
+    """Encode every observation of ``T_o``-long windows (key -> ``(B, T_o, ...)`` raw
+    tensors: vectors standardised, cameras as they are) with ``encoder`` and read the
+    encodings in order with ``rnn``, returning its last output ``(B, width)``; without an
+    ``rnn`` (``T_o = 1``) the one encoding. ``horizon`` set: the step of each observation
+    over ``horizon`` is an extra input (``steps`` ``(B,)``: each window's current step)."""
+    first = observations[next(iter([*image_keys, *vector_keys]))]
+    batch, length = int(first.shape[0]), int(first.shape[1])
+    inputs = {key: observations[key].reshape(batch * length, *observations[key].shape[2:])
+              for key in image_keys}
+    for key in vector_keys:
+        inputs[key] = standardizers[key].forward(observations[key].reshape(batch * length, -1))
+    extra = None
+    if horizon is not None:
+        if steps is None:
+            raise ValueError("steps: a time-input policy needs the step of each sample")
+        offsets = torch.arange(length - 1, -1, -1, device=steps.device)
+        history = torch.clamp(steps.to(torch.float32)[:, None] - offsets, min=0)
+        extra = history.reshape(-1, 1) / horizon
+    encoded = encoder(inputs, extra).reshape(batch, length, -1)
+    if rnn is None:
+        if length != 1:
+            raise ValueError(f"observations: a policy without history reads windows of one "
+                             f"observation, got {length}")
+        return encoded[:, 0]
+    output, _ = rnn(encoded)
+    return output[:, -1]
+
+
+class ObservationHistory:
+    """The last ``length`` observations of each of ``n`` episodes, padded at an episode's
+    start with its first observation (as :class:`~mimetic.data.windows.SequenceWindows` pads
+    the windows a history policy trains on)."""
+
+    def __init__(self, n: int, length: int) -> None:
+        self.length = int(length)
+        self._episodes: list[dict[str, list[np.ndarray]]] = [{} for _ in range(n)]
+
+    def advance(self, observations: Mapping[str, np.ndarray], rows: Sequence[int] | np.ndarray,
+                commit: bool = True) -> dict[str, np.ndarray]:
+        """Append row ``j`` of every key to episode ``rows[j]``'s history; returns key ->
+        ``(B, length, ...)``, each row's history ending with this observation
+        (``commit=False``: the histories as they would be, left unchanged)."""
+        stacked: dict[str, np.ndarray] = {}
+        for key, values in observations.items():
+            windows = []
+            for j, episode in enumerate(rows):
+                history = self._episodes[int(episode)].setdefault(key, [])
+                if not commit:
+                    history = list(history)
+                if not history:  # the episode's first step: pad with it
+                    history.extend([np.array(values[j])] * (self.length - 1))
+                history.append(np.array(values[j]))
+                del history[:-self.length]
+                windows.append(np.stack(history))
+            stacked[key] = np.stack(windows)
+        return stacked

@@ -6,7 +6,11 @@ learning", CoRL): one shared observation encoder and three heads,
 * ``pi^A(a | s)``: the dense action ``a = (dx, dy, dz, drx, dry, drz, close_gripper)``,
   Gaussian or GMM;
 
-trained with ``L = L_a + L_m``::
+all reading the last ``T_o`` observations (``HydraConfig.history``, 10 by default: the
+paper's policy is history-conditioned; its code builds on robomimic's BC-RNN, whose trunk is
+used here: the shared encoder encodes each observation, an LSTM reads the encodings in order,
+the heads read its last output; ``history = 1`` is the single-observation policy), trained
+with ``L = L_a + L_m``::
 
     L_a = -E_(s,a,w,m)~D [(1 - alpha) log pi^A(a|s) + alpha log pi^W(w|s)]
     L_m = -E_(s,a,w,m)~D [m log pi^M(m=1|s) + (1 - m) log pi^M(m=0|s)]
@@ -20,12 +24,16 @@ in the checkpoint.
 
 At test time (:meth:`HydraPolicy.act`) the mode head chooses: in dense mode ``pi^A``'s action
 is executed; in waypoint mode ``w`` is decoded and the waypoint controller
-(:func:`~mimetic.control.waypoints.waypoint_action`) drives the arm toward it until it
-is reached (position and rotation tolerances) or ``timeout`` steps pass, and the policy then
-queries the network again. ``mode_logs[i]`` records the mode of every executed step of
-episode ``i``.
+(:func:`~mimetic.control.waypoints.waypoint_action`) steps the arm toward it. With
+``execution="track"`` (the default) the network is queried at every step, so the mode is
+decided every step and the controller always steps toward the waypoint predicted now; with
+``"servo"`` a predicted waypoint is chased until it is reached (position and rotation
+tolerances) or ``timeout`` steps pass, and only then is the network queried again. Every
+episode's history advances at every step in both. ``mode_logs[i]`` records the mode of every
+executed step of episode ``i``.
 
-Symbols: ``s`` -> ``batch.observations``, ``a`` -> ``batch.actions`` ``(B, 1, 7)``, ``w`` ->
+Symbols: ``s`` -> ``batch.observations`` (key -> ``(B, T_o, ...)``, the current
+observation last), ``a`` -> ``batch.actions`` ``(B, 1, 7)``, ``w`` ->
 ``batch.labels["waypoints"]`` ``(B, 1, 7)``, ``m`` -> ``batch.labels["modes"]`` ``(B, 1)``.
 """
 
@@ -52,6 +60,7 @@ from mimetic.nn.init import initialize, untouched_global_generator
 from mimetic.nn.random import Generators, episode_generators
 from mimetic.policies.base import BuiltFromData, EpisodeSeed, PolicySpec, batch_of_one, episode_rows
 from mimetic.policies.bc.modeling import Standardizer, observation_standardizers
+from mimetic.policies.bc_rnn.modeling import ObservationHistory, sequence_features
 from mimetic.policies.hydra.configuration import HydraConfig
 
 WAYPOINT_SCALE = (0.1, 0.1, 0.1, 0.5, 0.5, 0.5, 1.0)
@@ -117,7 +126,15 @@ class HydraPolicy(BuiltFromData, nn.Module):
 
     name: ClassVar[str] = "hydra"
     config_type: ClassVar[type] = HydraConfig
-    window: ClassVar[WindowSpec] = WindowSpec(observation_horizon=1, action_horizon=1)
+
+    @classmethod
+    def window_for(cls, config: HydraConfig) -> WindowSpec:
+        """``history`` observations and the current action (and its labels) per window."""
+        return WindowSpec(observation_horizon=config.history, action_horizon=1)
+
+    @property
+    def window(self) -> WindowSpec:
+        return self.window_for(self.config)
 
     def __init__(self, config: HydraConfig, spec: PolicySpec, stats: NormalizationStats
                  ) -> None:
@@ -144,14 +161,18 @@ class HydraPolicy(BuiltFromData, nn.Module):
                                               extra_inputs=1 if net.time_input else 0,
                                               strides=net.conv_strides)
 
+            self.rnn = (nn.LSTM(net.features, config.rnn_hidden, config.rnn_layers,
+                                batch_first=True) if config.history > 1 else None)
+            width = config.rnn_hidden if config.history > 1 else net.features
+
             def head() -> nn.Module:
                 if net.head == "gmm":
-                    return GMMHead(net.features, 7, net.gmm_modes)
-                return GaussianHead(net.features, 7)
+                    return GMMHead(width, 7, net.gmm_modes)
+                return GaussianHead(width, 7)
 
             self.action_head = head()
             self.waypoint_head = head()
-            self.mode_head = nn.Linear(net.features, 1)
+            self.mode_head = nn.Linear(width, 1)
         self._generator = torch.Generator()
         self.reset()
 
@@ -160,31 +181,34 @@ class HydraPolicy(BuiltFromData, nn.Module):
         return self.spec.action_shape
 
     def initialize(self, generator: torch.Generator) -> HydraPolicy:
-        for module in (self.encoder, self.action_head, self.waypoint_head, self.mode_head):
-            initialize(module, generator)
+        for module in (self.encoder, self.rnn, self.action_head, self.waypoint_head,
+                       self.mode_head):
+            if module is not None:
+                initialize(module, generator)
         return self
 
     # --------------------------------------------------------------------------- network
     def _features(self, observations: Mapping[str, torch.Tensor],
                   steps: torch.Tensor | None = None) -> torch.Tensor:
-        inputs = {key: observations[key] for key in self.image_keys}
-        for key in self.vector_keys:
-            inputs[key] = self.standardizers[key].forward(observations[key])
-        extra = None
-        if self.config.network.time_input:  # a time-indexed policy: t / T as an input
-            if steps is None:
-                raise ValueError("steps: a time-input policy needs the step of each sample")
-            extra = steps.to(torch.float32)[:, None] / max(self.spec.horizon, 1)
-        return self.encoder(inputs, extra)
+        """``observations``: key -> ``(B, T_o, ...)`` raw tensors (the current observation
+        last); ``steps`` ``(B,)``: each window's current step (time-input policies)."""
+        return sequence_features(self.encoder, self.rnn, self.standardizers, self.image_keys,
+                                 self.vector_keys, observations, steps,
+                                 max(self.spec.horizon, 1)
+                                 if self.config.network.time_input else None)
 
     def loss_terms(self, batch: WindowBatch) -> dict[str, torch.Tensor]:
         """``nll_action = -log pi^A(a|s)``, ``nll_waypoint = -log pi^W(w|s)``, ``nll_mode``
         (the Bernoulli cross-entropy), batch means; and ``mode_accuracy``."""
         try:
-            observations = {key: batch.observations[key][:, -1] for key in self.shapes}
+            observations = {key: batch.observations[key] for key in self.shapes}
         except KeyError as error:
             raise KeyError(f"batch: missing observation key {error}; the policy is built for "
                            f"{sorted(self.shapes)}") from None
+        length = int(observations[self.config.pose_key].shape[1])
+        if length != self.config.history:
+            raise ValueError(f"batch: expected windows of {self.config.history} observations "
+                             f"(history), got {length}")
         for key in ("waypoints", "modes"):
             if key not in batch.labels:
                 raise KeyError(f"batch: missing label {key!r}; HYDRA trains on demonstrations "
@@ -192,7 +216,7 @@ class HydraPolicy(BuiltFromData, nn.Module):
                                "them; `mimetic data info FILE` lists a store's labels)")
         features = self._features(observations, batch.steps)
         actions = self.action_standardizer.forward(batch.actions[:, 0].reshape(-1, 7))
-        pose = observations[self.config.pose_key][:, :7].float()
+        pose = observations[self.config.pose_key][:, -1, :7].float()
         waypoints = relative_waypoints(pose, batch.labels["waypoints"][:, 0].float())
         modes = batch.labels["modes"][:, 0].float().reshape(-1)
         logits = self.mode_head(features).reshape(-1)
@@ -218,8 +242,9 @@ class HydraPolicy(BuiltFromData, nn.Module):
     def query_batch(self, observations: Mapping[str, np.ndarray], steps: np.ndarray,
                     generators: Generators, deterministic: bool = True
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One network query for a batch (key -> ``(B, ...)``, checked): ``pi^M(m = 1 | s)``
-        ``(B,)``, absolute waypoints ``w`` ``(B, 7)`` and dense actions ``a`` ``(B, 7)``;
+        """One network query for a batch of histories (key -> ``(B, T_o, ...)``, checked,
+        the current observation last): ``pi^M(m = 1 | s)`` ``(B,)``, absolute waypoints ``w``
+        ``(B, 7)`` and dense actions ``a`` ``(B, 7)``;
         ``steps`` ``(B,)`` is each row's step (for time-input policies), and samples are
         drawn from ``generators`` (one per row, or one for all)."""
         inputs = {k: torch.from_numpy(np.array(v)) for k, v in observations.items()}
@@ -229,39 +254,44 @@ class HydraPolicy(BuiltFromData, nn.Module):
             self.action_head.act(features, deterministic, generators))  # type: ignore[operator]
         relative = self.waypoint_head.act(features, deterministic,  # type: ignore[operator]
                                           generators).numpy()
-        poses = np.asarray(observations[self.config.pose_key], dtype=np.float64)[:, :7]
+        poses = np.asarray(observations[self.config.pose_key], dtype=np.float64)[:, -1, :7]
         waypoints = np.stack([absolute_waypoint(pose, r)
                               for pose, r in zip(poses, relative, strict=True)])
         return dense, waypoints, actions.numpy().astype(np.float64)
 
     def query(self, observation: Mapping[str, np.ndarray], deterministic: bool = True,
               step: int | None = None) -> tuple[float, np.ndarray, np.ndarray]:
-        """:meth:`query_batch` for one observation (at ``step``, default episode 0's current
-        step), sampling from episode 0's generator."""
+        """:meth:`query_batch` for one observation following episode 0's history (which is
+        not advanced), at ``step`` (default episode 0's current step), sampling from episode
+        0's generator."""
         checked, _ = self.spec.check_batch(batch_of_one(observation))
         dense, waypoints, actions = self.query_batch(
-            checked, np.array([self._t[0] if step is None else step]), [self._generators[0]],
+            self._history.advance(checked, [0], commit=False),
+            np.array([self._t[0] if step is None else step]), [self._generators[0]],
             deterministic)
         return float(dense[0]), waypoints[0], actions[0]
 
     def act_batch(self, observations: Mapping[str, np.ndarray],
                   episodes: Sequence[int] | None = None, deterministic: bool = True
                   ) -> np.ndarray:
-        """``(B, 7)`` actions: for each row (of episode ``episodes[j]``) the controller's step
-        toward its episode's waypoint while it is being chased, else a fresh query; the rows
-        that query the network do so in one batch (module docstring)."""
+        """``(B, 7)`` actions, row ``j`` of episode ``episodes[j]`` (module docstring): with
+        ``execution="track"`` every row queries the network (in one batch) and steps toward
+        the waypoint it predicts now or acts densely; with ``"servo"`` a row chasing a
+        waypoint steps toward it, and the others query. Every episode's history advances."""
         checked, batch = self.spec.check_batch(observations)
         rows = episode_rows(episodes, batch, len(self._t))
         controller = self.config.controller
+        histories = self._history.advance(checked, rows)
         poses = np.asarray(checked[self.config.pose_key], dtype=np.float64)[:, :7]
         steps = self._t[rows].copy()
         self._t[rows] += 1
+        servo = self.config.execution == "servo"
         need = []
         for j, episode in enumerate(rows):
             waypoint = self._waypoints[episode]
-            if waypoint is not None and (
+            if not servo or (waypoint is not None and (
                     bool(waypoint_reached(poses[j, :3], poses[j, 3:7], waypoint, controller))
-                    or self._chases[episode] >= controller.timeout):
+                    or self._chases[episode] >= controller.timeout)):
                 self._waypoints[episode] = None
             if self._waypoints[episode] is None:
                 need.append(j)
@@ -269,7 +299,7 @@ class HydraPolicy(BuiltFromData, nn.Module):
         dense_rows = set()
         if need:
             dense, waypoints, actions = self.query_batch(
-                {k: v[need] for k, v in checked.items()}, steps[need],
+                {k: v[need] for k, v in histories.items()}, steps[need],
                 [self._generators[rows[j]] for j in need], deterministic)
             for position, j in enumerate(need):
                 episode = rows[j]
@@ -300,13 +330,15 @@ class HydraPolicy(BuiltFromData, nn.Module):
 
     def reset(self, n: int = 1, generators: Sequence[EpisodeSeed] | None = None, *,
               seed: int | None = None) -> None:
-        """Start ``n`` episodes: no waypoint is being chased, the mode logs restart;
+        """Start ``n`` episodes: histories restart, no waypoint is being chased, the mode
+        logs restart;
         episode ``i`` samples from a generator seeded by ``generators[i]`` (``seed``: the one
         episode's; neither: the policy's own generator, continuing its stream)."""
         if seed is not None:
             if n != 1 or generators is not None:
                 raise ValueError("seed: one episode's seed; pass generators= for n episodes")
             self._generator.manual_seed(int(seed))
+        self._history = ObservationHistory(n, self.config.history)
         self._waypoints: list[np.ndarray | None] = [None] * n
         self._chases = [0] * n
         self._t = np.zeros(n, dtype=np.int64)
