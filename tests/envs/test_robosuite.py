@@ -22,7 +22,12 @@ from mimetic.control.waypoints import (
 from mimetic.core.rotations import quaternion_multiply, rotvec_to_quaternion
 from mimetic.envs import robosuite
 from mimetic.envs.robosuite import RobosuiteEnv
-from mimetic.envs.robosuite_experts import HORIZONS, ExpertConfig, scripted_demonstration
+from mimetic.envs.robosuite_experts import (
+    HORIZONS,
+    ExpertConfig,
+    scripted_demonstration,
+    settled,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -136,3 +141,16 @@ def test_minimum_jerk_demonstrators_are_not_the_relabelling_controller(lift: Rob
         ExpertConfig(motion="straight")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="path_speed"):
         ExpertConfig(path_speed=(0.03, 0.01))
+
+
+def test_a_segment_settles_once_its_hand_stops_closing_on_the_waypoint() -> None:
+    config = ExpertConfig(settle_steps=3, settle_progress=0.002, settle_radius=0.05)
+    closing = [0.2, 0.1, 0.06, 0.04, 0.03, 0.02]
+    stalled = [0.2, 0.1, 0.031, 0.0305, 0.030, 0.0295]
+    assert not settled(closing, True, config)  # still closing: 2 cm in 3 steps
+    assert settled(stalled, True, config)  # 1.5 mm in 3 steps, 3 cm away
+    assert not settled(stalled, False, config)  # the path is not travelled yet
+    assert not settled(stalled[:3], True, config)  # too few steps to tell
+    assert not settled([0.2, 0.1, 0.09, 0.09, 0.09, 0.09], True, config)  # a pause far away
+    with pytest.raises(ValueError, match="settle_steps"):
+        ExpertConfig(settle_steps=0)

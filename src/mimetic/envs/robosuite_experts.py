@@ -105,12 +105,24 @@ class ExpertConfig:
     path_bow: float = 0.2
     """Largest sideways bow of a path, as a fraction of its length (drawn uniformly in
     [0, path_bow] per segment, in a random direction across the path, never downward)."""
+    settle_steps: int = 5
+    """A waypoint segment also ends when, its path travelled, the hand has stopped closing
+    on the waypoint: within settle_radius of it and less than settle_progress nearer than
+    settle_steps steps before (a person moves on once the hand is as near as it will get;
+    holding an object, the arm can stall a few centimetres short of the controller's
+    1 cm tolerance, and waiting out the timeout would make the switch to dense a matter of
+    time spent hovering, which no observation shows)."""
+    settle_progress: float = 0.002
+    """Metres of progress over settle_steps below which the hand has settled."""
+    settle_radius: float = 0.05
+    """Metres: the hand settles only this near the waypoint."""
 
     def __post_init__(self) -> None:
         check_choices(self)
-        check_ranges(self, counts=("grasp_steps", "release_steps"),
-                     non_negative=("retries", "path_bow"),
-                     positive=("place_speed", "path_speed", "path_turn_speed"))
+        check_ranges(self, counts=("grasp_steps", "release_steps", "settle_steps"),
+                     non_negative=("retries", "path_bow", "settle_progress"),
+                     positive=("place_speed", "path_speed", "path_turn_speed",
+                               "settle_radius"))
         low, high = self.path_speed
         if not low <= high:
             raise ValueError(f"path_speed: expected low <= high, got {self.path_speed}")
@@ -332,6 +344,17 @@ def segment_path(position: np.ndarray, quaternion: np.ndarray, target: np.ndarra
     return minimum_jerk_path(position, quaternion, target, steps, bow)
 
 
+def settled(distances: list[float], travelled: bool, config: ExpertConfig) -> bool:
+    """Whether a waypoint segment's hand has settled (:attr:`ExpertConfig.settle_steps`):
+    its path travelled, within ``settle_radius`` of the waypoint, and less than
+    ``settle_progress`` nearer than ``settle_steps`` steps before; ``distances`` are the
+    segment's distances to the waypoint so far, the current one last."""
+    if not travelled or len(distances) <= config.settle_steps:
+        return False
+    return (distances[-1] <= config.settle_radius
+            and distances[-1 - config.settle_steps] - distances[-1] < config.settle_progress)
+
+
 # ----------------------------------------------------------------------------- recording
 def scripted_demonstration(env: RobosuiteEnv, seed: int, config: ExpertConfig | None = None,
                    noisy: bool = True) -> tuple[Trajectory, bool]:
@@ -360,11 +383,14 @@ def scripted_demonstration(env: RobosuiteEnv, seed: int, config: ExpertConfig | 
         path = None
         if phase.dense is None and config.motion == "minimum-jerk":
             path = segment_path(*env.eef_pose(), target, config, paths)
+        distances: list[float] = []
         while not done:
             position, quaternion = env.eef_pose()
             if phase.dense is None:
+                distances.append(float(np.linalg.norm(target[:3] - position)))
                 if waypoint_reached(position, quaternion, target, config.controller) or (
-                        step >= config.controller.timeout):
+                        step >= config.controller.timeout) or settled(
+                            distances, step >= (0 if path is None else len(path)), config):
                     break
                 if path is None:
                     clean = waypoint_action(position, quaternion, target, config.controller)
