@@ -12,4 +12,4 @@ Import what you need from the subpackages; importing ``mimetic`` itself does no 
 * :mod:`mimetic.reporting` -- the run directory every experiment writes, and figures.
 """
 
-__version__ = "0.6.1"
+__version__ = "0.7.0"

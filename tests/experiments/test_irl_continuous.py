@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -55,6 +56,15 @@ def test_tiny_run_writes_everything(tmp_path: Path) -> None:
     assert gcl and {r["series"].split("/")[1] for r in rows} == {"gcl", "gail", "airl"}
     sizes = [float(r["effective_sample_size"]) for r in gcl if r["effective_sample_size"]]
     assert sizes and all(0 < v <= 1 for v in sizes)
+    whole = [float(r["trajectory_effective_sample_size"]) for r in gcl
+             if r["trajectory_effective_sample_size"]]
+    assert whole and all(0 < v <= 1 for v in whole)
+    # every policy scored on the validation episodes too: what a sweep chooses on
+    assert set(summary["validation"]["cost-map"]) == {
+        "ppo-true", "bc", "gcl", "gail", "airl", "gcl-reoptimised", "gail-reoptimised",
+        "airl-reoptimised"}
+    assert all(math.isfinite(v) for v in summary["validation"]["cost-map"].values())
+    assert math.isfinite(task["methods"]["gcl"]["validation_return"]["mean"])
 
 
 def test_workers_do_not_change_the_figures(tmp_path: Path) -> None:
@@ -145,7 +155,8 @@ def test_learners_train_in_an_absorbing_state_only_where_episodes_end_early() ->
 
     pendulum = continuous_irl_task("double-pendulum", 30)
     cost_map = continuous_irl_task("cost-map")
-    on, off = IrlContinuousStudyConfig(absorbing=True), IrlContinuousStudyConfig()
+    on, off = IrlContinuousStudyConfig(), IrlContinuousStudyConfig(absorbing=False)
+    assert on.absorbing  # the default: falling is judged by the learned reward
     env = _training_make(on, pendulum)()
     assert isinstance(env, AbsorbAfterTermination) and env.horizon == 30
     env.close()
@@ -157,3 +168,35 @@ def test_quick_shrinks_the_run_once() -> None:
     quick = IrlContinuousStudyConfig(run=RunOptions(quick=True)).effective()
     assert quick.training_seeds == 1 and quick.episodes == 5 and quick.steps == 3840
     assert quick.run.quick and quick.effective() == quick
+
+
+def test_absorbing_is_on_by_default_and_no_absorbing_turns_it_off() -> None:
+    from mimetic.cli import parse_command
+
+    default, code = parse_command("run", "irl-continuous", [])
+    assert code == 0 and default.absorbing  # type: ignore[union-attr]
+    config, code = parse_command("run", "irl-continuous", ["--no-absorbing"])
+    assert code == 0 and not config.absorbing  # type: ignore[union-attr]
+
+
+def test_gcl_pays_for_actions_only_where_the_true_reward_does() -> None:
+    from mimetic.envs.irl_tasks import cost_map_task
+    from mimetic.experiments.irl_continuous import _learner
+
+    plain = cost_map_task()
+    charged = replace(plain, control_cost=True)
+    config = IrlContinuousStudyConfig(gcl=GCLConfig(action_weight=0.3))
+    assert GCLConfig().action_weight > 0 and GCLConfig().lcr > 0 and GCLConfig().mono > 0
+    assert _learner(config, charged, "gcl", 10, 0).gcl.action_weight == 0.3
+    assert _learner(config, plain, "gcl", 10, 0).gcl.action_weight == 0.0
+    everywhere = replace(config, gcl_action_cost="all-tasks")
+    assert _learner(everywhere, plain, "gcl", 10, 0).gcl.action_weight == 0.3
+
+
+def test_validation_seeds_are_their_own_and_leave_the_test_seeds_alone() -> None:
+    from mimetic.core.seeding import env_seeds, stream
+    from mimetic.experiments.irl_continuous import split_seeds
+
+    test, validation = split_seeds(stream(0, 0), 50, 20)
+    assert test == env_seeds(stream(0, 0, 0), 50)  # as before validation existed
+    assert len(validation) == 20 and not set(test) & set(validation)

@@ -148,3 +148,22 @@ def test_the_pool_records_which_round_produced_each_step() -> None:
     assert ((1, 0), (2, 2)) in {e.schedule() for e in pool.episodes()}
     pool.add_round(obs, acts, obs, np.zeros((3, 2)), {"w": torch.ones(1)})
     assert set(pool.snapshots) == {1, 2, 3}  # round 0's last episodes left: its policy too
+
+
+@pytest.mark.parametrize("importance", ["per-step", "trajectory"])
+def test_gcl_logs_each_rounds_effective_sample_size(importance: str,
+                                                    demonstrations: list[Trajectory]) -> None:
+    """Both estimators of log Z run in the loop and report, per round, the effective sample
+    size of their weights and of the whole-trajectory weights (the same for 'trajectory')."""
+    from mimetic.irl.gcl import GCLConfig
+
+    config = IrlLearnerConfig(method="gcl", steps=960, ppo=PPOConfig(n_envs=2, n_steps=240),
+                              gcl=GCLConfig(importance=importance,  # type: ignore[arg-type]
+                                            updates_per_round=2, sample_batch=16))
+    result = learn_reward(_make, demonstrations, config, progress=False)
+    assert len(result.rounds) == 2
+    for log in result.rounds:
+        assert 0 < log.effective_sample_size <= 1
+        assert 0 < log.trajectory_effective_sample_size <= 1
+        if importance == "trajectory":
+            assert log.effective_sample_size == log.trajectory_effective_sample_size

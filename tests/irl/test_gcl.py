@@ -175,3 +175,123 @@ def test_a_straddling_trajectory_gets_the_density_of_the_policies_that_produced_
         schedule_log_densities(steps, starts, lengths, [[(0, 1)]])
     with pytest.raises(ValueError, match="schedules"):
         schedule_log_densities(steps, starts, lengths, [[(0, 0), (1, 0)]])
+
+
+def test_the_step_densities_of_a_schedule_are_zero_beyond_a_trajectory_end() -> None:
+    from mimetic.irl.gcl import schedule_step_log_probs
+
+    steps = torch.arange(10, dtype=torch.float64)[None].repeat(2, 1)
+    steps[1] *= -1.0
+    found = schedule_step_log_probs(steps, torch.tensor([0, 4]), torch.tensor([4, 6]),
+                                    [[(0, 0), (1, 2)]])
+    assert found.shape == (1, 2, 6)
+    np.testing.assert_allclose(found[0], [[0, 1, -2, -3, 0, 0], [4, 5, -6, -7, -8, -9]])
+
+
+def _prefix_log_q(sequences: np.ndarray, probabilities: np.ndarray) -> np.ndarray:
+    """(M, T) log q(tau_{1:t}) of a state-independent policy over {-1, 0, 1}."""
+    return np.cumsum(np.log(probabilities[sequences + 1]), axis=1)
+
+
+def _step_costs(sequences: np.ndarray) -> np.ndarray:
+    """(M, T) the chain's state costs along each action sequence."""
+    out = np.zeros(sequences.shape)
+    for m, actions in enumerate(sequences):
+        state = 1
+        for t, action in enumerate(actions):
+            state = int(np.clip(state + action, 0, 3))
+            out[m, t] = STATE_COST[state]
+    return out
+
+
+def test_per_step_log_partition_matches_the_enumerated_prefix_partitions() -> None:
+    """log Z_t over the prefixes of length t, estimated from full trajectories of q with
+    weights 1 / q(tau_{1:t}), matches the enumeration at every t; at t = T it is the
+    trajectory-level estimate on the same draws, number for number."""
+    from mimetic.irl.gcl import prefix_log_partition
+
+    sequences, _ = _trajectories()
+    step_costs = _step_costs(sequences)
+    generator = np.random.default_rng(2)
+    probabilities = np.array([0.5, 0.3, 0.2])
+    draws = generator.choice(len(sequences), size=200_000,
+                             p=np.exp(_log_q(sequences, probabilities)))
+    prefix_log_q = _prefix_log_q(sequences, probabilities)[draws]
+    costs = step_costs[draws]
+    estimate = prefix_log_partition(torch.as_tensor(costs), torch.as_tensor(prefix_log_q))
+    for t in range(STEPS):
+        prefixes = {tuple(s[:t + 1]): c[:t + 1].sum() for s, c in zip(sequences, step_costs,
+                                                                       strict=True)}
+        exact = math.log(sum(math.exp(-c) for c in prefixes.values()))
+        error = _standard_error(costs[:, :t + 1].sum(1), prefix_log_q[:, t])
+        assert float(estimate[t]) == pytest.approx(exact, abs=4 * error), t
+    whole = importance_log_partition(torch.as_tensor(costs.sum(1)),
+                                     torch.as_tensor(prefix_log_q[:, -1]))
+    assert float(estimate[-1]) == pytest.approx(float(whole), abs=1e-9)
+
+
+def test_per_step_loss_against_a_hand_computation() -> None:
+    from mimetic.irl.gcl import per_step_gcl_loss, prefix_importance_weights
+
+    demo = torch.tensor([[1.0, 2.0]])
+    samples = torch.tensor([[0.5, 1.0], [2.0, 0.0]])
+    prefix_log_q = torch.tensor([[-1.0, -1.5], [-0.5, -2.0]])
+    # t = 1: demo 1, log mean(exp(-0.5 + 1), exp(-2 + 0.5)); t = 2: demo 3,
+    # log mean(exp(-1.5 + 1.5), exp(-2 + 2))
+    z1 = math.log(np.mean([math.exp(0.5), math.exp(-1.5)]))
+    z2 = math.log(np.mean([1.0, 1.0]))
+    expected = ((1.0 + z1) + (3.0 + z2)) / 2
+    assert float(per_step_gcl_loss(demo, samples, prefix_log_q)) == pytest.approx(expected)
+    weights = prefix_importance_weights(samples, prefix_log_q)
+    np.testing.assert_allclose(weights[:, 0], np.exp([0.5, -1.5]) / np.exp([0.5, -1.5]).sum(),
+                               rtol=1e-6)
+    np.testing.assert_allclose(weights[:, 1], [0.5, 0.5], rtol=1e-6)
+    with pytest.raises(ValueError, match="demo_step_costs"):
+        per_step_gcl_loss(demo[:, :1], samples, prefix_log_q)
+    with pytest.raises(ValueError, match="shapes"):
+        per_step_gcl_loss(demo, samples, prefix_log_q[:, :1])
+
+
+def test_prefix_mixture_density_is_the_mixture_of_each_prefix() -> None:
+    from mimetic.irl.gcl import prefix_mixture_log_density
+
+    steps = torch.randn(2, 3, 4, generator=torch.Generator().manual_seed(3),
+                        dtype=torch.float64)
+    counts = torch.tensor([1.0, 3.0], dtype=torch.float64)
+    found = prefix_mixture_log_density(steps, counts)
+    prefixes = torch.cumsum(steps, -1).exp()
+    expected = torch.log(0.25 * prefixes[0] + 0.75 * prefixes[1])
+    assert torch.allclose(found, expected)
+    # not the sum of per-step mixtures
+    per_step = torch.log(0.25 * steps[0].exp() + 0.75 * steps[1].exp()).cumsum(-1)
+    assert not torch.allclose(found[:, 1:], per_step[:, 1:])
+
+
+def test_per_step_weights_keep_a_sample_where_trajectory_weights_collapse() -> None:
+    """60 steps of a sampler whose per-step density ratio to the model varies a little
+    (log-ratio noise 0.4 per step): the trajectory weights, products of 60 ratios, leave a
+    few of 128 samples; the per-step weights keep far more, averaged over the steps."""
+    from mimetic.irl.gcl import per_step_effective_sample_size, prefix_importance_weights
+
+    generator = torch.Generator().manual_seed(4)
+    step_costs = torch.zeros(128, 60)
+    prefix_log_q = torch.cumsum(0.4 * torch.randn(128, 60, generator=generator), dim=1)
+    trajectory = effective_sample_size(importance_weights(step_costs.sum(1),
+                                                          prefix_log_q[:, -1])) / 128
+    per_step = per_step_effective_sample_size(prefix_importance_weights(
+        step_costs, prefix_log_q)) / 128
+    assert trajectory < 0.1
+    assert per_step > 3 * trajectory
+    # with a constant ratio nothing collapses: every sample counts at every step
+    flat = prefix_importance_weights(step_costs, torch.zeros(128, 60))
+    assert per_step_effective_sample_size(flat) == pytest.approx(128.0)
+
+
+def test_masked_regularisers_ignore_the_padding() -> None:
+    costs = torch.tensor([[1.0, 3.0, 2.0, 5.0, 0.0, 0.0]])
+    mask = torch.tensor([[True, True, True, True, False, False]])
+    assert float(lcr_penalty(costs, mask)[0]) == pytest.approx(25.0)  # as unpadded
+    assert float(lcr_penalty(costs)[0]) > 25.0  # the padding's drop would count
+    padded = torch.tensor([[1.0, 3.0, 0.0, 9.0]])
+    assert float(mono_penalty(padded, torch.tensor([[True, True, True, False]]))[0]) == 1.0
+    assert float(mono_penalty(padded)[0]) == pytest.approx(1.0 + 64.0)

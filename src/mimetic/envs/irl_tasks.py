@@ -42,6 +42,9 @@ class ContinuousIrlTask:
     """Our observations as the peer's environment has them (the -v4 tasks have more)."""
     terminates: bool = False
     """Episodes can end before the horizon (imitation must be told to allow it)."""
+    control_cost: bool = False
+    """The true reward charges for the action (Reacher-v5's ``-|a|^2``): where GCL's
+    ``w_u |u|^2`` term belongs."""
 
 
 class Stateless:
@@ -84,7 +87,7 @@ def reacher_task(horizon: int = 50) -> ContinuousIrlTask:
     return ContinuousIrlTask(
         "reacher", horizon, make, lambda: Stateless(ReacherExpert().label),
         {"kind": "gymnasium", "id": "Reacher-v4", "kwargs": {}},
-        peer_observations=reacher_v4_observations)
+        peer_observations=reacher_v4_observations, control_cost=True)
 
 
 def reacher_v4_observations(observations: np.ndarray) -> np.ndarray:

@@ -331,9 +331,9 @@ def _run_task(study: Study, config: HydraRobosuiteStudyConfig, task: str) -> dic
         store.append(demos[0])
     jobs, keys = [], []
     filmed = {"hydra", next((m for m in config.methods if not m.startswith("hydra")), "hydra")}
-    for count in sorted(config.demonstrations, reverse=True):  # the claim's cells first
-        for method in config.methods:
-            for r in range(config.training_seeds):
+    for count in sorted(config.demonstrations, reverse=True):  # the claim's cells first,
+        for r in range(config.training_seeds):  # a seed's methods together (paired early)
+            for method in config.methods:
                 video = None
                 if config.videos and r == 0 and count == most and method in filmed:
                     video = str(study.run_dir.file(f"videos/{task.lower()}-{method}.mp4"))

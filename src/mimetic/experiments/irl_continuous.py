@@ -26,7 +26,10 @@ the demonstration seeds, run in lockstep batches
 (:func:`mimetic.evaluation.episodes.evaluate_policy`); 95% Student-t intervals over the
 per-seed means (:mod:`mimetic.core.statistics`); paired differences against the expert and
 between methods by paired t-tests over the seeds, Holm-adjusted over the pairs of each
-task's table (no significance from fewer than 3 seeds).
+task's table (no significance from fewer than 3 seeds). Every policy is also scored on
+``--validation-episodes`` validation episodes, on seeds of their own (disjoint from the test
+and demonstration seeds): ``summary.json``'s ``validation`` (task -> method -> mean return) is
+what ``mimetic sweep irl-continuous`` chooses settings on, never the test seeds.
 
 Each task x training seed (its demonstrations, every method, the re-optimisations) is one
 cell of the study, run on the executor (``--workers``, spawned processes) and saved as it
@@ -37,10 +40,11 @@ With ``--reference-python`` (a venv with imitation 1.0.1, see
 environment budget and PPO settings, and are scored on the same test seeds, side by side
 (cost map: the same task file; Reacher: imitation's gymnasium 0.29 has Reacher-v4 only).
 
-Seeds: task ``i`` uses ``stream(seed, i)``; its test episodes ``stream(., 0)``; the reward
-pool ``stream(., 1)``; training seed ``r`` draws its demonstrations from ``stream(., 2, r)``
-and method ``m``'s learner from ``stream(., 3, r, m)`` (re-optimisation ``stream(., 4, r,
-m)``).
+Seeds: task ``i`` uses ``stream(seed, i)``; its test episodes ``stream(., 0)``, its
+validation episodes ``stream(., 6)``; the reward pool ``stream(., 1)``; training seed ``r``
+draws its demonstrations from ``stream(., 2, r)`` and method ``m``'s learner from
+``stream(., 3, r, m)`` (re-optimisation ``stream(., 4, r, m)``; PPO on the true reward
+``stream(., 5, r)``).
 """
 
 from __future__ import annotations
@@ -93,7 +97,7 @@ REWARD_METHODS = ("gcl", "gail", "airl")
 LABELS = {"expert": "expert", "ppo-true": "PPO (true reward)", "bc": "BC", "gcl": "GCL",
           "gail": "GAIL", "airl": "AIRL",
           "imitation-gail": "imitation GAIL", "imitation-airl": "imitation AIRL"}
-_TEST, _POOL, _DEMOS, _LEARN, _REOPT, _TRUE = range(6)
+_TEST, _POOL, _DEMOS, _LEARN, _REOPT, _TRUE, _VALIDATION = range(7)
 
 
 @dataclass(frozen=True)
@@ -110,6 +114,10 @@ class IrlContinuousStudyConfig:
     """Independent demonstration sets and learner initialisations."""
     episodes: int = 50
     """Paired test episodes per training seed and method."""
+    validation_episodes: int = 20
+    """Paired validation episodes per training seed and method, on seeds disjoint from the
+    test and demonstration seeds: what a sweep chooses settings on (the summary's
+    validation section)."""
     steps: int | None = None
     """Environment steps of each IRL learner (default: the task's, see TASK_BUDGETS)."""
     reoptimise_steps: int | None = None
@@ -120,15 +128,18 @@ class IrlContinuousStudyConfig:
     """GAIL's and AIRL's discriminators."""
     gcl: GCLConfig = field(default_factory=GCLConfig)
     """GCL's cost and importance sampling."""
+    gcl_action_cost: Literal["control-cost-tasks", "all-tasks"] = "control-cost-tasks"
+    """Where GCL's w_u |u|^2 term (gcl.action_weight) is added: on the tasks whose true
+    reward charges for the action (Reacher), or on every task."""
     bc_steps: int = 3000
     """Gradient steps of BC."""
-    absorbing: bool = False
+    absorbing: bool = True
     """On tasks whose episodes end early (double-pendulum), train every learner, every
     re-optimisation and PPO on the true reward on episodes that go on in an absorbing state
     after the fall, to the horizon (mimetic.envs.irl_tasks.AbsorbAfterTermination; Kostrikov
     et al. 2019), so that the learned reward, not its sign, decides whether falling
-    pays. Scoring is unchanged; imitation's runs (--reference-python) still end at the
-    fall."""
+    pays (--no-absorbing: episodes end at the fall). Scoring is unchanged; imitation's runs
+    (--reference-python) still end at the fall."""
     true_reward_reference: bool = True
     """Also train PPO on the true reward with the re-optimisation budget: what the RL step
     reaches when the reward is right (the ceiling of re-optimisation)."""
@@ -140,14 +151,15 @@ class IrlContinuousStudyConfig:
     run: RunField = field(default_factory=RunOptions)
     """Seed (task i uses its stream i), workers (training seeds in parallel, spawned,
     one torch thread each; results do not depend on it), --quick (1 training seed, 5
-    demonstrations, 5 episodes, a few thousand environment steps, 200 BC steps, 4 PPO
-    environments), output, resume."""
+    demonstrations, 5 test and 5 validation episodes, a few thousand environment steps, 200
+    BC steps, 4 PPO environments), output, resume."""
 
     def __post_init__(self) -> None:
         check_choices(self)
         if not self.tasks or not self.methods:
             raise ValueError("tasks and methods: expected at least one of each")
-        for name in ("demonstrations", "training_seeds", "episodes", "bc_steps"):
+        for name in ("demonstrations", "training_seeds", "episodes", "validation_episodes",
+                     "bc_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
         for name in ("steps", "reoptimise_steps"):
@@ -164,7 +176,9 @@ class IrlContinuousStudyConfig:
         if not self.run.quick:
             return self
         return replace(self, training_seeds=1, demonstrations=min(self.demonstrations, 5),
-                       episodes=min(self.episodes, 5), steps=self.steps or 3840,
+                       episodes=min(self.episodes, 5),
+                       validation_episodes=min(self.validation_episodes, 5),
+                       steps=self.steps or 3840,
                        reoptimise_steps=self.reoptimise_steps or 1920, bc_steps=200,
                        ppo=replace(self.ppo, n_envs=4))
 
@@ -185,10 +199,14 @@ TASK_BUDGETS: dict[str, TaskBudget] = {
 }
 
 
-def _learner(config: IrlContinuousStudyConfig, method: str, steps: int, seed: int
-             ) -> IrlLearnerConfig:
+def _learner(config: IrlContinuousStudyConfig, kit: ContinuousIrlTask, method: str,
+             steps: int, seed: int) -> IrlLearnerConfig:
+    """The learner of ``method`` on ``kit``: GCL's action cost only where it applies."""
+    gcl = config.gcl
+    if config.gcl_action_cost == "control-cost-tasks" and not kit.control_cost:
+        gcl = replace(gcl, action_weight=0.0)
     return IrlLearnerConfig(method=method, steps=steps, ppo=config.ppo,  # type: ignore[arg-type]
-                            adversarial=config.adversarial, gcl=config.gcl, seed=seed)
+                            adversarial=config.adversarial, gcl=gcl, seed=seed)
 
 
 # ------------------------------------------------------------------------------ the tasks
@@ -206,6 +224,15 @@ def _training_make(config: IrlContinuousStudyConfig, kit: ContinuousIrlTask
 
 def _absorbing_env(make: Callable[..., Any], horizon: int, **kwargs: Any) -> Any:
     return AbsorbAfterTermination(make(**kwargs), horizon)
+
+
+def split_seeds(task_stream: Any, episodes: int, validation_episodes: int
+                ) -> tuple[list[int], list[int]]:
+    """A task's test seeds and its validation seeds (streams of their own; a collision
+    raises)."""
+    test = env_seeds(stream(task_stream, _TEST), episodes)
+    return test, env_seeds(stream(task_stream, _VALIDATION), validation_episodes,
+                           exclude=test)
 
 
 # ------------------------------------------------------------------------------ rollouts
@@ -299,6 +326,7 @@ class _SeedJob:
     task: str
     index: int
     test_seeds: list[int]
+    validation_seeds: list[int]
     pool: tuple[Transitions, np.ndarray]
     grid: np.ndarray | None
     folder: Path
@@ -311,15 +339,15 @@ def _seed_job(job: _SeedJob) -> dict[str, Any]:
         config = replace(config, run=replace(config.run, progress=False))
     task_stream = stream(config.run.seed, TASKS.index(job.task))
     return _seed_run(config, _kit(job.task), TASK_BUDGETS[job.task], task_stream, job.index,
-                     job.test_seeds, job.pool, job.grid, job.folder)
+                     job.test_seeds, job.validation_seeds, job.pool, job.grid, job.folder)
 
 
 def _seed_run(config: IrlContinuousStudyConfig, kit: ContinuousIrlTask, budget: TaskBudget,
-              task_stream: Any, index: int, test_seeds: list[int],
+              task_stream: Any, index: int, test_seeds: list[int], validation_seeds: list[int],
               pool: tuple[Transitions, np.ndarray], grid: np.ndarray | None,
               folder: Path) -> dict[str, Any]:
     demo_seeds = env_seeds(stream(task_stream, _DEMOS, index), config.demonstrations,
-                           exclude=test_seeds)
+                           exclude=[*test_seeds, *validation_seeds])
     expert = kit.expert()
     demo_episodes = _episodes(kit.make, _expert_actor(expert), demo_seeds, kit.horizon,
                               expert.reset)
@@ -335,11 +363,14 @@ def _seed_run(config: IrlContinuousStudyConfig, kit: ContinuousIrlTask, budget: 
         started = time.perf_counter()
         reference = learn_reward(
             train_make, demo_transitions,
-            _learner(config, "gail", reopt_steps, env_seed(stream(task_stream, _TRUE, index))),
+            _learner(config, kit, "gail", reopt_steps,
+                     env_seed(stream(task_stream, _TRUE, index))),
             reward_model=TrueReward(), progress=config.run.progress,
             description=f"{kit.name} PPO (true reward) seed {index}")
         returns, successes = _scores(kit, reference, test_seeds)
         out["methods"]["ppo-true"] = {"returns": returns, "successes": successes,
+                                      "validation_returns": _scores(kit, reference,
+                                                                    validation_seeds)[0],
                                       "seconds": time.perf_counter() - started,
                                       "env_steps": reference.env_steps,
                                       "curve": reference.curve}
@@ -351,8 +382,9 @@ def _seed_run(config: IrlContinuousStudyConfig, kit: ContinuousIrlTask, budget: 
                               seed=stream(task_stream, _LEARN, index, position), progress=False)
             entry["seconds"] = time.perf_counter() - started
             entry["returns"], entry["successes"] = _scores(kit, policy, test_seeds)
+            entry["validation_returns"] = _scores(kit, policy, validation_seeds)[0]
         else:
-            learner = _learner(config, method, steps,
+            learner = _learner(config, kit, method, steps,
                                env_seed(stream(task_stream, _LEARN, index, position)))
             learned = learn_reward(train_make, demo_transitions, learner,
                                    progress=config.run.progress,
@@ -361,6 +393,7 @@ def _seed_run(config: IrlContinuousStudyConfig, kit: ContinuousIrlTask, budget: 
                          env_steps=learned.env_steps, curve=learned.curve,
                          rounds=[vars(r) for r in learned.rounds])
             entry["returns"], entry["successes"] = _scores(kit, learned, test_seeds)
+            entry["validation_returns"] = _scores(kit, learned, validation_seeds)[0]
             entry["correlation"] = transition_reward_correlation(pool[1], learned.reward, pool[0])
             again = reoptimise(train_make, learned.reward, demo_transitions,
                                replace(learner, steps=reopt_steps,
@@ -369,6 +402,7 @@ def _seed_run(config: IrlContinuousStudyConfig, kit: ContinuousIrlTask, budget: 
                                progress=config.run.progress)
             entry["reoptimised_returns"], entry["reoptimised_successes"] = _scores(
                 kit, again, test_seeds)
+            entry["reoptimised_validation_returns"] = _scores(kit, again, validation_seeds)[0]
             entry["reoptimised_curve"] = again.curve
             if grid is not None:
                 entry["map"] = _map_rewards(learned.reward, grid)
@@ -379,7 +413,7 @@ def _seed_run(config: IrlContinuousStudyConfig, kit: ContinuousIrlTask, budget: 
         out["methods"][method] = entry
     if config.reference_python is not None and kit.peer_env is not None:
         for algorithm in ("gail", "airl"):
-            learner = _learner(config, algorithm, steps, 0)
+            learner = _learner(config, kit, algorithm, steps, 0)
             peer = imitation_reference(config.reference_python, algorithm, kit,
                                        demo_transitions, learner,
                                        env_seed(stream(task_stream, _LEARN, index, 10)),
@@ -420,13 +454,14 @@ def run(config: IrlContinuousStudyConfig) -> Path:
         peers.require(config.reference_python, "irl")
     study = Study.start("irl-continuous", config)
     executor = study.executor(start_method="spawn")
-    summary: dict[str, Any] = {"tasks": {}, "machine_load": _load()}
+    summary: dict[str, Any] = {"tasks": {}, "validation": {}, "machine_load": _load()}
     plots: list[Path] = []
     started = time.perf_counter()
     for task in config.tasks:
         task_stream = study.stream(TASKS.index(task))
         kit = _kit(task)
-        test_seeds = env_seeds(stream(task_stream, _TEST), config.episodes)
+        test_seeds, validation_seeds = split_seeds(task_stream, config.episodes,
+                                                   config.validation_episodes)
         expert_returns, expert_successes = _scores(kit, _expert_policy(kit), test_seeds)
         pool = _reward_pool(kit, stream(task_stream, _POOL), 10)
         grid = truth = None
@@ -435,7 +470,8 @@ def run(config: IrlContinuousStudyConfig) -> Path:
 
             grid, cost = cost_grid(kit.cost_map, 48)
             truth = -cost
-        jobs = [_SeedJob(config, task, index, test_seeds, pool, grid, study.path)
+        jobs = [_SeedJob(config, task, index, test_seeds, validation_seeds, pool, grid,
+                         study.path)
                 for index in range(config.training_seeds)]
         seeds = study.cells(_seed_job, jobs,
                             [f"{task}/seed-{index}" for index in range(config.training_seeds)],
@@ -443,6 +479,7 @@ def run(config: IrlContinuousStudyConfig) -> Path:
         study.log_rows(round_rows(task, seeds))
         summary["tasks"][task] = _task_summary(seeds, expert_returns, expert_successes, truth)
         summary["tasks"][task]["absorbing"] = config.absorbing and kit.terminates
+        summary["validation"][task] = validation_summary(seeds)
         plots += _plots(study, task, seeds, summary["tasks"][task], grid, truth)
         if config.videos:
             _video(kit, _expert_policy(kit), test_seeds[0], study.path, f"{task}-expert")
@@ -466,6 +503,20 @@ def round_rows(task: str, seeds: list[dict[str, Any]]) -> list[tuple[str, int, d
                 rows.append((f"{task}/{method}/seed-{index}/rounds", int(log["env_steps"]),
                              values))
     return rows
+
+
+def validation_summary(seeds: list[dict[str, Any]]) -> dict[str, float]:
+    """Method -> mean return on the validation episodes over the training seeds (and
+    ``<method>-reoptimised`` for a re-optimised reward): a sweep's score, never the test
+    seeds'. imitation's runs are scored on the test seeds only and are left out."""
+    out: dict[str, float] = {}
+    for method, entry in seeds[0]["methods"].items():
+        for key, name in (("validation_returns", method),
+                          ("reoptimised_validation_returns", f"{method}-reoptimised")):
+            if key in entry:
+                out[name] = float(np.mean([np.mean(s["methods"][method][key])
+                                           for s in seeds]))
+    return out
 
 
 def _load() -> list[float]:
@@ -507,6 +558,9 @@ def _task_summary(seeds: list[dict[str, Any]], expert_returns: np.ndarray,
             "return": seed_interval(returns).to_json(),
             "success": _success_interval(scores(method, "successes")),
             "minus_expert": seed_interval(returns - expert_returns[None]).to_json(),
+            **({"validation_return": seed_interval(scores(method, "validation_returns")
+                                                   ).to_json()}
+               if "validation_returns" in entries[0] else {}),
             "seconds": float(np.mean([e["seconds"] for e in entries])),
         }
         if "env_steps" in entries[0]:
@@ -516,6 +570,8 @@ def _task_summary(seeds: list[dict[str, Any]], expert_returns: np.ndarray,
         if "reoptimised_returns" in entries[0]:
             again = scores(method, "reoptimised_returns")
             row["reoptimised_return"] = seed_interval(again).to_json()
+            row["reoptimised_validation_return"] = seed_interval(
+                scores(method, "reoptimised_validation_returns")).to_json()
             row["reoptimised_success"] = seed_interval(
                 scores(method, "reoptimised_successes")).to_json()
             row["reoptimised_minus_expert"] = seed_interval(again - expert_returns[None]
@@ -614,6 +670,7 @@ def _markdown(summary: dict[str, Any]) -> list[str]:
             rows.append([
                 LABELS[method], interval(row["return"], 1), number(row["success"]["mean"]),
                 interval(row["minus_expert"], 1),
+                interval(row["validation_return"], 1) if "validation_return" in row else "-",
                 interval(row["reoptimised_return"], 1) if again else "-",
                 interval(row["reoptimised_minus_expert"], 1) if again else "-",
                 interval(row["correlation"]) if "correlation" in row else "-",
@@ -627,8 +684,9 @@ def _markdown(summary: dict[str, Any]) -> list[str]:
                 " Learners trained on episodes that go on in an absorbing state after the "
                 "fall." if result.get("absorbing") else "")), "",
             *markdown_table(["method", "true return", "success", "minus expert",
-                             "re-optimised return", "re-optimised minus expert",
-                             "reward corr.", "map corr.", "env steps", "steps/s"], rows),
+                             "validation return", "re-optimised return",
+                             "re-optimised minus expert", "reward corr.", "map corr.",
+                             "env steps", "steps/s"], rows),
             "", *[f"- {escape(s)}" for s in result["sentences"]], ""]
     lines += [f"![{Path(p).stem}]({p})" for p in summary.get("plots", [])]
     return lines

@@ -7,7 +7,8 @@ One loop serves the three methods (:func:`learn_reward`):
    for the learning curve and hands PPO zeros);
 2. the reward model is updated on those samples against the demonstrations -- GCL's cost by
    the importance-sampled MaxEnt objective over a mixture of the last policies' trajectories
-   and the demonstrations (:mod:`mimetic.irl.gcl`); GAIL's and AIRL's discriminators by the
+   and the demonstrations, with per-step (per-decision) or whole-trajectory weights
+   (``GCLConfig.importance``; :mod:`mimetic.irl.gcl`); GAIL's and AIRL's discriminators by the
    logistic loss (:mod:`mimetic.irl.adversarial`);
 3. the batch is relabelled with the updated learned reward (scaled by a running std), its
    advantages recomputed, and PPO updates on it.
@@ -54,7 +55,11 @@ from mimetic.irl.gcl import (
     lcr_penalty,
     mixture_log_density,
     mono_penalty,
-    schedule_log_densities,
+    per_step_effective_sample_size,
+    per_step_gcl_loss,
+    prefix_importance_weights,
+    prefix_mixture_log_density,
+    schedule_step_log_probs,
 )
 from mimetic.irl.ppo import (
     PPOConfig,
@@ -116,6 +121,10 @@ class RoundLog:
     reward_loss: float
     accuracy: float = float("nan")
     effective_sample_size: float = float("nan")
+    """GCL: Kish's effective sample size of the estimator's weights as a share of the
+    background batch (per-step weights: the mean over steps)."""
+    trajectory_effective_sample_size: float = float("nan")
+    """GCL: the same of the whole-trajectory weights 1 / q(tau), whichever estimator runs."""
 
 
 @dataclass
@@ -380,52 +389,56 @@ class _Learner:
         pooled = self.pool.episodes()
         if not pooled:
             return RoundLog(env_steps, float("nan"))
-        samples = [(e.states, e.actions) for e in pooled]
-        everything = samples + self.demo_episodes
-        component_logs, counts = self._component_log_densities(model, pooled, everything)
-        log_q_all = mixture_log_density(component_logs, torch.tensor(counts, dtype=torch.float64)
-                                        ).float()
+        everything = [(e.states, e.actions) for e in pooled] + self.demo_episodes
+        component_steps, counts = self._component_step_log_probs(model, pooled, everything)
+        count_tensor = torch.tensor(counts, dtype=torch.float64)
+        log_q_all = mixture_log_density(component_steps.sum(-1), count_tensor).float()
+        prefix_log_q_all = (prefix_mixture_log_density(component_steps, count_tensor).float()
+                            if settings.importance == "per-step" else None)
+        states, actions, mask = _padded(everything)
         network = self.model.network
-        losses, sizes = [], []
+        demo_rows = len(pooled) + np.arange(len(self.demo_episodes))
+        losses, sizes, trajectory_sizes = [], [], []
         for _ in range(settings.updates_per_round):
-            d = self.generator.integers(0, len(self.demo_episodes), settings.demo_batch)
-            s = self.generator.integers(0, len(samples), settings.sample_batch)
-            background = [*s.tolist(), *(len(samples) + d).tolist()]
-            demo_steps = [self._step_costs(network, self.demo_episodes[i]) for i in d]
-            sample_steps = [self._step_costs(network, everything[i]) for i in s]
-            demo_costs = torch.stack([c.sum() for c in demo_steps])
-            background_costs = torch.cat([torch.stack([c.sum() for c in sample_steps]),
-                                          demo_costs])
+            d = demo_rows[self.generator.integers(0, len(self.demo_episodes),
+                                                  settings.demo_batch)]
+            s = self.generator.integers(0, len(pooled), settings.sample_batch)
+            background = torch.as_tensor(np.concatenate([s, d]))
+            step_costs = network(states[background], actions[background]) * mask[background]
+            demo_steps = step_costs[len(s):]
+            costs = step_costs.sum(dim=1)
             log_q = log_q_all[background]
-            loss = gcl_loss(demo_costs, background_costs, log_q)
+            if prefix_log_q_all is None:
+                loss = gcl_loss(costs[len(s):], costs, log_q)
+            else:
+                prefix_log_q = prefix_log_q_all[background]
+                loss = per_step_gcl_loss(demo_steps, step_costs, prefix_log_q)
+                sizes.append(per_step_effective_sample_size(prefix_importance_weights(
+                    step_costs.detach(), prefix_log_q)) / len(background))
             if settings.lcr > 0:
-                loss = loss + settings.lcr * torch.stack(
-                    [lcr_penalty(c[None])[0] for c in demo_steps + sample_steps]).mean()
+                loss = loss + settings.lcr * lcr_penalty(step_costs, mask[background]).mean()
             if settings.mono > 0:
-                loss = loss + settings.mono * torch.stack(
-                    [mono_penalty(c[None])[0] for c in demo_steps]).mean()
+                loss = loss + settings.mono * mono_penalty(demo_steps,
+                                                           mask[background][len(s):]).mean()
             self.optimiser.zero_grad()
             loss.backward()
             self.optimiser.step()
             losses.append(float(loss.detach()))
-            sizes.append(effective_sample_size(
-                importance_weights(background_costs.detach(), log_q)) / len(background))
+            trajectory_sizes.append(effective_sample_size(
+                importance_weights(costs.detach(), log_q)) / len(background))
+        trajectory_size = float(np.mean(trajectory_sizes))
         return RoundLog(env_steps, float(np.mean(losses)),
-                        effective_sample_size=float(np.mean(sizes)))
+                        effective_sample_size=float(np.mean(sizes)) if sizes
+                        else trajectory_size,
+                        trajectory_effective_sample_size=trajectory_size)
 
-    @staticmethod
-    def _step_costs(network: torch.nn.Module, episode: tuple[np.ndarray, np.ndarray]
-                    ) -> torch.Tensor:
-        states, actions = episode
-        return network(torch.as_tensor(states[1:], dtype=torch.float32),
-                       torch.as_tensor(np.clip(actions, -1, 1), dtype=torch.float32))
-
-    def _component_log_densities(self, model: Any, pooled: list[Episode],
-                                 episodes: list[tuple[np.ndarray, np.ndarray]]
-                                 ) -> tuple[torch.Tensor, list[int]]:
-        """``log q_j`` of every episode under every producing schedule of the pooled ones
-        (:func:`~mimetic.irl.gcl.schedule_log_densities`; a straddling episode's own schedule
-        is its exact density) and the demonstrations' fit, with each component's count."""
+    def _component_step_log_probs(self, model: Any, pooled: list[Episode],
+                                  episodes: list[tuple[np.ndarray, np.ndarray]]
+                                  ) -> tuple[torch.Tensor, list[int]]:
+        """``(K, M, T)`` per-step ``log q_j`` of every episode under every producing schedule
+        of the pooled ones (:func:`~mimetic.irl.gcl.schedule_step_log_probs`; a straddling
+        episode's own schedule gives its exact density) and under the demonstrations' fit,
+        0 beyond an episode's end, with each component's count."""
         assert self.pool is not None
         lengths = torch.as_tensor([len(a) for _, a in episodes])
         starts = torch.cumsum(lengths, 0) - lengths
@@ -443,17 +456,32 @@ class _Learner:
             for r in rounds:
                 policy.load_state_dict(self.pool.snapshots[r])
                 steps.append(policy_log_prob(policy, obs, actions).double())
-            rows = [schedule_log_densities(torch.stack(steps), starts, lengths,
-                                           [[(row_of[r], t) for r, t in key]
-                                            for key in schedules])]
+            rows = [schedule_step_log_probs(torch.stack(steps), starts, lengths,
+                                            [[(row_of[r], t) for r, t in key]
+                                             for key in schedules])]
             counts = list(schedules.values())
             if self.demo_density is not None:
-                segments = torch.repeat_interleave(torch.arange(len(episodes)), lengths)
                 demo = self.demo_density.log_prob(obs, actions).double()
-                rows.append(torch.zeros(len(episodes), dtype=torch.float64)
-                            .index_add_(0, segments, demo)[None])
+                rows.append(schedule_step_log_probs(demo[None], starts, lengths, [[(0, 0)]]))
                 counts.append(len(self.demo_episodes))
         return torch.cat(rows), counts
+
+
+def _padded(episodes: list[tuple[np.ndarray, np.ndarray]]
+            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(E, T, obs)`` states reached, ``(E, T, act)`` executed (clipped) actions and the
+    ``(E, T)`` mask of real steps of ``E`` episodes, zero-padded to the longest ``T``: what
+    GCL's per-step costs ``c(x_{t+1}, u_t)`` are computed on in one forward pass."""
+    longest = max(len(a) for _, a in episodes)
+    obs_dim, act_dim = episodes[0][0].shape[1], episodes[0][1].shape[1]
+    states = np.zeros((len(episodes), longest, obs_dim), np.float32)
+    actions = np.zeros((len(episodes), longest, act_dim), np.float32)
+    mask = np.zeros((len(episodes), longest), bool)
+    for i, (s, a) in enumerate(episodes):
+        states[i, :len(a)] = s[1:]
+        actions[i, :len(a)] = np.clip(a, -1, 1)
+        mask[i, :len(a)] = True
+    return torch.as_tensor(states), torch.as_tensor(actions), torch.as_tensor(mask)
 
 
 def learn_reward(env_factory: Callable[[], Any], demonstrations: Sequence[Trajectory] |

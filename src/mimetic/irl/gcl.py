@@ -8,13 +8,18 @@ importance sampling from the trajectories a sampling policy produced.
 
 Symbols of the paper and their names here::
 
-    c_theta(x_t)            CostNetwork(...)(x_t)              per-step cost
+    c_theta(x_t)            CostNetwork(...)(x_t, u_t)         per-step cost (c_t)
     c_theta(tau)            step costs summed over the trajectory
+    c_theta(tau_{1:t})      the prefix cost, step costs summed to t (torch.cumsum)
     D_demo, D_samp          demonstrations, background samples
+    N, M, T                 demo batch, background batch (demos appended), longest length
     q(tau)                  sampling density (policy part; the dynamics cancel)
-    z_j = 1 / q(tau_j)      importance weight of background sample j
+    z_j = 1 / q(tau_j)      importance weight of background sample j ('trajectory')
+    z_jt = 1 / q(tau_j,1:t) per-step weight of sample j at step t ('per-step')
     L(theta)                gcl_loss = 1/N sum_demo c(tau_i) + log 1/M sum_j z_j exp(-c(tau_j))
+    L_step(theta)           per_step_gcl_loss (below)
     g_lcr, g_mono           lcr_penalty, mono_penalty
+    w_u                     GCLConfig.action_weight
 
 The importance weights: trajectories come from several distributions (the policies of past
 iterations and the demonstrations; the paper adds the demonstration batch to the background
@@ -33,6 +38,33 @@ Regularisers (the paper's Section 4.3), on per-step costs ``c_t`` of a trajector
     g_mono(tau) = sum_{t=1}^{T-1} max(0, c_t - c_{t-1} - 1)^2               (monotonic decrease)
 
 ``g_lcr`` is applied to demonstrations and samples, ``g_mono`` to demonstrations only.
+
+Two estimators of ``log Z`` (``GCLConfig.importance``):
+
+* ``'trajectory'``, the paper's (its eq. 4): one weight per background trajectory,
+  ``z_j = 1 / q(tau_j)``, ``q(tau_j)`` a product of ``T`` action densities. Its variance
+  grows with ``T``: on the cost map (60 steps) the effective sample size
+  (:func:`effective_sample_size`) is 1-5% of the background batch, two or three
+  trajectories carrying ``log Z``.
+* ``'per-step'`` (the default): the per-decision form of importance sampling (Precup, Sutton
+  & Singh 2000, "Eligibility traces for off-policy policy evaluation", ICML) applied to the
+  objective. At every step ``t`` the sample-based MaxEnt objective of the horizon-``t``
+  problem is formed over the trajectories' prefixes ``tau_{1:t}``, each weighted by the
+  mixture density of its prefix only, and the ``T`` objectives are averaged::
+
+      L_step(theta) = 1/T sum_{t=1}^{T} [ 1/N sum_i c(tau_i,1:t)
+                                          + log 1/M sum_j z_jt exp(-c(tau_j,1:t)) ],
+      z_jt = 1 / q(tau_j,1:t),   q(tau_{1:t}) = sum_k (n_k / n) prod_{s<=t} pi_k(u_s | x_s)
+
+  (:func:`per_step_gcl_loss`, :func:`prefix_mixture_log_density`). Step ``t``'s weights are
+  products of ``t`` densities, not ``T``, so the early steps' weights do not collapse (on
+  the cost map the later ones still do, the learned cost being far sharper than the PPO
+  policy: docs/irl-continuous.md); the last term (``t = T``) is the paper's ``L``. It is a
+  different objective, not an unbiased estimate of the paper's: each term fits
+  ``exp(-c(tau_{1:t})) / Z_t`` to the demonstrations' prefixes, which ignores the cost still
+  to come after ``t`` (the soft value of ``x_{t+1}``), so it trades that bias for variance.
+  Trajectories shorter than ``t`` (an episode that ended) enter with their whole length:
+  their costs and densities are 0 (log 1) beyond their end.
 
 The paper's cost is ``|A y_t + b|^2 + w_u |u_t|^2`` with ``y_t`` a learned feature vector
 (``form='squared'``); ``form='linear'`` is a plain network output.
@@ -64,24 +96,31 @@ class GCLConfig:
     """Size of y_t (the rows of A)."""
     form: Literal["squared", "linear"] = "squared"
     """'squared': c = |A y + b|^2 (the paper's form, c >= 0); 'linear': c = w^T y + b."""
-    action_weight: float = 0.0
-    """w_u of the w_u |u|^2 term (0: a cost of states only)."""
+    action_weight: float = 3.0
+    """w_u of the w_u |u|^2 term, chosen on Reacher's validation episodes (0: a cost of states
+    only, for a task whose true reward does not charge for the action; the irl-continuous
+    study adds the term only where it does, see its gcl_action_cost)."""
     learning_rate: float = 1e-3
     """Adam step size of the cost."""
     updates_per_round: int = 10
     """Cost gradient steps after each batch of rollouts (the paper's K)."""
     demo_batch: int = 16
     """Demonstrations per cost step."""
-    sample_batch: int = 32
-    """Background trajectories per cost step (the demo batch is appended to them)."""
+    sample_batch: int = 128
+    """Background trajectories per cost step, drawn from the retained rounds' pool (the demo
+    batch is appended to them)."""
+    importance: Literal["per-step", "trajectory"] = "per-step"
+    """The log Z estimator: 'per-step' (per-decision weights 1 / q(tau_{1:t}) of every
+    prefix, see the module docstring) or 'trajectory' (the paper's 1 / q(tau))."""
     retained_rounds: int = 5
     """Rounds of past policies whose samples (and densities) form the background mixture."""
     demo_density: Literal["bc", "none"] = "bc"
     """The demonstrations' density in the mixture: a Gaussian BC fit, or none."""
-    lcr: float = 0.0
-    """Weight of the local-constant-rate regulariser g_lcr (demos and samples)."""
-    mono: float = 0.0
-    """Weight of the monotonic-decrease regulariser g_mono (demos)."""
+    lcr: float = 0.01
+    """Weight of the local-constant-rate regulariser g_lcr (demos and samples); chosen on the
+    cost map's validation episodes (docs/irl-continuous.md)."""
+    mono: float = 1.0
+    """Weight of the monotonic-decrease regulariser g_mono (demos); chosen with lcr."""
     weight_decay: float = 0.0
     """L2 penalty on the cost network's weights."""
 
@@ -137,16 +176,18 @@ def mixture_log_density(component_log_densities: torch.Tensor, counts: torch.Ten
     return torch.logsumexp(component_log_densities + log_share[:, None], dim=0)
 
 
-def schedule_log_densities(step_log_probs: torch.Tensor, starts: torch.Tensor,
-                           lengths: torch.Tensor,
-                           schedules: list[list[tuple[int, int]]]) -> torch.Tensor:
-    """``(J, M)`` ``log q_j(tau_m)`` of ``M`` trajectories under ``J`` producing schedules.
+def schedule_step_log_probs(step_log_probs: torch.Tensor, starts: torch.Tensor,
+                            lengths: torch.Tensor,
+                            schedules: list[list[tuple[int, int]]]) -> torch.Tensor:
+    """``(J, M, T)`` ``log pi_{k_j(t)}(a_t | x_t)`` of step ``t`` of each of ``M`` trajectories
+    under each of ``J`` producing schedules; 0 beyond a trajectory's length (``T`` the
+    longest).
 
     A schedule is the sequence of policies that produced one trajectory: ``[(k_0, 0), (k_1,
     s_1), ...]`` -- policy ``k_0`` from its first step, ``k_1`` from step ``s_1`` on, and so
     on (one segment for a trajectory collected by one policy; more for one that straddled
-    policy updates). ``q_j(tau) = prod_t pi_{k_j(t)}(a_t | x_t)``, with ``k_j(t)`` the policy of
-    the segment covering step ``t`` (the last one beyond the schedule's own length).
+    policy updates). ``k_j(t)`` is the policy of the segment covering step ``t`` (the last one
+    beyond the schedule's own length).
 
     Args:
         step_log_probs: ``(K, S)`` ``log pi_k(a | x)`` of every step of the concatenated
@@ -158,22 +199,48 @@ def schedule_log_densities(step_log_probs: torch.Tensor, starts: torch.Tensor,
         raise ValueError(f"step_log_probs, starts, lengths: expected (K, S), (M,), (M,), got "
                          f"{tuple(step_log_probs.shape)}, {tuple(starts.shape)}, "
                          f"{tuple(lengths.shape)}")
-    cumulative = torch.nn.functional.pad(torch.cumsum(step_log_probs, dim=1), (1, 0))
+    longest = int(lengths.max()) if len(lengths) else 0
+    position = torch.arange(longest)
+    valid = position[None, :] < lengths[:, None]  # (M, T)
+    columns = torch.where(valid, starts[:, None] + position[None, :], 0)
     rows = []
     for schedule in schedules:
         if not schedule or schedule[0][1] != 0 or any(
                 b[1] <= a[1] for a, b in pairwise(schedule)):
             raise ValueError(f"schedules: expected segments starting at 0 with increasing "
                              f"steps, got {schedule}")
-        total = torch.zeros(len(starts), dtype=step_log_probs.dtype)
-        bounds = [s for _, s in schedule[1:]]
-        for (policy, begin), end in zip(schedule, [*bounds, None], strict=True):
-            low = starts + torch.minimum(torch.full_like(lengths, begin), lengths)
-            high = starts + (lengths if end is None
-                             else torch.minimum(torch.full_like(lengths, end), lengths))
-            total = total + cumulative[policy, high] - cumulative[policy, low]
-        rows.append(total)
+        bounds = torch.tensor([s for _, s in schedule])
+        policies = torch.tensor([k for k, _ in schedule])
+        policy = policies[torch.searchsorted(bounds, position, right=True) - 1]  # (T,)
+        picked = step_log_probs[policy[None, :].expand_as(columns), columns]
+        rows.append(torch.where(valid, picked, torch.zeros((), dtype=picked.dtype)))
     return torch.stack(rows)
+
+
+def schedule_log_densities(step_log_probs: torch.Tensor, starts: torch.Tensor,
+                           lengths: torch.Tensor,
+                           schedules: list[list[tuple[int, int]]]) -> torch.Tensor:
+    """``(J, M)`` ``log q_j(tau_m) = sum_t log pi_{k_j(t)}(a_t | x_t)`` of ``M`` trajectories
+    under ``J`` producing schedules (:func:`schedule_step_log_probs`, summed over steps)."""
+    return schedule_step_log_probs(step_log_probs, starts, lengths, schedules).sum(dim=-1)
+
+
+def prefix_mixture_log_density(component_step_log_probs: torch.Tensor, counts: torch.Tensor
+                               ) -> torch.Tensor:
+    """``(M, T)`` ``log q(tau_{1:t}) = log sum_k (n_k / n) prod_{s<=t} pi_k(u_s | x_s)``: the
+    mixture density of every trajectory's prefix (not the sum of per-step mixtures).
+
+    Args:
+        component_step_log_probs: ``(K, M, T)`` per-step log-densities under each component
+            (0 beyond a trajectory's end).
+        counts: ``(K,)`` how many trajectories each component contributed.
+    """
+    if component_step_log_probs.ndim != 3:
+        raise ValueError(f"component_step_log_probs: expected (K, M, T), got "
+                         f"{tuple(component_step_log_probs.shape)}")
+    k, m, t = component_step_log_probs.shape
+    prefixes = torch.cumsum(component_step_log_probs, dim=-1).reshape(k, m * t)
+    return mixture_log_density(prefixes, counts).reshape(m, t)
 
 
 def gcl_loss(demo_costs: torch.Tensor, sample_costs: torch.Tensor, sample_log_q: torch.Tensor
@@ -193,24 +260,77 @@ def effective_sample_size(weights: torch.Tensor) -> float:
     return float(1.0 / torch.sum(weights ** 2))
 
 
-def lcr_penalty(step_costs: torch.Tensor) -> torch.Tensor:
-    """``g_lcr`` per trajectory: squared second differences of the costs ``(B, T)``."""
+def _check_steps(step_costs: torch.Tensor, prefix_log_q: torch.Tensor) -> None:
+    if step_costs.ndim != 2 or step_costs.shape != prefix_log_q.shape:
+        raise ValueError(f"step costs and prefix log q: expected equal (M, T) shapes, got "
+                         f"{tuple(step_costs.shape)} and {tuple(prefix_log_q.shape)}")
+
+
+def prefix_log_partition(sample_step_costs: torch.Tensor, prefix_log_q: torch.Tensor
+                         ) -> torch.Tensor:
+    """``(T,)`` ``log Z_t ~ log 1/M sum_j exp(-c(tau_j,1:t)) / q(tau_j,1:t)``, one per step.
+
+    Args:
+        sample_step_costs: ``(M, T)`` per-step costs ``c_t`` (0 beyond a trajectory's end).
+        prefix_log_q: ``(M, T)`` ``log q(tau_j,1:t)`` (:func:`prefix_mixture_log_density`).
+    """
+    _check_steps(sample_step_costs, prefix_log_q)
+    return log_mean_exp(-torch.cumsum(sample_step_costs, dim=1) - prefix_log_q, dim=0)
+
+
+def per_step_gcl_loss(demo_step_costs: torch.Tensor, sample_step_costs: torch.Tensor,
+                      prefix_log_q: torch.Tensor) -> torch.Tensor:
+    """The per-decision objective (minimised; module docstring):
+    ``1/T sum_t [1/N sum_i c(tau_i,1:t) + log Z_t]``.
+
+    Args:
+        demo_step_costs: ``(N, T)`` per-step costs of the demonstrations.
+        sample_step_costs, prefix_log_q: ``(M, T)`` as :func:`prefix_log_partition` takes.
+    """
+    if demo_step_costs.ndim != 2 or demo_step_costs.shape[1] != sample_step_costs.shape[1]:
+        raise ValueError(f"demo_step_costs: expected (N, {sample_step_costs.shape[1]}), got "
+                         f"{tuple(demo_step_costs.shape)}")
+    demo = torch.cumsum(demo_step_costs, dim=1).mean(dim=0)
+    return (demo + prefix_log_partition(sample_step_costs, prefix_log_q)).mean()
+
+
+def prefix_importance_weights(sample_step_costs: torch.Tensor, prefix_log_q: torch.Tensor
+                              ) -> torch.Tensor:
+    """``(M, T)`` normalised per-step weights ``w_jt ~ exp(-c(tau_j,1:t)) / q(tau_j,1:t)``
+    (each column sums to 1)."""
+    _check_steps(sample_step_costs, prefix_log_q)
+    return torch.softmax(-torch.cumsum(sample_step_costs, dim=1) - prefix_log_q, dim=0)
+
+
+def per_step_effective_sample_size(weights: torch.Tensor) -> float:
+    """The mean over steps of Kish's ``1 / sum_j w_jt^2`` of ``(M, T)`` per-step weights."""
+    return float((1.0 / torch.sum(weights ** 2, dim=0)).mean())
+
+
+def lcr_penalty(step_costs: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    """``g_lcr`` per trajectory: squared second differences of the costs ``(B, T)``; with a
+    ``(B, T)`` boolean ``mask`` of the real steps, only differences of three real steps."""
     if step_costs.ndim != 2:
         raise ValueError(f"step_costs: expected (trajectories, steps), got "
                          f"{tuple(step_costs.shape)}")
     if step_costs.shape[1] < 3:
         return step_costs.new_zeros(step_costs.shape[0])
     second = step_costs[:, 2:] - 2.0 * step_costs[:, 1:-1] + step_costs[:, :-2]
+    if mask is not None:
+        second = second * (mask[:, 2:] & mask[:, 1:-1] & mask[:, :-2])
     return (second ** 2).sum(dim=1)
 
 
-def mono_penalty(step_costs: torch.Tensor) -> torch.Tensor:
-    """``g_mono`` per trajectory: squared excess of each cost increase over 1, ``(B, T)``."""
+def mono_penalty(step_costs: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    """``g_mono`` per trajectory: squared excess of each cost increase over 1, ``(B, T)``;
+    with a ``mask`` of the real steps, only increases between two real steps."""
     if step_costs.ndim != 2:
         raise ValueError(f"step_costs: expected (trajectories, steps), got "
                          f"{tuple(step_costs.shape)}")
-    increase = step_costs[:, 1:] - step_costs[:, :-1]
-    return (torch.clamp(increase - 1.0, min=0.0) ** 2).sum(dim=1)
+    excess = torch.clamp(step_costs[:, 1:] - step_costs[:, :-1] - 1.0, min=0.0)
+    if mask is not None:
+        excess = excess * (mask[:, 1:] & mask[:, :-1])
+    return (excess ** 2).sum(dim=1)
 
 
 # ---------------------------------------------------------------------------- the network
