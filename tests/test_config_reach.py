@@ -338,7 +338,7 @@ RUNS: dict[tuple[str, str], list[Callable[[Path], dict[str, Any]]]] = {
         lambda tmp: {"tasks": ("Lift",), "demonstrations": (1,), "methods": ("hydra-raw",),
                      "observation": "pixels", "training_seeds": 1, "evaluation_episodes": 1,
                      "steps": 2, "batch_size": 4, "workers": 1, "videos": False,
-                     **_tiny_hydra("hydra")}],
+                     "executions": ("servo", "track"), **_tiny_hydra("hydra")}],
     ("record", "robosuite"): [lambda tmp: {"out": str(tmp / "demos.hdf5"), "episodes": 1,
                                           "task": "PickPlaceCan", "observation": "state",
                                           "expert__noise__pause_probability": 0.2,

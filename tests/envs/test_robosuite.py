@@ -24,6 +24,7 @@ from mimetic.envs import robosuite
 from mimetic.envs.robosuite import RobosuiteEnv
 from mimetic.envs.robosuite_experts import (
     HORIZONS,
+    DemonstratorNoise,
     ExpertConfig,
     scripted_demonstration,
     settled,
@@ -154,3 +155,19 @@ def test_a_segment_settles_once_its_hand_stops_closing_on_the_waypoint() -> None
     assert not settled([0.2, 0.1, 0.09, 0.09, 0.09, 0.09], True, config)  # a pause far away
     with pytest.raises(ValueError, match="settle_steps"):
         ExpertConfig(settle_steps=0)
+
+
+def test_a_noise_pause_does_not_end_a_segment_as_a_stall(lift: RobosuiteEnv) -> None:
+    """Long, frequent pauses near the waypoint would look like a stall: each waypoint segment
+    still ends at its waypoint (within the controller's tolerance), not where a pause began."""
+    pauses = DemonstratorNoise(jitter=0.0, pause_probability=0.15, pause_steps=(6, 6),
+                               detour_probability=0.0)
+    config = replace(ExpertConfig(), noise=pauses, settle_steps=3)
+    for seed in (1, 2):
+        trajectory, ok = scripted_demonstration(lift, seed, config)
+        assert ok
+        labels = trajectory.labels or {}
+        modes, waypoints = labels["modes"], labels["waypoints"]
+        position = np.asarray(trajectory.observations["proprio"])[:, :3]  # type: ignore[index]
+        for t in np.flatnonzero((modes[1:] == 1) & (modes[:-1] == 0)) + 1:
+            assert np.linalg.norm(position[t] - waypoints[t - 1, :3]) < 0.012, (seed, t)

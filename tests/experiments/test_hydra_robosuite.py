@@ -20,6 +20,7 @@ from mimetic.experiments.hydra_robosuite import (
     rows_of,
     run,
 )
+from mimetic.policies.hydra import HydraConfig
 from mimetic.reporting.study import RunOptions
 
 pytestmark = pytest.mark.slow
@@ -100,6 +101,10 @@ def test_bad_options_are_named() -> None:
         HydraRobosuiteStudyConfig(demonstrations=(0,))
     with pytest.raises(ValueError, match="executions"):
         HydraRobosuiteStudyConfig(executions=("track", "track"))
+    with pytest.raises(ValueError, match=r"hydra\.execution"):
+        HydraRobosuiteStudyConfig(executions=("servo", "track"))
+    with pytest.raises(ValueError, match=r"hydra\.history"):
+        HydraRobosuiteStudyConfig(hydra=HydraConfig(history=1))
 
 
 def test_the_gpu_scripts_commands_parse_to_the_full_grid() -> None:

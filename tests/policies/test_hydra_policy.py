@@ -300,3 +300,20 @@ def test_history_and_single_observation_policies_train_and_round_trip(
                 for k in ("proprio", "object")}
         np.testing.assert_allclose(policy.act_batch(rows), loaded.act_batch(rows),
                                    rtol=1e-6, atol=1e-6)
+
+
+def test_checkpoints_of_earlier_releases_load_as_they_were_trained() -> None:
+    """0.6.1's HYDRA configs recorded no history or execution: one observation, servoing."""
+    import dataclasses
+    import json
+
+    from mimetic.core.configs import from_dict
+
+    recorded = json.loads(json.dumps(dataclasses.asdict(small(history=1))))
+    for key in ("history", "execution", "rnn_hidden", "rnn_layers"):
+        del recorded[key]
+    config = from_dict(HydraConfig, HydraPolicy.saved_config(recorded))
+    assert (config.history, config.execution) == (1, "servo")
+    current = json.loads(json.dumps(dataclasses.asdict(small(history=3, execution="track"))))
+    config = from_dict(HydraConfig, HydraPolicy.saved_config(current))
+    assert (config.history, config.execution) == (3, "track")

@@ -114,8 +114,8 @@ def relabel_windows(windows: Any, controller: WaypointControllerConfig | None = 
 
 def open_loop_report(result: TrainingResult, windows: Any) -> tuple[dict[str, Any], str]:
     """The trained policy acting on the recorded observations of episode 0 (open loop, as
-    it will at test time: mode threshold, waypoint chasing and its tolerances): how often its
-    executed mode agrees with the recorded label."""
+    it will at test time: its history, mode threshold and execution, track or servo): how
+    often its executed mode agrees with the recorded label."""
     policy: Any = result.policy
     policy.eval()
     policy.reset(seed=0)

@@ -83,7 +83,10 @@ class ExpertConfig:
 
     controller: WaypointControllerConfig = field(
         default_factory=lambda: WaypointControllerConfig(timeout=150))
-    """The demonstrator's waypoint controller (patient: a long timeout)."""
+    """The demonstrator's waypoint controller (patient: a long timeout): its tolerances and
+    timeout end every waypoint segment and its gains drive the dense hold phases; with
+    motion "minimum-jerk" the waypoint segments track their path at gain 1 and full speed
+    instead of its gain and speed limits."""
     noise: DemonstratorNoise = field(default_factory=DemonstratorNoise)
     grasp_steps: int = 10
     """Steps of closing the gripper (a dense phase)."""
@@ -108,7 +111,8 @@ class ExpertConfig:
     settle_steps: int = 5
     """A waypoint segment also ends when, its path travelled, the hand has stopped closing
     on the waypoint: within settle_radius of it and less than settle_progress nearer than
-    settle_steps steps before (a person moves on once the hand is as near as it will get;
+    settle_steps steps before, none of them in a noise pause or detour (a person moves on
+    once the hand is as near as it will get;
     holding an object, the arm can stall a few centimetres short of the controller's
     1 cm tolerance, and waiting out the timeout would make the switch to dense a matter of
     time spent hovering, which no observation shows)."""
@@ -300,6 +304,8 @@ class _Noise:
         self.pause = 0
         self.detour = 0
         self.push = np.zeros(6)
+        self.disturbed = False
+        """Whether the last action was a pause's or a detour's."""
 
     def __call__(self, action: np.ndarray) -> np.ndarray:
         c, rng = self.config, self.rng
@@ -312,6 +318,7 @@ class _Noise:
                 direction = rng.normal(size=3)
                 self.push = np.concatenate([c.detour_size * direction
                                             / np.linalg.norm(direction), np.zeros(3)])
+        self.disturbed = self.pause > 0 or self.detour > 0
         if self.pause > 0:
             self.pause -= 1
             out[:6] = 0.0
@@ -387,6 +394,8 @@ def scripted_demonstration(env: RobosuiteEnv, seed: int, config: ExpertConfig | 
         while not done:
             position, quaternion = env.eef_pose()
             if phase.dense is None:
+                if noise.disturbed:  # a pause or detour is no stall: settling starts over
+                    distances.clear()
                 distances.append(float(np.linalg.norm(target[:3] - position)))
                 if waypoint_reached(position, quaternion, target, config.controller) or (
                         step >= config.controller.timeout) or settled(
@@ -403,6 +412,8 @@ def scripted_demonstration(env: RobosuiteEnv, seed: int, config: ExpertConfig | 
                     break
                 clean = dense
             action = noise(clean) if noisy else np.asarray(clean)
+            if not noisy:
+                noise.disturbed = False
             observation, _, terminated, truncated, info = env.step(action)
             observations.append(observation)
             actions.append(action)

@@ -104,8 +104,8 @@ class HydraRobosuiteStudyConfig:
     methods: tuple[str, ...] = ("bc-gmm-relabelled", "bc-rnn", "hydra-no-history", "hydra")
     """Which of the methods (module docstring) to run."""
     executions: tuple[Execution, ...] = ("track", "servo")
-    """HYDRA's test-time executions, each evaluated on every HYDRA learner (the first is
-    the one compared with the baselines)."""
+    """HYDRA's test-time executions, each evaluated on every HYDRA learner (the first, which
+    must be hydra.execution, is the one compared with the baselines)."""
     training_seeds: int = 5
     """Training seeds (each with its own demonstrations)."""
     evaluation_episodes: int = 50
@@ -151,6 +151,14 @@ class HydraRobosuiteStudyConfig:
         if not self.executions or len(set(self.executions)) != len(self.executions):
             raise ValueError(f"executions: expected distinct entries of ('track', 'servo'), "
                              f"got {self.executions}")
+        if self.hydra.execution != self.executions[0]:
+            raise ValueError(f"hydra.execution: the study executes every HYDRA learner as "
+                             f"each of executions {self.executions}, the first compared with "
+                             f"the baselines; got hydra.execution {self.hydra.execution!r}: "
+                             f"make it {self.executions[0]!r} or reorder --executions")
+        if "hydra-no-history" in self.methods and self.hydra.history < 2:
+            raise ValueError(f"hydra.history: {self.hydra.history} makes 'hydra' the same "
+                             "learner as 'hydra-no-history'; use a history >= 2")
 
     def effective(self) -> HydraRobosuiteStudyConfig:
         """The settings actually run (``quick`` applied; applying it twice changes nothing)."""
@@ -451,10 +459,12 @@ def report(task: str, result: dict[str, Any], config: HydraRobosuiteStudyConfig,
         "fewer than 3 seeds)."), "",
         *markdown_table(["method", *[f"{c} demos" for c in config.demonstrations]], rows,
                         raw=not markdown), "",
-        text("Budget per learner (mean over seeds; training CPU minutes, and the wall "
-             "minutes of its evaluations): " + "; ".join(
+        text("Budget per learner (mean over seeds; training in host CPU minutes and wall "
+             "minutes, and the wall minutes of its evaluations, every execution of a HYDRA "
+             "learner together): " + "; ".join(
                  f"{LABELS[key.split('/')[1]]} at {key.split('/')[0]} demos "
-                 f"{b['train_cpu_seconds'] / 60:.1f} CPU-min, evaluation "
+                 f"{b['train_cpu_seconds'] / 60:.1f} CPU-min "
+                 f"({b['train_wall_seconds'] / 60:.1f} wall), evaluation "
                  f"{b['evaluation_wall_seconds'] / 60:.1f} min"
                  for key, b in result["budget"].items()) + "."), ""]
     lines += [f"- {text(d['sentence'])}" for d in result["differences"]]

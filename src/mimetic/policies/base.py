@@ -239,6 +239,13 @@ class BuiltFromData:
         return window
 
     @classmethod
+    def saved_config(cls, data: dict[str, Any]) -> dict[str, Any]:
+        """A checkpoint's recorded config (JSON) as this release reads it: the place where a
+        policy fills in what older releases did not record, so their checkpoints load as
+        they were trained."""
+        return data
+
+    @classmethod
     def discrete_actions(cls, config: Any) -> bool:
         """Whether ``config`` learns action ids (a categorical head) rather than vectors."""
         del config

@@ -183,7 +183,7 @@ def build_policy(metadata: dict[str, str], tensors: dict[str, torch.Tensor]) -> 
     """A policy of the recorded class, config, spec and statistics, with the ``model/``
     weights (not yet the EMA ones)."""
     cls = policy_class(metadata["policy"])
-    config = from_dict(cls.config_type, json.loads(metadata["config"]))
+    config = from_dict(cls.config_type, cls.saved_config(json.loads(metadata["config"])))
     spec = PolicySpec.from_json(json.loads(metadata["spec"]))
     stats = NormalizationStats.from_tensors({k: v.numpy() for k, v in tensors.items()})
     policy = cls(config, spec, stats)

@@ -40,7 +40,7 @@ observation last), ``a`` -> ``batch.actions`` ``(B, 1, 7)``, ``w`` ->
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -135,6 +135,12 @@ class HydraPolicy(BuiltFromData, nn.Module):
     @property
     def window(self) -> WindowSpec:
         return self.window_for(self.config)
+
+    @classmethod
+    def saved_config(cls, data: dict[str, Any]) -> dict[str, Any]:
+        """Checkpoints of mimetic 0.6.1 and earlier recorded no history or execution: they
+        read one observation and servoed, and load so."""
+        return {"history": 1, "execution": "servo", **data}
 
     def __init__(self, config: HydraConfig, spec: PolicySpec, stats: NormalizationStats
                  ) -> None:
